@@ -1,0 +1,44 @@
+"""lerobot-baat: BAAT (Behavior-Aligned Action Tokenization) as a LeRobot policy plugin.
+
+Importing this package registers, in LeRobot's registries:
+- the policy type `baat` (`BAATConfig`; LeRobot finds `BAATPolicy` in `modeling_baat` and
+  `make_baat_pre_post_processors` in `processor_baat` by its naming convention),
+- the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
+- the environment type `metaworld_state`.
+LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
+"""
+
+try:
+    import lerobot  # noqa: F401
+except ImportError as err:  # pragma: no cover - a packaging error, not a runtime path
+    raise ImportError("lerobot_baat needs LeRobot: pip install 'lerobot[training]>=0.6.1,<0.7'") from err
+
+from lerobot_baat.configuration_baat import BAATConfig
+from lerobot_baat.envs.metaworld_state import MetaworldStateEnvConfig
+from lerobot_baat.fsq import FSQ
+from lerobot_baat.processor_baat import BAATActionTokenizerStep, make_baat_pre_post_processors
+from lerobot_baat.schedulers import BAATTwoStageSchedulerConfig
+from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+
+
+def __getattr__(name: str):
+    # The policy class pulls in torchvision; import it on first use, as LeRobot's factory does.
+    if name == "BAATPolicy":
+        from lerobot_baat.modeling_baat import BAATPolicy
+
+        return BAATPolicy
+    raise AttributeError(name)
+
+
+__all__ = [
+    "BAATActionTokenizerStep",
+    "BAATConfig",
+    "BAATPolicy",
+    "BAATTokenizer",
+    "BAATTokenizerConfig",
+    "BAATTwoStageSchedulerConfig",
+    "FSQ",
+    "MetaworldStateEnvConfig",
+    "make_baat_pre_post_processors",
+]

@@ -1,0 +1,54 @@
+"""Chunk encoder E_phi and slot projection P_omega of eq. (1).
+
+An action chunk of H steps is embedded step by step; L learned slot ("register") tokens are appended and a
+bidirectional transformer mixes them. The L slot outputs are the latent slots; a LayerNorm and a
+small-initialised linear projection map each to the M pre-quantization scalars of FSQ. Keeping those
+scalars O(1) matters: FSQ bounds them with tanh and its straight-through gradient vanishes when they
+saturate (measured in the project notes: dq/dz drops from ~0.9 at 0 to <0.01 at |z| = 3).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+
+class ChunkEncoder(nn.Module):
+    """(B, H, D) normalized action chunk -> (B, L, M) pre-quantization scalars."""
+
+    def __init__(
+        self,
+        action_dim: int,
+        horizon: int,
+        num_slots: int,
+        code_dim: int,
+        d_model: int,
+        n_layers: int,
+        n_heads: int,
+        dim_feedforward: int,
+        dropout: float,
+    ):
+        super().__init__()
+        self.horizon = horizon
+        self.action_dim = action_dim
+        self.action_in = nn.Linear(action_dim, d_model)
+        self.step_pos = nn.Parameter(torch.randn(horizon, d_model) * 0.02)
+        self.slot_tokens = nn.Parameter(torch.randn(num_slots, d_model) * 0.02)
+        layer = nn.TransformerEncoderLayer(
+            d_model, n_heads, dim_feedforward, dropout, activation="gelu", batch_first=True, norm_first=True
+        )
+        self.transformer = nn.TransformerEncoder(layer, n_layers, enable_nested_tensor=False)
+        self.out_norm = nn.LayerNorm(d_model)
+        # P_omega: linear projection of each slot to M scalars.
+        self.project = nn.Linear(d_model, code_dim)
+        nn.init.normal_(self.project.weight, std=0.02)
+        nn.init.zeros_(self.project.bias)
+
+    def forward(self, actions: Tensor) -> Tensor:
+        """actions: (B, H, D) normalized -> (B, L, M) scalars for FSQ."""
+        b = actions.shape[0]
+        steps = self.action_in(actions) + self.step_pos  # (B, H, d)
+        slots = self.slot_tokens.unsqueeze(0).expand(b, -1, -1)  # (B, L, d)
+        tokens = torch.cat([steps, slots], dim=1)  # (B, H + L, d)
+        hidden = self.transformer(tokens)[:, self.horizon :]  # (B, L, d)
+        return self.project(self.out_norm(hidden))  # (B, L, M)

@@ -1,0 +1,1 @@
+"""Simulation environments shipped with the BAAT plugin (``--env.type=metaworld_state``)."""

@@ -1,0 +1,320 @@
+"""BAATPolicy: the factorized autoregressive policy over frozen BAAT tokens (paper Section III-D, Fig. 1).
+
+The policy class orchestrates; the math lives in named modules:
+- `BAATTokenizer` (tokenizer.py): encoder + FSQ + history-conditioned decoder, trained in stage 1;
+- `ObservationEncoder` (observation_encoder.py): state / environment state / cameras / task -> tokens;
+- `FactorizedARTransformer` (ar_transformer.py): eq. (8), L slots x M parallel factor heads, KV cache.
+
+Stages inside one `lerobot-train` run (design note 3). `train_step` (a buffer saved in model.safetensors)
+counts optimizer steps through `update()`. While `train_step < tokenizer_steps` (and no tokenizer_path
+was given), `forward` is the tokenizer objective, eq. (6); after it the tokenizer is frozen (no grads,
+eval mode, its optimizer group at lr 0 and gradient-free so AdamW leaves it bit-identical), the
+dataset's chunks are tokenized once (token_cache.py), and `forward` is eq. (8). A checkpoint on either
+side resumes into the right stage because `train_step` travels with the weights.
+
+Executed history (design note 2). Training: `action_delta_indices` starts at -1, so `batch["action"]`
+is (B, 1 + H, A) and its first step is a_{t-1}, flagged absent by `action_is_pad` at an episode's first
+frame. Run time: `select_action` keeps the last action it actually emitted per environment and passes it
+to the decoder when a new chunk is planned (with H=20 and 16 executed, that is executed action 16, not
+predicted action 20). At an episode's first chunk there is no executed action: the history is flagged
+absent, exactly as at an episode's first frame in training. `reset()` clears it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+from collections import deque
+from pathlib import Path
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+from torch import Tensor
+
+from lerobot_baat.ar_transformer import FactorizedARTransformer
+from lerobot_baat.configuration_baat import BAATConfig
+from lerobot_baat.observation_encoder import ObservationEncoder
+from lerobot_baat.processor_baat import LABELS_KEY
+from lerobot_baat.token_cache import TokenLabeler, register_labeler
+from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+
+logger = logging.getLogger(__name__)
+
+TOKENIZER_SUBDIR = "tokenizer"
+_loading = threading.local()
+
+
+def reconcile_tokenizer_config(nested: BAATTokenizerConfig, saved: BAATTokenizerConfig, source: str) -> BAATTokenizerConfig:
+    """The saved tokenizer's config wins; a nested field set away from its default to another value is a conflict."""
+    default = BAATTokenizerConfig()
+    conflicts = []
+    for f in dataclasses.fields(BAATTokenizerConfig):
+        mine, theirs = getattr(nested, f.name), getattr(saved, f.name)
+        if mine != getattr(default, f.name) and mine != theirs:
+            conflicts.append(f"tokenizer.{f.name}: given {mine!r}, tokenizer has {theirs!r}")
+    if conflicts:
+        raise ValueError(f"--policy.tokenizer.* conflicts with the tokenizer at {source}: " + "; ".join(conflicts))
+    return saved
+
+
+def action_stats_to_normalization(stats: dict | None, cfg: BAATTokenizerConfig) -> tuple[Tensor, Tensor] | None:
+    """Tokenizer (loc, scale) from LeRobot's dataset stats of `action`."""
+    if not stats or ACTION not in stats:
+        return None
+    s = {k: torch.as_tensor(v, dtype=torch.float32).reshape(-1) for k, v in stats[ACTION].items()}
+    if cfg.normalization == "mean_std":
+        loc, scale = s["mean"], s["std"]
+    else:
+        loc, scale = (s["max"] + s["min"]) / 2, (s["max"] - s["min"]) / 2
+    return loc, scale.clamp_min(cfg.normalization_eps)
+
+
+class BAATPolicy(PreTrainedPolicy):
+    config_class = BAATConfig
+    name = "baat"
+
+    def __init__(self, config: BAATConfig, dataset_stats: dict | None = None, dataset_meta=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        from_checkpoint = getattr(_loading, "active", False)
+        artifact = None
+        if config.tokenizer_path is not None and not from_checkpoint:
+            artifact = BAATTokenizer.from_pretrained(config.tokenizer_path)
+            config.tokenizer = reconcile_tokenizer_config(config.tokenizer, artifact.config, config.tokenizer_path)
+        tcfg = config.tokenizer
+        norm = None if artifact is not None else action_stats_to_normalization(dataset_stats, tcfg)
+        self.tokenizer = BAATTokenizer(tcfg, *(norm or (None, None)))
+        if artifact is not None:
+            self.tokenizer.load_state_dict(artifact.state_dict())
+            self.tokenizer.metrics = artifact.metrics
+        elif norm is None and config.trains_tokenizer and not from_checkpoint:
+            raise ValueError(
+                "BAAT trains its tokenizer in stage 1 and needs the dataset's action statistics "
+                "(dataset_stats['action']); none were given"
+            )
+        self.obs_encoder = ObservationEncoder(
+            d_model=config.dim_model,
+            state_dim=config.robot_state_feature.shape[0] if config.robot_state_feature else None,
+            env_state_dim=config.env_state_feature.shape[0] if config.env_state_feature else None,
+            camera_keys=sorted(config.image_features),
+            use_task=config.use_task,
+            image_backbone=config.vision_backbone,
+            pretrained_backbone_weights=config.pretrained_backbone_weights,
+            dropout=config.dropout,
+        )
+        self.ar = FactorizedARTransformer(
+            levels=tcfg.fsq_levels,
+            num_slots=tcfg.num_slots,
+            d_model=config.dim_model,
+            n_layers=config.n_layers,
+            n_heads=config.n_heads,
+            dim_feedforward=config.dim_feedforward,
+            dropout=config.dropout,
+            max_prefix_len=max(64, self.obs_encoder.num_tokens(self._image_shapes()) + 1),
+        )
+        # Optimizer steps taken so far: decides the stage and travels with the checkpoint.
+        self.register_buffer("train_step", torch.zeros((), dtype=torch.long))
+        self.labeler = TokenLabeler(self.tokenizer, config.token_cache_dir)
+        register_labeler(config.label_key, self.labeler)
+        self._dataset_meta = dataset_meta or getattr(config, "_runtime_dataset_meta", None)
+        self._warned_no_task = False
+        if not config.trains_tokenizer:
+            self.tokenizer.requires_grad_(False)
+        self.reset()
+
+    # ------------------------------------------------------------------ loading / saving
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path, *, config: BAATConfig | None = None, **kwargs) -> BAATPolicy:
+        """Load a checkpoint: the tokenizer comes from its weights, not from `tokenizer_path`."""
+        kwargs.setdefault("strict", True)
+        _loading.active = True
+        try:
+            policy = super().from_pretrained(pretrained_name_or_path, config=config, **kwargs)
+        finally:
+            _loading.active = False
+        policy.check_named_tokenizer()
+        return policy
+
+    def check_named_tokenizer(self) -> None:
+        """A checkpoint whose tokenizer differs from the readable `tokenizer_path` it names is an error."""
+        path = self.config.tokenizer_path
+        if path is None or not Path(path).is_dir():
+            return
+        named = BAATTokenizer.from_pretrained(path)
+        if named.fingerprint() != self.tokenizer.fingerprint():
+            raise ValueError(
+                f"The checkpoint's tokenizer (fingerprint {self.tokenizer.fingerprint()}) differs from the one "
+                f"named by tokenizer_path={path} (fingerprint {named.fingerprint()})"
+            )
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
+        super()._save_pretrained(save_directory, state_dict=state_dict)
+        # The tokenizer as a standalone artifact beside the policy weights (usable as --policy.tokenizer_path).
+        metrics = dict(self.tokenizer.metrics)
+        metrics["policy_train_step"] = int(self.train_step)
+        metrics["frozen"] = not self.in_tokenizer_stage
+        self.tokenizer.save_pretrained(Path(save_directory) / TOKENIZER_SUBDIR, metrics=metrics)
+
+    # ------------------------------------------------------------------ stages
+    @property
+    def in_tokenizer_stage(self) -> bool:
+        return self.config.trains_tokenizer and int(self.train_step) < self.config.tokenizer_steps
+
+    def update(self) -> None:
+        """Called by lerobot-train after every optimizer step."""
+        self.train_step += 1
+
+    def _ensure_frozen(self) -> None:
+        """Stage 2 entry: freeze the tokenizer and tokenize the dataset once (idempotent)."""
+        if self.labeler.active:
+            return
+        self.tokenizer.requires_grad_(False)
+        self.tokenizer.eval()
+        self.labeler.activate(self._dataset_meta)
+        logger.info("BAAT tokenizer frozen at step %d (fingerprint %s)", int(self.train_step), self.tokenizer.fingerprint())
+
+    def train(self, mode: bool = True) -> BAATPolicy:
+        super().train(mode)
+        if not self.in_tokenizer_stage:
+            self.tokenizer.eval()  # frozen: no dropout in the labels or the decoder
+        return self
+
+    def get_optim_params(self) -> list[dict]:
+        backbone = [p for n, p in self.obs_encoder.named_parameters() if "backbone" in n]
+        backbone_ids = {id(p) for p in backbone}
+        policy = [p for p in [*self.obs_encoder.parameters(), *self.ar.parameters()] if id(p) not in backbone_ids]
+        groups = [{"params": policy, "baat_stage": "policy"}]
+        if backbone:
+            groups.append({"params": backbone, "lr": self.config.optimizer_lr_backbone, "baat_stage": "policy"})
+        if self.config.trains_tokenizer:
+            groups.insert(
+                0,
+                {"params": list(self.tokenizer.parameters()), "lr": self.config.optimizer_tokenizer_lr, "baat_stage": "tokenizer"},
+            )
+        return groups
+
+    # ------------------------------------------------------------------ observations
+    def _image_shapes(self) -> dict[str, tuple[int, ...]]:
+        return {k: tuple(f.shape) for k, f in self.config.image_features.items()}
+
+    def _check_observation(self, batch: dict) -> None:
+        for key, feat in self.config.input_features.items():
+            if key not in batch:
+                raise ValueError(
+                    f"Observation feature {key!r} (shape {tuple(feat.shape)}) is missing from the batch; "
+                    f"batch has {sorted(k for k in batch if k.startswith('observation'))}"
+                )
+            x = batch[key]
+            if tuple(x.shape[1:]) != tuple(feat.shape):
+                raise ValueError(f"Observation {key!r} must have shape (B, {tuple(feat.shape)}), got {tuple(x.shape)}")
+            if not torch.isfinite(x).all():
+                raise ValueError(f"Observation {key!r} contains NaN or inf values")
+
+    def _encode_observation(self, batch: dict) -> Tensor:
+        """-> (B, P, dim_model) conditioning tokens."""
+        task = batch.get("task")
+        b = next(batch[k] for k in self.config.input_features).shape[0]
+        if self.config.use_task:
+            if task is None:
+                if not self._warned_no_task:
+                    logger.warning("BAAT uses the task string but the batch has none: using an empty task")
+                    self._warned_no_task = True
+                task = [""] * b
+            elif isinstance(task, str):
+                task = [task] * b
+        return self.obs_encoder(
+            state=batch.get(OBS_STATE) if self.config.robot_state_feature else None,
+            env_state=batch.get(OBS_ENV_STATE) if self.config.env_state_feature else None,
+            images={k: batch[k] for k in self.config.image_features} or None,
+            task=list(task) if self.config.use_task else None,
+        )
+
+    # ------------------------------------------------------------------ training
+    def _split_action_window(self, batch: dict) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """(B, 1 + H, A) window -> history (B, A), history mask (B,), chunk (B, H, A), valid (B, H)."""
+        h, a_dim = self.config.tokenizer.horizon, self.config.tokenizer.action_dim
+        action = batch[ACTION]
+        if action.ndim != 3 or tuple(action.shape[1:]) != (h + 1, a_dim):
+            raise ValueError(
+                f"batch['action'] must have shape (B, 1 + H={h + 1}, A={a_dim}) (history then chunk, from "
+                f"action_delta_indices), got {tuple(action.shape)}"
+            )
+        if not torch.isfinite(action).all():
+            raise ValueError("batch['action'] contains NaN or inf values")
+        pad = batch.get(f"{ACTION}_is_pad")
+        if pad is None:
+            pad = torch.zeros(action.shape[:2], dtype=torch.bool, device=action.device)
+        return action[:, 0], ~pad[:, 0], action[:, 1:], ~pad[:, 1:]
+
+    def forward(self, batch: dict, reduction: str = "mean") -> tuple[Tensor, dict]:
+        history, history_mask, chunk, valid = self._split_action_window(batch)
+        if self.in_tokenizer_stage:
+            if reduction != "mean":
+                raise ValueError(f"BAAT's tokenizer stage supports reduction='mean' only, got {reduction!r}")
+            exclusion = self.config.tokenizer.pair_exclusion
+            groups = {"episode": batch.get("episode_index"), "task": batch.get("task_index")}.get(exclusion)
+            loss, stats = self.tokenizer.compute_loss(
+                chunk, history, history_mask, valid, groups=groups, task_index=batch.get("task_index")
+            )
+            return loss, {**stats, "stage": 1}
+        self._ensure_frozen()
+        labels = batch.get(LABELS_KEY)
+        if labels is None:
+            labels = self.labeler.labels(chunk, batch.get("index"))
+        prefix = self._encode_observation(batch)  # (B, P, d)
+        logits = self.ar(prefix, labels.to(prefix.device))  # M x (B, L, K_m)
+        loss, acc = self.ar.loss(logits, labels.to(prefix.device), reduction=reduction)
+        stats = {"ar_loss": float(loss.mean()), "stage": 2}
+        stats.update({f"acc_f{m}": a for m, a in enumerate(acc)})
+        return loss, stats
+
+    # ------------------------------------------------------------------ inference
+    def reset(self) -> None:
+        """Start of an episode: empty the action queue and forget the executed history."""
+        self._queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+        self._last_action: Tensor | None = None
+
+    @torch.no_grad()
+    def predict_labels(self, batch: dict, generator: torch.Generator | None = None) -> Tensor:
+        """Observation batch -> labels (B, L, M) by autoregressive decoding (KV cache)."""
+        self._check_observation(batch)
+        prefix = self._encode_observation(batch)
+        greedy = self.config.decoding == "greedy"
+        return self.ar.generate(
+            prefix, temperature=0.0 if greedy else self.config.temperature,
+            top_k=None if greedy else self.config.top_k, generator=generator,
+        )
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict, history: Tensor | None = None, **kwargs) -> Tensor:
+        """Observation batch -> (B, H, A) raw actions.
+
+        `history` (B, A) is the action executed just before this chunk; None = absent (an episode's first
+        chunk). Called directly (e.g. by LeRobot's async server) it uses no internal state.
+        """
+        self.eval()
+        labels = self.predict_labels(batch, generator=kwargs.get("generator"))  # (B, L, M)
+        z_q = self.tokenizer.labels_to_coords(labels)  # (B, L, M)
+        return self.tokenizer.decode_coords(z_q, history, num_steps=self.config.decoder_inference_steps)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict, **kwargs) -> Tensor:
+        """Execute `n_action_steps` of each chunk, then replan with the last executed action as history."""
+        self.eval()
+        if not self._queue:
+            history = self._last_action
+            b = next(batch[k] for k in self.config.input_features if k in batch).shape[0] if self.config.input_features else None
+            if history is not None and history.shape[0] != b:
+                raise ValueError(
+                    f"select_action got a batch of {b} environments but holds history for {history.shape[0]}; "
+                    "call reset() when the number of environments changes"
+                )
+            chunk = self.predict_action_chunk(batch, history=history, **kwargs)  # (B, H, A)
+            self._queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))  # n x (B, A)
+        action = self._queue.popleft()  # (B, A)
+        self._last_action = action.clone()
+        return action

@@ -1,0 +1,213 @@
+"""Configuration of the BAAT action tokenizer (paper Sections III-A to III-C).
+
+The same dataclass is used by `lerobot-baat-train-tokenizer` (`--tokenizer.*`) and nested in the policy
+config (`--policy.tokenizer.*`). Defaults are the paper's sizes; `cpu_preset()` gives the sizes we use on
+a 2-core CPU (see README for the measured step times).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+DECODER_KINDS = ("diffusion", "flow", "transformer")
+PAIRINGS = ("soft_dtw", "l2", "none")
+PAIR_COSTS = ("raw", "divergence")
+PAIR_EXCLUSIONS = ("episode", "task", "none")
+MATCHING_NORMALIZATIONS = ("chunk_rms", "none")
+ACTION_NORMALIZATIONS = ("mean_std", "min_max")
+
+
+def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"BAATTokenizerConfig.{name} must be one of {list(choices)}, got {value!r}")
+
+
+def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
+    if value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"BAATTokenizerConfig.{name} must be {bound}, got {value!r}")
+
+
+@dataclass
+class BAATTokenizerConfig:
+    # ---- chunking (eq. 1) ----
+    # H: number of consecutive actions in one chunk. The paper uses 20 and executes 16 of them.
+    horizon: int = 20
+    # D_a: action dimension. None = taken from the dataset the tokenizer is trained on; a saved
+    # tokenizer always has it set, and data of another dimension is refused.
+    action_dim: int | None = None
+
+    # ---- encoder E_phi and projection P_omega ----
+    # L: number of latent slots per chunk (the policy autoregresses over them).
+    num_slots: int = 16
+    # D: hidden width of the encoder and decoder transformers.
+    d_model: int = 512
+    # Transformer layers of the encoder (over H action tokens + L slot tokens).
+    encoder_layers: int = 4
+    # Attention heads in the encoder and decoder; must divide d_model.
+    n_heads: int = 8
+    # Width of the feed-forward layers; None = 4 * d_model.
+    dim_feedforward: int | None = None
+    # Dropout inside the encoder and decoder transformers.
+    dropout: float = 0.1
+    # K_m: FSQ levels of the M factors of each slot. (8,5,5,5) = 1000 codes per slot.
+    fsq_levels: tuple[int, ...] = (8, 5, 5, 5)
+
+    # ---- history-conditioned decoder (Section III-C) ----
+    # "diffusion" (paper default, x0-prediction, deterministic DDIM at inference), "flow" (flow
+    # matching, Euler from zeros) or "transformer" (deterministic single pass): the decoder ablation.
+    decoder: str = "diffusion"
+    # Transformer layers of the decoder.
+    decoder_layers: int = 4
+    # Training noise levels of the diffusion schedule.
+    num_train_timesteps: int = 100
+    # Denoising steps at inference (diffusion: DDIM steps; flow: Euler steps). Unused by "transformer".
+    num_inference_steps: int = 10
+    # Condition the decoder on the action executed just before the chunk (FiLM + residual anchor).
+    # False = the "without history" configuration of Table VIII.
+    use_history: bool = True
+    # Action dims predicted as offsets from the previous action, r + m * a_{t-1} (the paper's arm joints).
+    # None = every dim but the last (the last is usually a gripper, predicted absolutely); [] = none.
+    residual_dims: list[int] | None = None
+    # Smooth-L1 transition point (in normalized action units) of the reconstruction loss, eq. (5).
+    smooth_l1_beta: float = 0.1
+
+    # ---- behavioural alignment (Section III-B) ----
+    # Pair construction: "soft_dtw" (paper), "l2" (pointwise ablation) or "none" (no alignment).
+    pairing: str = "soft_dtw"
+    # lambda_align of eq. (6). 0 disables the alignment term (the lambda=0 ablation).
+    align_weight: float = 0.1
+    # K_pair: lowest-cost pairs selected per mini-batch.
+    num_pairs: int = 64
+    # Soft-DTW smoothing temperature gamma.
+    soft_dtw_gamma: float = 0.1
+    # Selection cost: "raw" Soft-DTW (paper) or the Soft-DTW "divergence" (self-similarity removed).
+    pair_cost: str = "raw"
+    # Pairs whose chunks share this key are never selected: "episode" (default: overlapping chunks of one
+    # demo would otherwise win every selection), "task" (only cross-task pairs) or "none".
+    pair_exclusion: str = "episode"
+    # Action dims that enter the matching space. None = every dim but the last (gripper excluded).
+    matching_dims: list[int] | None = None
+    # Match on motion increments a_{h+1} - a_h (joint/pose-target robots). False = the (normalized)
+    # actions themselves, right for delta/velocity actions such as MetaWorld's.
+    matching_increments: bool = True
+    # Scale of each matching sequence: "chunk_rms" divides by max(RMS, matching_eps) so that the same
+    # motion at another amplitude matches; "none" keeps the normalized units.
+    matching_normalization: str = "chunk_rms"
+    # Floor of the RMS normalizer, so near-still chunks are not divided by ~0 (normalized units).
+    matching_eps: float = 0.05
+
+    # ---- action normalization (owned by the tokenizer; see README "Normalization") ----
+    # "mean_std" (z-score per dim) or "min_max" (to [-1, 1] per dim).
+    normalization: str = "mean_std"
+    # Lower bound on the per-dim scale so constant dims do not divide by ~0.
+    normalization_eps: float = 1e-3
+
+    # ---- optional continuity losses (Section III-C, real-robot configuration) ----
+    # Weight of the boundary loss: Smooth-L1 between the predicted and true first increment
+    # (a_t - a_{t-1}) when history is present. 0 = off (paper's simulation setting).
+    boundary_weight: float = 0.0
+    # Weight of the overlap loss: consistency of the reconstructions of a chunk and of the chunk
+    # `overlap_shift` steps later on their overlapping steps. 0 = off.
+    overlap_weight: float = 0.0
+    # Shift between the two chunks of the overlap loss (the number of executed steps, 16 in the paper).
+    overlap_shift: int = 16
+
+    def __post_init__(self) -> None:
+        self.fsq_levels = tuple(int(k) for k in self.fsq_levels)
+        for name in ("horizon", "num_slots", "d_model", "encoder_layers", "decoder_layers", "n_heads",
+                     "num_train_timesteps", "num_inference_steps", "num_pairs", "overlap_shift"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"BAATTokenizerConfig.{name} must be an integer >= 1, got {value!r}")
+        if self.horizon < 2:
+            raise ValueError(f"BAATTokenizerConfig.horizon must be >= 2, got {self.horizon}")
+        if self.action_dim is not None and self.action_dim < 1:
+            raise ValueError(f"BAATTokenizerConfig.action_dim must be >= 1 or None, got {self.action_dim}")
+        if self.d_model % self.n_heads != 0:
+            raise ValueError(
+                f"BAATTokenizerConfig.n_heads must divide d_model, got d_model={self.d_model} "
+                f"n_heads={self.n_heads}"
+            )
+        if self.dim_feedforward is not None and self.dim_feedforward < 1:
+            raise ValueError(f"BAATTokenizerConfig.dim_feedforward must be >= 1, got {self.dim_feedforward}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"BAATTokenizerConfig.dropout must be in [0, 1), got {self.dropout}")
+        if len(self.fsq_levels) == 0 or any(k < 2 for k in self.fsq_levels):
+            raise ValueError(f"BAATTokenizerConfig.fsq_levels must be integers >= 2, got {self.fsq_levels}")
+        _check_choice("decoder", self.decoder, DECODER_KINDS)
+        _check_choice("pairing", self.pairing, PAIRINGS)
+        _check_choice("pair_cost", self.pair_cost, PAIR_COSTS)
+        _check_choice("pair_exclusion", self.pair_exclusion, PAIR_EXCLUSIONS)
+        _check_choice("matching_normalization", self.matching_normalization, MATCHING_NORMALIZATIONS)
+        _check_choice("normalization", self.normalization, ACTION_NORMALIZATIONS)
+        for name in ("align_weight", "boundary_weight", "overlap_weight"):
+            _check_positive(name, getattr(self, name), allow_zero=True)
+        for name in ("soft_dtw_gamma", "smooth_l1_beta", "matching_eps", "normalization_eps"):
+            _check_positive(name, getattr(self, name))
+        if self.overlap_weight > 0 and self.overlap_shift >= self.horizon:
+            raise ValueError(
+                f"BAATTokenizerConfig.overlap_shift must be < horizon={self.horizon} for the overlap loss, "
+                f"got {self.overlap_shift}"
+            )
+        if self.action_dim is not None:
+            self.resolved_residual_dims()
+            self.resolved_matching_dims()
+
+    # ---- derived values ----
+    @property
+    def ffn_dim(self) -> int:
+        return self.dim_feedforward if self.dim_feedforward is not None else 4 * self.d_model
+
+    @property
+    def num_factors(self) -> int:
+        """M, the FSQ factors per slot."""
+        return len(self.fsq_levels)
+
+    @property
+    def alignment_enabled(self) -> bool:
+        return self.pairing != "none" and self.align_weight > 0
+
+    def _resolve_dims(self, name: str, dims: list[int] | None) -> list[int]:
+        if self.action_dim is None:
+            raise ValueError(f"BAATTokenizerConfig.{name} cannot be resolved before action_dim is set")
+        if dims is None:
+            return list(range(max(self.action_dim - 1, 1)))
+        dims = [int(d) for d in dims]
+        bad = [d for d in dims if not 0 <= d < self.action_dim]
+        if bad or len(set(dims)) != len(dims):
+            raise ValueError(
+                f"BAATTokenizerConfig.{name} must be distinct indices in [0, {self.action_dim}), got {dims}"
+            )
+        return dims
+
+    def resolved_residual_dims(self) -> list[int]:
+        return self._resolve_dims("residual_dims", self.residual_dims)
+
+    def resolved_matching_dims(self) -> list[int]:
+        dims = self._resolve_dims("matching_dims", self.matching_dims)
+        if not dims:
+            raise ValueError("BAATTokenizerConfig.matching_dims must name at least one dim, got []")
+        return dims
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> BAATTokenizerConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"Unknown BAATTokenizerConfig fields {unknown}; known fields are {sorted(known)}")
+        return cls(**data)
+
+
+def cpu_preset(**overrides) -> BAATTokenizerConfig:
+    """Sizes for a 2-core CPU: 2-layer width-128 encoder and decoder (README has the measured step time)."""
+    values = dict(d_model=128, encoder_layers=2, decoder_layers=2, n_heads=4, dropout=0.0)
+    values.update(overrides)
+    return BAATTokenizerConfig(**values)
+
+
+PRESETS = {"paper": BAATTokenizerConfig, "cpu": cpu_preset}
