@@ -247,7 +247,7 @@ class ChunkDecoder(nn.Module):
         residual_dims: Sequence[int] = (),
         use_history: bool = True,
         num_inference_steps: int = 10,
-        smooth_l1_beta: float = 1.0,
+        smooth_l1_beta: float = 0.1,
     ):
         super().__init__()
         for name, value in (
@@ -335,7 +335,7 @@ class ChunkDecoder(nn.Module):
     ) -> tuple[Tensor, Tensor]:
         """-> (history (B, D) with zeros where absent, history_mask (B,) bool); all absent if unused."""
         b = z_q.shape[0]
-        if not self.use_history or history is None:
+        if history is None:
             zeros = z_q.new_zeros(b, self.action_dim)
             return zeros, torch.zeros(b, dtype=torch.bool, device=z_q.device)
         if history_mask is None:
@@ -371,13 +371,29 @@ class ChunkDecoder(nn.Module):
             reduction: "mean" -> scalar; "none" -> (B,) per-sample losses.
             generator: optional torch.Generator for the noise level and the noise.
         """
+        return self.training_prediction(
+            actions, z_q, history, history_mask, valid_mask, reduction=reduction, generator=generator
+        )[1]
+
+    def training_prediction(
+        self,
+        actions: Tensor,
+        z_q: Tensor,
+        history: Tensor | None = None,
+        history_mask: Tensor | None = None,
+        valid_mask: Tensor | None = None,
+        reduction: str = "mean",
+        generator: torch.Generator | None = None,
+    ) -> tuple[Tensor, Tensor]:
+        """`compute_loss` that also returns the clean-chunk prediction (B, H, D) it was computed on, for
+        auxiliary losses on the same prediction (the tokenizer's boundary and overlap losses)."""
         valid = self._validate(z_q, history, history_mask, actions=actions, valid_mask=valid_mask)
         if reduction not in REDUCTIONS:
             raise ValueError(f"compute_loss expects reduction in {REDUCTIONS}, got reduction={reduction!r}")
         clean = actions if valid is None else torch.where(valid, actions, torch.zeros_like(actions))
         x_t, t = self._corrupt(clean, generator)
         pred = self.predict_clean(x_t, t, z_q, history, history_mask)  # (B, H, D)
-        return masked_smooth_l1(pred, clean, valid, self.smooth_l1_beta, reduction)
+        return pred, masked_smooth_l1(pred, clean, valid, self.smooth_l1_beta, reduction)
 
     def _corrupt(self, clean: Tensor, generator: torch.Generator | None) -> tuple[Tensor | None, Tensor | None]:
         """(B, H, D) clean chunk -> (x_t (B, H, D), t (B,)) at a uniformly sampled noise level."""
@@ -607,7 +623,7 @@ def make_decoder(
     use_history: bool = True,
     num_train_timesteps: int = 100,
     num_inference_steps: int = 10,
-    smooth_l1_beta: float = 1.0,
+    smooth_l1_beta: float = 0.1,
 ) -> ChunkDecoder:
     """Build the decoder variant `kind` ("diffusion", "flow" or "transformer").
 

@@ -40,6 +40,11 @@ class BAATTwoStageSchedulerConfig(LRSchedulerConfig):
     def build(self, optimizer: Optimizer, num_training_steps: int) -> LambdaLR:
         warmup = self.num_warmup_steps or 0
         switch = self.tokenizer_steps
+        if switch >= num_training_steps:
+            raise ValueError(
+                f"--policy.tokenizer_steps={switch} must be below --steps={num_training_steps}: the steps after "
+                "it train the policy (stage 2)"
+            )
 
         def stage_lambda(stage: str | None):
             if stage == "tokenizer":

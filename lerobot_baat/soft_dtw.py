@@ -16,7 +16,9 @@ anchors Sec. 3):
   contiguous dimension), sweeping the 2H-1 anti-diagonals of the DP table; each anti-diagonal touches
   only its valid rows, and its three predecessors are contiguous slices of the two previous
   anti-diagonals (no gathers inside the loop);
-- the cost is symmetric, so only pairs i <= j are computed and the result is mirrored;
+- the cost is symmetric, so each unordered pair is computed once and the result is mirrored; pairs
+  are enumerated cyclically, (i, (i + o) mod B) for o = 0..B//2, so that every row has the same
+  number of partners and the local costs of a block of rows are one batched GEMM;
 - the boundary R[i,0] = R[0,j] uses a large finite value instead of inf, so no inf - inf can occur;
 - the soft-min subtracts the elementwise minimum before exponentiating (no stack + logsumexp);
 - the DP runs in units of gamma*ln(2) (inputs are scaled by 1/sqrt(gamma ln 2), so the local cost
@@ -40,11 +42,12 @@ logger = logging.getLogger(__name__)
 
 COSTS = ("soft_dtw", "divergence", "l2")
 
-# Pairs per chunk of the DP. On CPU a chunk small enough for the working set (~10 rows of
-# (H, chunk) floats) to stay in cache is faster than one pass over all pairs; on CUDA one pass over
-# all pairs is best (fewer kernel launches), so only a memory bound applies there.
-_CPU_CHUNK_ELEMENTS = 1 << 16  # H * pairs per chunk on CPU
-_CUDA_CHUNK_ELEMENTS = 1 << 26  # H * D * pairs per chunk on CUDA (~256 MiB of float32 per buffer)
+# Pairs per block of the DP. On CPU a block small enough for the DP's working set (about 10 rows of
+# (H, pairs) values) to stay in cache is faster than one pass over all pairs (measured on a 2-core
+# EPYC); on CUDA one pass over all pairs is best (fewer kernel launches), so only a memory bound
+# applies there: the (H, H, pairs) cost tensor and the GEMM output before it dominate.
+_CPU_BLOCK_CELLS = 1 << 16  # H * pairs per block on CPU
+_CUDA_BLOCK_COSTS = 1 << 26  # H * H * pairs per block on CUDA (256 MiB of float32 per cost buffer)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -89,32 +92,37 @@ def _pairs_upper(batch: int, device: torch.device, diagonal: bool) -> tuple[Tens
     return ij[0], ij[1]
 
 
-def _chunk_size(horizon: int, dim: int, device: torch.device) -> int:
+def _pairs_per_block(horizon: int, device: torch.device) -> int:
     if device.type == "cpu":
-        return max(1, _CPU_CHUNK_ELEMENTS // horizon)
-    return max(1, _CUDA_CHUNK_ELEMENTS // (horizon * max(dim, 3)))
+        return max(1, _CPU_BLOCK_CELLS // horizon)
+    return max(1, _CUDA_BLOCK_COSTS // (horizon * horizon))
 
 
 # --------------------------------------------------------------------------------------------------
 # Equations
 # --------------------------------------------------------------------------------------------------
-def squared_euclidean_cost(a: Tensor, b: Tensor, work: Tensor, out: Tensor) -> Tensor:
-    """Local matching cost ||u_i^p - u_j^q||_2^2 (the summand of BAAT eq. (2); Cuturi & Blondel's Delta).
+def squared_euclidean_cost(xa: Tensor, xb_window: Tensor, out: Tensor) -> Tensor:
+    """Local matching cost ||u_i^p - u_j^q||_2^2 for every cell of a block of pairs (BAAT eq. (2)).
 
-    Computed as the sum of squared differences (not ||a||^2 + ||b||^2 - 2ab), so near-identical
-    sequences get an accurate, non-negative cost.
+    The summand of eq. (2) and Cuturi & Blondel's Delta(x, y). Expanded as
+    ||u||^2 + ||v||^2 - 2 u.v, i.e. one batched GEMM of augmented vectors [u, ||u||^2, 1] and
+    [-2v, 1, ||v||^2]; the rounding of the expansion (a few float eps times ||u||^2 + ||v||^2) can
+    make a cost slightly negative, so it is clamped at 0. Written pairs-last: cell-major, pair index
+    contiguous.
 
     Args:
-        a: (D, n, P) steps of the first sequence of each pair, for n cells.
-        b: (D, n, P) matching steps of the second sequence.
-        work: (D, n, P) scratch buffer.
-        out: (n, P) destination.
+        xa: (Bi, H, K) augmented steps [u, ||u||^2, 1] of the first sequence of each block row i.
+        xb_window: (Bi, K, H, O) augmented steps [-2v, 1, ||v||^2] of the second sequences, one per
+            pair (i, o): xb_window[i, :, q, o] is step q of the sequence paired with row i at offset o.
+        out: (H, H, Bi, O) destination, out[p, q, i, o] = cost between step p of the first and step q
+            of the second sequence of pair (i, o).
     Returns:
-        ``out``, (n, P).
+        ``out``.
     """
-    torch.sub(a, b, out=work)  # (D, n, P)
-    work.mul_(work)
-    return torch.sum(work, dim=0, out=out)  # (n, P)
+    n_rows, horizon, k_aug = xa.shape
+    gram = torch.bmm(xa, xb_window.reshape(n_rows, k_aug, -1))  # (Bi, H, H*O)
+    gram = gram.view(n_rows, horizon, horizon, -1).permute(1, 2, 0, 3)  # (H, H, Bi, O) view
+    return torch.clamp_min(gram, 0.0, out=out)  # (H, H, Bi, O), one pass: clamp + transpose
 
 
 def softmin3(a: Tensor, b: Tensor, c: Tensor, work_min: Tensor, work_exp: Tensor, out: Tensor) -> Tensor:
@@ -145,47 +153,53 @@ def softmin3(a: Tensor, b: Tensor, c: Tensor, work_min: Tensor, work_exp: Tensor
     return torch.sub(m, out, out=out)
 
 
-def _soft_dtw_pairs(xa: Tensor, xb_rev: Tensor, big: float) -> Tensor:
-    """Soft-DTW recursion (Cuturi & Blondel 2017, Algorithm 1) for P pairs, in units of gamma ln 2.
+class _SoftDTWBlock:
+    """Soft-DTW recursion (Cuturi & Blondel 2017, Algorithm 1) for a block of pairs, in units of gamma ln 2.
 
     R[0, 0] = 0, R[i, 0] = R[0, j] = big, and for 1 <= i, j <= H
         R[i, j] = cost(i, j) + min_2(R[i-1, j-1], R[i-1, j], R[i, j-1]);
-    the value is R[H, H]. The table is swept by anti-diagonals k = i + j = 2..2H; each anti-diagonal
-    is stored by row i in an (H+1, P) buffer, so its three predecessors are the contiguous slices
-    prev2[lo-1:hi], prev1[lo-1:hi] and prev1[lo:hi+1] of the two previous anti-diagonals.
-
-    Args:
-        xa: (D, H, P) first sequence of each pair, already scaled by 1/sqrt(gamma ln 2).
-        xb_rev: (D, H, P) second sequence of each pair, time-reversed (step H-1 first) and scaled, so
-            that the steps j = k - i of anti-diagonal k form a contiguous ascending slice.
-        big: finite stand-in for the infinite boundary.
-    Returns:
-        (P,) R[H, H] / (gamma ln 2) for every pair.
+    the value is R[H, H]. The table is swept by anti-diagonals k = i + j = 2..2H, all pairs at once.
+    Each anti-diagonal is stored by row i in an (H+1, P) buffer (P = Bi*O pairs, contiguous), so the
+    three predecessors of its valid rows lo..hi are the contiguous slices prev2[lo-1:hi],
+    prev1[lo-1:hi] and prev1[lo:hi+1], and its costs cost[i-1, k-i-1] are the rows of a strided view
+    of the (H, H, P) cost tensor. Buffers and all per-anti-diagonal views are built once and reused
+    for every block of the same shape.
     """
-    dim, horizon, n_pairs = xa.shape
-    diags = xa.new_full((3, horizon + 1, n_pairs), big)  # rolling anti-diagonals k-2, k-1, k
-    diags[0, 0] = 0.0  # anti-diagonal 0 holds R[0, 0]
-    work_cost = xa.new_empty(dim, horizon, n_pairs)
-    work_min = xa.new_empty(horizon, n_pairs)
-    work_exp = xa.new_empty(3, horizon, n_pairs)
-    cost = xa.new_empty(horizon, n_pairs)
-    for k in range(2, 2 * horizon + 1):
-        lo, hi = max(1, k - horizon), min(horizon, k - 1)  # valid rows i of anti-diagonal k
-        n = hi - lo + 1
-        prev2, prev1, cur = diags[(k - 2) % 3], diags[(k - 1) % 3], diags[k % 3]
-        # cells (i, j = k - i), i = lo..hi: step i-1 of the first sequence, step j-1 of the second,
-        # which is index horizon - k + i of the reversed one.
-        r0 = horizon - k + lo
-        squared_euclidean_cost(
-            xa[:, lo - 1 : hi], xb_rev[:, r0 : r0 + n], work_cost[:, :n], cost[:n]
-        )  # (n, P)
-        out = cur[lo : hi + 1]  # (n, P)
-        softmin3(prev2[lo - 1 : hi], prev1[lo - 1 : hi], prev1[lo : hi + 1], work_min[:n], work_exp[:, :n], out)
-        out.add_(cost[:n])
-        if k <= horizon:  # boundary cells (0, k) and (k, 0), read by anti-diagonals k+1 and k+2
-            cur[0] = big
-            cur[k] = big
-    return diags[(2 * horizon) % 3, horizon].clone()  # (P,)
+
+    def __init__(self, horizon: int, n_pairs: int, dtype: torch.dtype, device: torch.device, big: float):
+        self.big = big
+        self.cost = torch.empty(horizon, horizon, n_pairs, dtype=dtype, device=device)  # (H, H, P)
+        self.diags = torch.empty(3, horizon + 1, n_pairs, dtype=dtype, device=device)  # k-2, k-1, k
+        work_min = torch.empty(horizon, n_pairs, dtype=dtype, device=device)
+        work_exp = torch.empty(3, horizon, n_pairs, dtype=dtype, device=device)
+        step = (horizon - 1) * n_pairs  # cost[p, q] -> cost[p + 1, q - 1]: one row down the anti-diagonal
+        self.steps = []
+        for k in range(2, 2 * horizon + 1):
+            lo, hi = max(1, k - horizon), min(horizon, k - 1)  # valid rows i of anti-diagonal k
+            n = hi - lo + 1
+            prev2, prev1, cur = self.diags[(k - 2) % 3], self.diags[(k - 1) % 3], self.diags[k % 3]
+            # cells (i, j = k - i), i = lo..hi -> cost[i - 1, j - 1]
+            first = ((lo - 1) * horizon + (k - lo - 1)) * n_pairs
+            cost_k = self.cost.as_strided((n, n_pairs), (step, 1), self.cost.storage_offset() + first)
+            self.steps.append(
+                (prev2[lo - 1 : hi], prev1[lo - 1 : hi], prev1[lo : hi + 1], work_min[:n], work_exp[:, :n],
+                 cur[lo : hi + 1], cost_k)
+            )  # fmt: skip
+        self.result = self.diags[(2 * horizon) % 3, horizon]  # (P,) R[H, H]
+
+    def run(self) -> Tensor:
+        """Run the recursion on the current content of ``self.cost``; returns a view of R[H, H], (P,)."""
+        # Rows 0 and k of anti-diagonal k are the boundary cells (0, k) and (k, 0). Computed rows never
+        # include row 0, and row k of a buffer is first written after anti-diagonal k, so one fill
+        # keeps them all `big`; R[0, 0] = 0 is reset to `big` once anti-diagonal 2 has read it.
+        self.diags.fill_(self.big)
+        self.diags[0, 0] = 0.0
+        for index, (a, b, c, work_min, work_exp, out, cost_k) in enumerate(self.steps):
+            softmin3(a, b, c, work_min, work_exp, out)
+            out.add_(cost_k)
+            if index == 0:
+                self.diags[0, 0] = self.big
+        return self.result
 
 
 @torch.no_grad()
@@ -196,7 +210,14 @@ def pairwise_soft_dtw(x: Tensor, gamma: float) -> Tensor:
     (Cuturi & Blondel 2017, Algorithm 1; the smoothed form of BAAT eq. (2)), with R[0,0] = 0,
     R[i,0] = R[0,j] = inf (a large finite value here), value R[H, H]. It is computed for EVERY pair,
     the diagonal (i, i) included (sdtw(x, x) is not 0 and may be negative), batched over all pairs
-    i <= j at once and mirrored, since the cost is symmetric.
+    at once; the cost is symmetric, so each unordered pair is computed once and mirrored.
+
+    Pairs are enumerated cyclically as (i, (i + o) mod B), o = 0..B//2: every unordered pair {i, j}
+    (and every (i, i)) appears once (for even B the B/2 pairs at o = B/2 are computed twice and one
+    copy is dropped), and each row i has the same number of partners, so a block of rows is one
+    batched GEMM for the local costs and one dense pairs-last DP. A pair may thus be computed as
+    sdtw(x_j, x_i) with j < i, which is the same quantity (the recursion is symmetric under
+    transposing the cost matrix).
 
     Runs under ``torch.no_grad()``: pair selection needs no gradient; the result carries no autograd
     history. Works on CPU and CUDA. float16/bfloat16 inputs are computed in float32 and the result is
@@ -213,21 +234,50 @@ def pairwise_soft_dtw(x: Tensor, gamma: float) -> Tensor:
     xc = _check_x(x)  # (B, H, D) float32 / float64
     gamma = _check_gamma(gamma)
     batch, horizon, dim = xc.shape
-    big = torch.finfo(xc.dtype).max / 4
+    device, dtype = xc.device, xc.dtype
     unit = gamma * math.log(2.0)  # the DP works in units of gamma ln 2 (base-2 soft-min)
-    xt = (xc * (1.0 / math.sqrt(unit))).permute(2, 1, 0).contiguous()  # (D, H, B)
-    xt_rev = xt.flip(1).contiguous()  # (D, H, B), step H-1 first
-    rows, cols = _pairs_upper(batch, xc.device, diagonal=True)  # (P,), (P,)
-    values = torch.empty(rows.numel(), dtype=xc.dtype, device=xc.device)  # (P,)
-    chunk = _chunk_size(horizon, dim, xc.device)
-    for start in range(0, rows.numel(), chunk):
-        r, c = rows[start : start + chunk], cols[start : start + chunk]
-        xa = xt.index_select(2, r)  # (D, H, p)
-        xb = xt_rev.index_select(2, c)  # (D, H, p)
-        values[start : start + chunk] = _soft_dtw_pairs(xa, xb, big)
-    values.mul_(unit)
+    # Centre first (distances are translation invariant): it keeps ||u||^2 small relative to
+    # ||u - v||^2 when the data share an offset, which bounds the rounding of the expanded cost.
+    xs = (xc - xc.mean(dim=(0, 1))) * (1.0 / math.sqrt(unit))  # (B, H, D); ||xs_p - xs_q||^2 = cost / unit
+    sq = (xs * xs).sum(-1, keepdim=True)  # (B, H, 1)
+    ones = torch.ones_like(sq)
+    x_aug = torch.cat([xs, sq, ones], dim=-1)  # (B, H, K), K = D + 2
+    y_aug = torch.cat([-2.0 * xs, ones, sq], dim=-1)  # (B, H, K)
+    k_aug = dim + 2
+
+    n_offsets = batch // 2 + 1  # O partners (i + o) mod B per row
+    rows_max = max(1, min(batch, _pairs_per_block(horizon, device) // n_offsets))
+    n_blocks = -(-batch // rows_max)
+    rows_per_block = -(-batch // n_blocks)  # balanced blocks; the last one wraps around cyclically
+    n_rows_total = n_blocks * rows_per_block  # <= B + n_blocks - 1 < 2B
+    # Cyclic extensions, so that rows i >= B and partners i + o >= B need no modulo.
+    x_ext = x_aug.repeat(2, 1, 1)  # (2B, H, K)
+    y_ext = y_aug.repeat(3, 1, 1).permute(2, 1, 0).contiguous()  # (K, H, 3B)
+    length = y_ext.shape[-1]
+
+    block = _SoftDTWBlock(horizon, rows_per_block * n_offsets, dtype, device, torch.finfo(dtype).max / 4)
+    cost_view = block.cost.view(horizon, horizon, rows_per_block, n_offsets)  # (H, H, Bi, O)
+    values = torch.empty(n_rows_total, n_offsets, dtype=dtype, device=device)  # (rows, O)
+    for b in range(n_blocks):
+        i0 = b * rows_per_block
+        # window[i, k, q, o] = y_ext[k, q, i0 + i + o]
+        window = y_ext.as_strided(
+            (rows_per_block, k_aug, horizon, n_offsets),
+            (1, horizon * length, length, 1),
+            y_ext.storage_offset() + i0,
+        )  # (Bi, K, H, O) view
+        squared_euclidean_cost(x_ext[i0 : i0 + rows_per_block], window.contiguous(), cost_view)
+        values[i0 : i0 + rows_per_block] = block.run().view(rows_per_block, n_offsets)
+    values = values[:batch].mul_(unit)  # (B, O)
     _check_finite_result(values, "Soft-DTW")
-    out = xc.new_empty(batch, batch)  # (B, B)
+    rows = torch.arange(batch, device=device)[:, None].expand(batch, n_offsets)  # (B, O)
+    offsets = torch.arange(n_offsets, device=device)[None, :].expand(batch, n_offsets)  # (B, O)
+    cols = (rows + offsets) % batch  # (B, O)
+    # Even B: offset B/2 reaches each of its pairs from both ends; keep one, so that every entry of
+    # the result is written exactly once (exact symmetry, deterministic scatter).
+    keep = ~((2 * offsets == batch) & (rows >= batch // 2))  # (B, O)
+    rows, cols, values = rows[keep], cols[keep], values[keep]  # (B(B+1)/2,)
+    out = torch.empty(batch, batch, dtype=dtype, device=device)  # (B, B)
     out[rows, cols] = values
     out[cols, rows] = values
     return out

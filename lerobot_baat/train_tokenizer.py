@@ -35,7 +35,7 @@ logger = logging.getLogger(__name__)
 
 TRAIN_CONFIG_NAME = "train_config.json"
 # Fields that may differ between a run and its resumption.
-RESUMABLE_FIELDS = {"resume", "steps", "log_freq", "save_freq", "push_to_hub", "hub_repo_id", "device"}
+RESUMABLE_FIELDS = {"resume", "output_dir", "steps", "log_freq", "save_freq", "push_to_hub", "hub_repo_id", "device"}
 
 
 @dataclass

@@ -104,9 +104,9 @@ def test_task_only_and_task_tokens():
 def test_missing_modalities_raise():
     enc = ObservationEncoder(D, state_dim=4, env_state_dim=3, camera_keys=["top"], use_task=True)
     s, e, imgs, task = torch.randn(B, 4), torch.randn(B, 3), images({"top": (3, 32, 32)}), ["a", "b"]
-    with pytest.raises(ValueError, match="state"):
+    with pytest.raises(ValueError, match="^state is required"):
         enc(state=None, env_state=e, images=imgs, task=task)
-    with pytest.raises(ValueError, match="env_state"):
+    with pytest.raises(ValueError, match="^env_state is required"):
         enc(state=s, env_state=None, images=imgs, task=task)
     with pytest.raises(ValueError, match="images"):
         enc(state=s, env_state=e, images=None, task=task)
@@ -167,18 +167,19 @@ def test_hashed_text_encoder_stable_across_instances_and_processes():
     # Lowercasing: case does not matter. Feature-less strings share the dedicated empty bucket.
     assert ids[0] == ids[1]
     assert ids[3] == ids[4] == [a.empty_bucket]
-    # Fresh processes with different hash seeds give the same bucket ids.
+    # A fresh process with another hash seed gives the same bucket ids.
+    # The child loads the module file alone (it needs only torch), skipping the package's LeRobot import.
+    path = Path(__file__).resolve().parents[1] / "lerobot_baat" / "text_encoding.py"
     code = (
-        "from lerobot_baat.text_encoding import HashedTextEncoder as H; e = H(8); "
+        "import importlib.util as u; "
+        f"s = u.spec_from_file_location('text_encoding', {str(path)!r}); mod = u.module_from_spec(s); "
+        "s.loader.exec_module(mod); e = mod.HashedTextEncoder(8); "
         f"print([e.bucket_ids(t) for t in {TEXTS!r}])"
     )
-    root = Path(__file__).resolve().parents[1]
-    for seed in ("1", "12345"):
-        env = dict(os.environ, PYTHONHASHSEED=seed, PYTHONPATH=str(root))
-        res = subprocess.run(
-            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
-        )
-        assert res.stdout.strip() == str(ids)
+    # This process's str hash seed is random unless PYTHONHASHSEED is set; the child's is fixed.
+    env = dict(os.environ, PYTHONHASHSEED="12345")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert res.stdout.strip() == str(ids)
 
 
 def test_hashed_text_encoder_embeddings():

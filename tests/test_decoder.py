@@ -1,0 +1,337 @@
+"""Tests for lerobot_baat.decoder: the three chunk-decoder variants on tiny CPU configs."""
+
+import math
+
+import pytest
+import torch
+
+from lerobot_baat.decoder import (
+    DECODER_KINDS,
+    DiffusionChunkDecoder,
+    cosine_alpha_bar,
+    make_decoder,
+    masked_smooth_l1,
+)
+
+B, H, D, L, M = 3, 8, 4, 4, 4
+RESIDUAL_DIMS = [0, 1]
+NOISY_KINDS = ("diffusion", "flow")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    # Models this small run 10-50x slower with 2 intra-op threads than with 1 on the 2-core test VM.
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def tiny(kind, **overrides):
+    kwargs = dict(
+        action_dim=D,
+        horizon=H,
+        num_slots=L,
+        code_dim=M,
+        d_model=32,
+        n_layers=2,
+        n_heads=4,
+        dim_feedforward=64,
+        dropout=0.0,
+        residual_dims=RESIDUAL_DIMS,
+        use_history=True,
+        num_train_timesteps=50,
+        num_inference_steps=5,
+    )
+    kwargs.update(overrides)
+    torch.manual_seed(0)
+    return make_decoder(kind, **kwargs)
+
+
+def randomize_zero_init(decoder):
+    """Give the zero-initialised FiLM and head layers random weights, so every input reaches the output."""
+    g = torch.Generator().manual_seed(123)
+    with torch.no_grad():
+        for name, p in decoder.named_parameters():
+            if name.startswith("backbone.head") or ".film." in name:
+                p.copy_(torch.randn(p.shape, generator=g) * 0.2)
+    return decoder
+
+
+def inputs(b=B, seed=0):
+    """(actions (b, H, D), z_q (b, L, M) on a 5-level grid, history (b, D), history_mask (b,), first absent)."""
+    g = torch.Generator().manual_seed(seed)
+    actions = torch.randn(b, H, D, generator=g)
+    z_q = (torch.randint(0, 5, (b, L, M), generator=g).float() - 2) / 2
+    history = torch.randn(b, D, generator=g)
+    history_mask = torch.ones(b, dtype=torch.bool)
+    history_mask[0] = False
+    return actions, z_q, history, history_mask
+
+
+def train(decoder, actions, z_q, history, history_mask, steps, lr):
+    opt = torch.optim.Adam(decoder.parameters(), lr=lr)
+    decoder.train()
+    for _ in range(steps):
+        loss = decoder.compute_loss(actions, z_q, history, history_mask)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    decoder.eval()
+    return loss.item()
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_shapes(kind):
+    dec = tiny(kind)
+    actions, z_q, history, history_mask = inputs()
+    loss = dec.compute_loss(actions, z_q, history, history_mask)
+    assert loss.shape == () and torch.isfinite(loss)
+    assert dec.compute_loss(actions, z_q, history, history_mask, reduction="none").shape == (B,)
+    assert dec.compute_loss(actions, z_q).shape == ()  # no history at all
+    assert dec.sample(z_q, history, history_mask).shape == (B, H, D)
+    assert dec.sample(z_q).shape == (B, H, D)
+    t = torch.zeros(B, dtype=torch.long) if kind == "diffusion" else torch.full((B,), 0.5)
+    assert dec.predict_clean(actions, t, z_q, history, history_mask).shape == (B, H, D)
+
+
+def test_make_decoder_kinds_and_history_parameters():
+    for kind in DECODER_KINDS:
+        assert tiny(kind).kind == kind
+        assert tiny(kind, use_history=False).backbone.history_mlp is None
+    transformer = tiny("transformer").backbone
+    assert transformer.action_in is None and transformer.time_mlp is None
+    with pytest.raises(ValueError, match=r"kind in \('diffusion', 'flow', 'transformer'\), got kind='vae'"):
+        tiny("vae")
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_sample_is_deterministic(kind):
+    dec = randomize_zero_init(tiny(kind)).eval()
+    _, z_q, history, history_mask = inputs()
+    out = dec.sample(z_q, history, history_mask)
+    assert torch.equal(out, dec.sample(z_q, history, history_mask))
+
+    def seeded(seed):
+        return dec.sample(z_q, history, history_mask, generator=torch.Generator().manual_seed(seed))
+
+    assert torch.equal(seeded(7), seeded(7))
+    if kind in NOISY_KINDS:
+        assert not torch.allclose(seeded(7), seeded(8), atol=1e-4)
+        assert not torch.allclose(seeded(7), out, atol=1e-4)
+    else:  # one pass, no noise: the generator does not apply
+        assert torch.equal(seeded(7), out)
+
+
+@pytest.mark.parametrize("kind", NOISY_KINDS)
+def test_single_step_sampler_returns_the_clean_prediction_at_the_noise_end(kind):
+    dec = randomize_zero_init(tiny(kind)).eval()
+    _, z_q, history, history_mask = inputs()
+    x = torch.zeros(B, H, D)
+    # Diffusion starts at the last training step; flow at s = 0 (pure noise).
+    t = torch.full((B,), dec.num_train_timesteps - 1) if kind == "diffusion" else torch.zeros(B)
+    expected = dec.predict_clean(x, t, z_q, history, history_mask)
+    torch.testing.assert_close(dec.sample(z_q, history, history_mask, num_steps=1), expected)
+    assert not torch.allclose(dec.sample(z_q, history, history_mask, num_steps=4), expected, atol=1e-4)
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_zero_head_predicts_the_residual_anchor(kind):
+    dec = tiny(kind)
+    assert torch.count_nonzero(dec.backbone.head.weight) == 0 and torch.count_nonzero(dec.backbone.head.bias) == 0
+    _, z_q, history, history_mask = inputs()
+    m = torch.tensor([1.0, 1.0, 0.0, 0.0])
+    expected = m * history[:, None, :] * history_mask[:, None, None]  # (B, 1, D): absent -> zeros
+    torch.testing.assert_close(dec.sample(z_q, history, history_mask), expected.expand(B, H, D))
+    torch.testing.assert_close(dec.sample(z_q), torch.zeros(B, H, D))  # no history: no anchor
+    no_hist = tiny(kind, use_history=False)
+    torch.testing.assert_close(no_hist.sample(z_q, history, history_mask), torch.zeros(B, H, D))
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_absent_history_rows_are_never_read(kind):
+    dec = randomize_zero_init(tiny(kind)).eval()
+    actions, z_q, history, history_mask = inputs()
+    garbage = history.clone()
+    garbage[~history_mask] = float("nan")
+    zeros = history.clone()
+    zeros[~history_mask] = 0.0
+    out = dec.sample(z_q, garbage, history_mask)
+    assert torch.isfinite(out).all()
+    assert torch.equal(out, dec.sample(z_q, zeros, history_mask))
+    loss_args = dict(reduction="none")
+    torch.manual_seed(5)
+    loss_garbage = dec.compute_loss(actions, z_q, garbage, history_mask, **loss_args)
+    torch.manual_seed(5)
+    assert torch.equal(loss_garbage, dec.compute_loss(actions, z_q, zeros, history_mask, **loss_args))
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_use_history_false_ignores_history(kind):
+    dec = randomize_zero_init(tiny(kind, use_history=False)).eval()
+    actions, z_q, history, history_mask = inputs()
+    ref = dec.sample(z_q)
+    assert torch.equal(ref, dec.sample(z_q, history, history_mask))
+    assert torch.equal(ref, dec.sample(z_q, history * 5 + 1))
+    losses = []
+    for hist in (None, history, -history):
+        torch.manual_seed(3)
+        losses.append(dec.compute_loss(actions, z_q, hist, reduction="none"))
+    assert torch.equal(losses[0], losses[1]) and torch.equal(losses[0], losses[2])
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_history_changes_the_output_after_training(kind):
+    # No residual dims: history can only act through FiLM. Targets are the history held over the chunk.
+    dec = tiny(kind, residual_dims=[])
+    g = torch.Generator().manual_seed(1)
+    history = torch.randn(8, D, generator=g)
+    actions = history[:, None, :].expand(8, H, D).contiguous()
+    z_q = torch.zeros(8, L, M)
+    torch.manual_seed(0)
+    train(dec, actions, z_q, history, None, steps=20, lr=3e-3)
+    out = dec.sample(z_q, history)
+    assert (out - dec.sample(z_q, -history)).abs().max() > 1e-2
+    absent = torch.zeros(8, dtype=torch.bool)
+    assert (out - dec.sample(z_q, history, absent)).abs().max() > 1e-2
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_masked_loss_ignores_invalid_elements(kind):
+    dec = randomize_zero_init(tiny(kind))
+    actions, z_q, history, history_mask = inputs()
+    step_mask = torch.ones(B, H, dtype=torch.bool)
+    step_mask[1, 5:] = False  # padded tail
+    elem_mask = torch.ones(B, H, D, dtype=torch.bool)
+    elem_mask[2, :, 3] = False  # one unavailable dim
+    for valid in (step_mask, elem_mask):
+        valid3 = valid if valid.dim() == 3 else valid[:, :, None].expand(B, H, D)
+        changed = actions.clone()
+        changed[~valid3] = torch.randn(int((~valid3).sum())) * 100
+        changed_nan = actions.clone()
+        changed_nan[~valid3] = float("nan")
+
+        def loss(a, valid=valid):
+            return dec.compute_loss(
+                a, z_q, history, history_mask, valid_mask=valid, generator=torch.Generator().manual_seed(0)
+            )
+
+        ref = loss(actions)
+        assert torch.equal(ref, loss(changed)) and torch.equal(ref, loss(changed_nan))
+        valid_changed = actions.clone()
+        valid_changed[valid3] += 1.0
+        assert not torch.equal(ref, loss(valid_changed))
+
+
+def test_masked_smooth_l1_matches_eq5():
+    pred = torch.zeros(2, 2, 1)
+    target = torch.tensor([[[0.5], [3.0]], [[2.0], [0.0]]])
+    valid = torch.tensor([[[True], [True]], [[False], [False]]])
+    beta = 1.0
+    # rho(0.5) = 0.5 * 0.5^2 / beta, rho(3) = 3 - beta / 2.
+    first = (0.125 + 2.5) / 2
+    per_sample = masked_smooth_l1(pred, target, valid, beta, reduction="none")
+    torch.testing.assert_close(per_sample, torch.tensor([first, 0.0]))
+    # The all-invalid second sample does not dilute the mean.
+    torch.testing.assert_close(masked_smooth_l1(pred, target, valid, beta), torch.tensor(first))
+    rho_small_beta = (0.5 - 0.05 + 3.0 - 0.05) / 2
+    torch.testing.assert_close(masked_smooth_l1(pred, target, valid, 0.1)[()], torch.tensor(rho_small_beta))
+
+
+def test_cosine_schedule_and_ddim_steps():
+    ab = cosine_alpha_bar(100)
+    assert ab.shape == (100,)
+    assert (ab[1:] < ab[:-1]).all() and 0.99 < ab[0] < 1 and 0 < ab[-1] < 1e-4
+    # Squared-cosine shape: alpha_bar at the midpoint is close to cos^2 of (0.5 + s) / (1 + s) * pi / 2.
+    s = 0.008
+    f = lambda u: math.cos((u + s) / (1 + s) * math.pi / 2) ** 2  # noqa: E731
+    assert abs(ab[49].item() - f(0.5) / f(0)) < 0.01
+    dec = tiny("diffusion", num_train_timesteps=100)
+    assert dec.ddim_timesteps(10) == [99, 89, 79, 69, 59, 49, 39, 29, 19, 9]
+    steps = dec.ddim_timesteps(100)
+    assert steps == list(range(99, -1, -1))
+
+
+@pytest.mark.parametrize("kind,steps,lr", [("diffusion", 300, 1e-2), ("flow", 300, 1e-2), ("transformer", 150, 3e-3)])
+def test_overfits_a_tiny_dataset(kind, steps, lr):
+    torch.manual_seed(0)
+    n = 8
+    t = torch.linspace(0, 1, H)
+    freq = torch.rand(n, 1, D) * 3 + 0.5
+    phase = torch.rand(n, 1, D) * 2 * math.pi
+    actions = torch.sin(2 * math.pi * freq * t[None, :, None] + phase)  # (n, H, D) smooth, unit amplitude
+    z_q = (torch.randint(0, 5, (n, L, M)).float() - 2) / 2
+    history = actions[:, 0] + 0.1 * torch.randn(n, D)
+    dec = tiny(kind)
+    final_loss = train(dec, actions, z_q, history, None, steps=steps, lr=lr)
+    out = dec.sample(z_q, history)
+    mse = ((out - actions) ** 2).mean().item()
+    assert final_loss < 5e-3, final_loss
+    assert mse < 5e-3, mse  # the chunks' variance is 0.5
+    assert (out - actions).abs().max() < 0.3
+
+
+def test_state_dict_round_trip():
+    dec = randomize_zero_init(tiny("diffusion")).eval()
+    _, z_q, history, history_mask = inputs()
+    fresh = tiny("diffusion").eval()
+    assert "residual_mask" not in dec.state_dict() and "alpha_bar" not in dec.state_dict()
+    fresh.load_state_dict(dec.state_dict())
+    assert torch.equal(fresh.sample(z_q, history, history_mask), dec.sample(z_q, history, history_mask))
+
+
+def _bad_calls():
+    actions, z_q, history, history_mask = inputs()
+    nan_z = z_q.clone()
+    nan_z[0, 0, 0] = float("nan")
+    inf_a = actions.clone()
+    inf_a[1, 2, 3] = float("inf")
+    nan_h = history.clone()
+    nan_h[1, 0] = float("nan")  # row 1 is present
+    return [
+        ("z_q wrong L", lambda d: d.sample(z_q[:, :3]), r"z_q of shape \(B, L=4, M=4\), got shape \(3, 3, 4\)"),
+        ("z_q wrong M", lambda d: d.sample(z_q[..., :2]), r"z_q of shape .*got shape \(3, 4, 2\)"),
+        ("z_q 2-D", lambda d: d.sample(z_q[0]), r"z_q of shape .*got shape \(4, 4\)"),
+        ("z_q NaN", lambda d: d.sample(nan_z), r"z_q to be finite"),
+        ("actions wrong H", lambda d: d.compute_loss(actions[:, :5], z_q), r"actions of shape \(B=3, H=8, D=4\)"),
+        ("actions wrong D", lambda d: d.compute_loss(actions[..., :2], z_q), r"actions of shape .*\(3, 8, 2\)"),
+        ("actions wrong B", lambda d: d.compute_loss(actions[:2], z_q), r"actions of shape .*\(2, 8, 4\)"),
+        ("actions inf", lambda d: d.compute_loss(inf_a, z_q), r"actions to be finite"),
+        ("history shape", lambda d: d.sample(z_q, history[:, :2]), r"history of shape \(B=3, D=4\), got shape"),
+        ("history NaN", lambda d: d.sample(z_q, nan_h, history_mask), r"history to be finite"),
+        ("mask shape", lambda d: d.sample(z_q, history, history_mask[:2]), r"history_mask of shape \(B=3,\)"),
+        ("mask dtype", lambda d: d.sample(z_q, history, history_mask.float()), r"history_mask of dtype bool"),
+        ("mask no history", lambda d: d.sample(z_q, None, history_mask), r"history_mask with True .* history=None"),
+        (
+            "valid_mask shape",
+            lambda d: d.compute_loss(actions, z_q, valid_mask=torch.ones(B, H - 1, dtype=torch.bool)),
+            r"valid_mask of shape \(B=3, H=8\) or \(B=3, H=8, D=4\), got shape \(3, 7\)",
+        ),
+        (
+            "valid_mask dtype",
+            lambda d: d.compute_loss(actions, z_q, valid_mask=torch.ones(B, H)),
+            r"valid_mask of dtype bool",
+        ),
+        ("reduction", lambda d: d.compute_loss(actions, z_q, reduction="sum"), r"reduction in .*got reduction='sum'"),
+        ("num_steps", lambda d: d.sample(z_q, num_steps=0), r"num_steps to be an integer >= 1, got num_steps=0"),
+    ]
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_bad_inputs_raise_value_error_naming_the_argument(kind):
+    dec = tiny(kind)
+    for label, call, match in _bad_calls():
+        with pytest.raises(ValueError, match=match):
+            call(dec)
+
+
+def test_bad_construction_raises_value_error():
+    with pytest.raises(ValueError, match=r"residual_dims to be distinct indices in \[0, action_dim=4\)"):
+        tiny("flow", residual_dims=[1, 4])
+    with pytest.raises(ValueError, match=r"d_model divisible by n_heads, got d_model=32 n_heads=5"):
+        tiny("flow", n_heads=5)
+    with pytest.raises(ValueError, match=r"num_inference_steps <= num_train_timesteps=50"):
+        tiny("diffusion", num_inference_steps=51)
+    with pytest.raises(ValueError, match=r"num_steps <= num_train_timesteps=50, got num_steps=60"):
+        tiny("diffusion").sample(inputs()[1], num_steps=60)
+    assert isinstance(tiny("diffusion"), DiffusionChunkDecoder)

@@ -1,0 +1,132 @@
+"""Tests of the MetaWorld demonstration recorder (``lerobot-baat-record-metaworld``)."""
+
+import os
+
+os.environ["HF_HUB_OFFLINE"] = "1"
+
+import json  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from lerobot.datasets import LeRobotDataset  # noqa: E402
+from lerobot_baat.envs.metaworld_state import TASK_DESCRIPTIONS, MetaworldStateEnv, replay_success  # noqa: E402
+from lerobot_baat.record_metaworld import (  # noqa: E402
+    SEEDS_FILE,
+    PerturbationConfig,
+    RecordMetaworldConfig,
+    load_recorded_episodes,
+    load_recorded_seeds,
+    main,
+    record_metaworld,
+)
+
+TASKS = "reach-v3,window-close-v3"  # two short expert tasks (~50 and ~80 steps)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """The same two tasks x 2 episodes recorded with and without perturbation (CLI entry point)."""
+    base = tmp_path_factory.mktemp("record")
+    roots = {}
+    for perturb in ("true", "false"):
+        root = base / f"perturb_{perturb}"
+        summary = main([f"--tasks={TASKS}", "--episodes_per_task=2", f"--root={root}", f"--perturb={perturb}"])
+        assert summary.root == root and summary.num_episodes == 4
+        roots[perturb] = root
+    return roots
+
+
+def _episode_actions(dataset: LeRobotDataset) -> dict[int, np.ndarray]:
+    actions = np.stack([a.numpy() for a in dataset.hf_dataset["action"]])  # (N, 4)
+    index = np.array([int(i) for i in dataset.hf_dataset["episode_index"]])  # (N,)
+    return {ep: actions[index == ep] for ep in np.unique(index).tolist()}
+
+
+def test_dataset_loads_offline_with_expected_content(recorded):
+    root = recorded["true"]
+    dataset = LeRobotDataset("local/metaworld_reach-v3_window-close-v3", root=root)
+    assert dataset.num_episodes == 4 and dataset.fps == 80
+    shapes = {k: tuple(v["shape"]) for k, v in dataset.features.items()}
+    assert shapes["observation.state"] == (4,)
+    assert shapes["observation.environment_state"] == (39,)
+    assert shapes["action"] == (4,)
+    assert set(dataset.meta.tasks.index) == {TASK_DESCRIPTIONS["reach-v3"], TASK_DESCRIPTIONS["window-close-v3"]}
+    frame = dataset[0]
+    assert frame["task"] == TASK_DESCRIPTIONS["reach-v3"]
+    np.testing.assert_array_equal(frame["observation.state"], frame["observation.environment_state"][:4])
+    assert "observation.state" in dataset.meta.stats
+    # Seeds and per-episode records, aligned with the dataset's episode order.
+    assert load_recorded_seeds(root) == {"reach-v3": [100000, 100001], "window-close-v3": [100000, 100001]}
+    episodes = load_recorded_episodes(root)
+    assert [e["episode_index"] for e in episodes] == [0, 1, 2, 3]
+    lengths = {ep: len(a) for ep, a in _episode_actions(dataset).items()}
+    assert lengths == {e["episode_index"]: e["length"] for e in episodes}
+    assert sum(lengths.values()) == dataset.num_frames
+    doc = json.loads((root / SEEDS_FILE).read_text())
+    assert doc["perturb"] is True and doc["perturbation"]["speed_min"] == 0.7
+    assert all(0.7 <= e["perturbation"]["speed"] <= 1.3 for e in episodes)
+    assert not any(p.name.startswith(".") for p in root.parent.iterdir())  # no temp dir left
+
+
+def test_recorded_actions_replay_to_success(recorded):
+    envs = {task: MetaworldStateEnv(task, render_mode=None) for task in TASKS.split(",")}  # reused across replays
+    try:
+        for perturb in ("true", "false"):
+            dataset = LeRobotDataset("local/metaworld_reach-v3_window-close-v3", root=recorded[perturb])
+            actions = _episode_actions(dataset)
+            for record in load_recorded_episodes(recorded[perturb]):
+                episode_actions = actions[record["episode_index"]]
+                assert replay_success(record["task"], record["seed"], episode_actions, env=envs[record["task"]])
+        # A fresh env (the default) gives the same answer.
+        assert replay_success(record["task"], record["seed"], episode_actions)
+    finally:
+        for env in envs.values():
+            env.close()
+
+
+def test_perturbation_changes_episode_lengths(recorded):
+    plain = {(e["task"], e["seed"]): e for e in load_recorded_episodes(recorded["false"])}
+    perturbed = {(e["task"], e["seed"]): e for e in load_recorded_episodes(recorded["true"])}
+    assert plain.keys() == perturbed.keys()
+    assert all(e["perturbation"] is None for e in plain.values())
+    assert any(plain[k]["length"] != perturbed[k]["length"] for k in plain)
+    assert any(perturbed[k]["perturbation"]["pauses"] for k in perturbed)  # default pause rate shows up
+
+
+def test_refuses_existing_root(tmp_path):
+    root = tmp_path / "exists"
+    root.mkdir()
+    (root / "keep.txt").write_text("mine")
+    cfg = RecordMetaworldConfig(tasks="reach-v3", episodes_per_task=1, root=root)
+    with pytest.raises(FileExistsError, match="root: expected a path that does not exist yet"):
+        record_metaworld(cfg)
+    assert [p.name for p in root.iterdir()] == ["keep.txt"]
+
+
+def test_failure_leaves_nothing_behind(tmp_path):
+    # One-step episodes never succeed: every attempt is dropped and recording fails.
+    root = tmp_path / "never"
+    cfg = RecordMetaworldConfig(
+        tasks="reach-v3", episodes_per_task=1, max_attempts_per_task=2, episode_length=1, root=root
+    )
+    with pytest.raises(RuntimeError, match="no successful episode"):
+        record_metaworld(cfg)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_inputs_raise_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="tasks: unknown MetaWorld task or group 'pick-v3'.*'push-v3'"):
+        main(["--tasks=push-v3,pick-v3", f"--root={tmp_path / 'a'}"])
+    with pytest.raises(ValueError, match="episodes_per_task: expected an integer >= 1, got 0"):
+        main(["--episodes_per_task=0", f"--root={tmp_path / 'b'}"])
+    with pytest.raises(ValueError, match=r"max_attempts_per_task: expected an integer >= episodes_per_task \(5\)"):
+        RecordMetaworldConfig(tasks="reach-v3", episodes_per_task=5, max_attempts_per_task=2)
+    with pytest.raises(ValueError, match="perturbation.speed_min/speed_max"):
+        PerturbationConfig(speed_min=1.5, speed_max=1.0)
+    with pytest.raises(ValueError, match="perturbation.pause_prob"):
+        PerturbationConfig(pause_prob=2.0)
+    assert list(tmp_path.iterdir()) == []
+    cfg = RecordMetaworldConfig(tasks="mt10", root=tmp_path / "c")
+    assert cfg.repo_id == "local/metaworld_mt10" and len(cfg.task_names) == 10
+    assert cfg.max_attempts_per_task == 2 * 50 + 10

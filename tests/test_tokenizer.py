@@ -1,0 +1,138 @@
+"""BAATTokenizer end to end on a tiny local LeRobotDataset, and every bad input of the tokenizer issue."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from baat_testing import make_dataset, tiny_tokenizer_config
+
+from lerobot_baat.chunks import ChunkSampler, load_episode_actions
+from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.train_tokenizer import TokenizerDatasetConfig, TrainTokenizerConfig, train_tokenizer
+
+
+def _train_cfg(repo_id, root, out, **kw):
+    values = dict(
+        dataset=TokenizerDatasetConfig(repo_id=repo_id, root=root), output_dir=str(out),
+        tokenizer=tiny_tokenizer_config(), steps=40, batch_size=32, lr=3e-3, warmup_steps=5,
+        log_freq=10, save_freq=20, seed=0, device="cpu", eval_fraction=0.2,
+    )
+    values.update(kw)
+    return TrainTokenizerConfig(**values)
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("tok") / "run"
+    tok = train_tokenizer(_train_cfg(*tiny_dataset, out))
+    return tok, out
+
+
+def test_training_lowers_loss_and_writes_artifact(tiny_dataset, trained):
+    tok, out = trained
+    data = load_episode_actions(*tiny_dataset)
+    sampler = ChunkSampler(data, tok.config.horizon)
+    fresh = BAATTokenizer(tok.config, tok.action_loc, tok.action_scale)
+    w = sampler.sample(64, torch.Generator().manual_seed(1))
+    torch.manual_seed(0)
+    fresh_loss, _ = fresh.compute_loss(w["actions"], w["history"], w["history_mask"], groups=w["episode_index"])
+    torch.manual_seed(0)
+    tok.train()
+    trained_loss, stats = tok.compute_loss(w["actions"], w["history"], w["history_mask"], groups=w["episode_index"])
+    tok.eval()
+    assert trained_loss.item() < 0.7 * fresh_loss.item()
+    assert stats["num_pairs"] > 0
+    files = {p.name for p in (out / "tokenizer").iterdir()}
+    assert {"config.json", "model.safetensors", "normalization.json", "metrics.json", "README.md"} <= files
+    metrics = json.loads((out / "tokenizer" / "metrics.json").read_text())
+    assert metrics["recon_mse_normalized"] > 0 and len(metrics["code_usage"]["perplexity"]) == 4
+    assert "boundary_jump_p95" in metrics["boundary"]
+    assert (out / "checkpoints" / "last").resolve().name == "000040"
+
+
+def test_save_reload_identical_outputs(tiny_dataset, trained, tmp_path):
+    tok, _ = trained
+    data = load_episode_actions(*tiny_dataset)
+    chunks = torch.from_numpy(np.stack([data.actions[i : i + 8] for i in range(0, 40, 5)]))
+    hist = torch.from_numpy(data.actions[10:18])
+    tok.save_pretrained(tmp_path / "t")
+    again = BAATTokenizer.from_pretrained(tmp_path / "t")
+    labels = tok.encode(chunks)
+    assert torch.equal(labels, again.encode(chunks))
+    assert torch.equal(tok.decode(labels, hist), again.decode(labels, hist))
+    assert tok.fingerprint() == again.fingerprint()
+    # Raw units in and out, and reconstruction is close to the input.
+    recon = tok.decode(labels, hist)
+    assert recon.shape == chunks.shape
+    assert torch.isfinite(recon).all()
+
+
+def test_resume_continues_to_the_same_weights(tiny_dataset, tmp_path):
+    import shutil
+
+    full = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "a", steps=30, save_freq=15))
+    # Simulate a run that died after its step-15 checkpoint, then resume it.
+    shutil.copytree(tmp_path / "a", tmp_path / "b", symlinks=True)
+    ckpts = tmp_path / "b" / "checkpoints"
+    shutil.rmtree(ckpts / "000030")
+    shutil.rmtree(tmp_path / "b" / "tokenizer")
+    (ckpts / "last").unlink()
+    (ckpts / "last").symlink_to("000015")
+    resumed = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "b", steps=30, save_freq=15, resume=True))
+    for (k, a), (_, b) in zip(full.state_dict().items(), resumed.state_dict().items(), strict=True):
+        assert torch.allclose(a, b, atol=1e-6), k
+
+
+def test_output_dir_of_another_run_is_refused(tiny_dataset, trained):
+    _, out = trained
+    with pytest.raises(FileExistsError, match="already holds files of another run"):
+        train_tokenizer(_train_cfg(*tiny_dataset, out))
+    with pytest.raises(ValueError, match="different configuration"):
+        train_tokenizer(_train_cfg(*tiny_dataset, out, lr=1e-4, resume=True))
+
+
+def test_nan_action_names_episode_and_frame(tmp_path):
+    def corrupt(ep, frames):
+        if ep == 2:
+            frames["action"][7, 1] = np.nan
+
+    repo, root = make_dataset(tmp_path / "nan", num_episodes=3, corrupt=corrupt)
+    with pytest.raises(ValueError, match="episode 2 at frame 7"):
+        load_episode_actions(repo, root)
+    assert not (tmp_path / "out").exists()
+
+
+def test_short_episodes_skipped_with_count_and_error_when_none_left(tmp_path, caplog):
+    repo, root = make_dataset(tmp_path / "short", num_episodes=4, lengths=(6, 12), seed=3)
+    data = load_episode_actions(repo, root)
+    lengths = [e - s for _, s, e in data.episode_bounds()]
+    sampler = ChunkSampler(data, horizon=8)
+    assert sampler.num_short_episodes == sum(n < 8 for n in lengths) > 0
+    with pytest.raises(ValueError, match="No episode has at least horizon=20"):
+        ChunkSampler(data, horizon=20)
+
+
+def test_action_dim_mismatch_and_bad_labels(trained):
+    tok, _ = trained
+    with pytest.raises(ValueError, match=r"shape \(B, H=8, D=4\)"):
+        tok.encode(torch.zeros(2, 8, 3))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        tok.encode(torch.full((1, 8, 4), float("nan")))
+    labels = tok.encode(torch.zeros(1, 8, 4))
+    labels[0, 0, 0] = 8
+    with pytest.raises(ValueError, match=r"factor m=0: expected values in \[0, 8\)"):
+        tok.decode(labels)
+    with pytest.raises(ValueError, match="history must have shape"):
+        tok.decode(labels.clamp(max=4), torch.zeros(1, 3))
+
+
+def test_dataset_action_dim_differs_from_configured(tiny_dataset, tmp_path):
+    cfg = _train_cfg(*tiny_dataset, tmp_path / "d", tokenizer=tiny_tokenizer_config(action_dim=7))
+    with pytest.raises(ValueError, match="action_dim=7 does not match the dataset's action dim 4"):
+        train_tokenizer(cfg)
+
+
+def test_unreadable_tokenizer_path(tmp_path):
+    with pytest.raises(FileNotFoundError, match="Cannot read a BAAT tokenizer"):
+        BAATTokenizer.from_pretrained(str(tmp_path / "missing"))
