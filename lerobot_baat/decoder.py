@@ -222,7 +222,7 @@ class ChunkDecoderBackbone(nn.Module):
 class ChunkDecoder(nn.Module):
     """Base class: validation, history handling, the residual anchor and the eq. 5 loss.
 
-    Subclasses define the corruption used in training (`_corrupt`) and the sampler (`_sample`).
+    Subclasses define the corruption used in training (`corrupt`) and the sampler (`_sample`).
     `history` is the normalized previous executed action a_{t-1} (B, D); `history_mask` (B,) bool says
     where it is present (False at an episode's first frame). `history=None` means absent for all;
     `history_mask=None` with a history means present for all. Absent rows are never read (they may hold
@@ -335,7 +335,7 @@ class ChunkDecoder(nn.Module):
     ) -> tuple[Tensor, Tensor]:
         """-> (history (B, D) with zeros where absent, history_mask (B,) bool); all absent if unused."""
         b = z_q.shape[0]
-        if history is None:
+        if not self.use_history or history is None:
             zeros = z_q.new_zeros(b, self.action_dim)
             return zeros, torch.zeros(b, dtype=torch.bool, device=z_q.device)
         if history_mask is None:
@@ -391,12 +391,17 @@ class ChunkDecoder(nn.Module):
         if reduction not in REDUCTIONS:
             raise ValueError(f"compute_loss expects reduction in {REDUCTIONS}, got reduction={reduction!r}")
         clean = actions if valid is None else torch.where(valid, actions, torch.zeros_like(actions))
-        x_t, t = self._corrupt(clean, generator)
+        x_t, t = self.corrupt(clean, generator)
         pred = self.predict_clean(x_t, t, z_q, history, history_mask)  # (B, H, D)
         return pred, masked_smooth_l1(pred, clean, valid, self.smooth_l1_beta, reduction)
 
-    def _corrupt(self, clean: Tensor, generator: torch.Generator | None) -> tuple[Tensor | None, Tensor | None]:
-        """(B, H, D) clean chunk -> (x_t (B, H, D), t (B,)) at a uniformly sampled noise level."""
+    def corrupt(
+        self, clean: Tensor, generator: torch.Generator | None = None
+    ) -> tuple[Tensor | None, Tensor | None]:
+        """The forward process at a uniformly sampled noise level: (B, H, D) clean chunk -> (x_t, t).
+
+        x_t is (B, H, D) and t (B,) in the units `predict_clean` takes; (None, None) for "transformer".
+        """
         raise NotImplementedError
 
     # ----- inference -----------------------------------------------------------------------------------
@@ -524,7 +529,7 @@ class DiffusionChunkDecoder(ChunkDecoder):
     def _noise_level(self, t: Tensor) -> Tensor:
         return t.float() / self.num_train_timesteps
 
-    def _corrupt(self, clean, generator):
+    def corrupt(self, clean, generator=None):
         b = clean.shape[0]
         t = _randint(self.num_train_timesteps, b, generator, clean)  # (B,)
         eps = _randn(clean.shape, generator, clean)  # (B, H, D)
@@ -567,11 +572,11 @@ class FlowChunkDecoder(ChunkDecoder):
     def _noise_level(self, t: Tensor) -> Tensor:
         return 1.0 - t.float()
 
-    def _corrupt(self, clean, generator):
+    def corrupt(self, clean, generator=None):
         s = _rand(clean.shape[0], generator, clean)  # (B,) uniform in [0, 1)
         noise = _randn(clean.shape, generator, clean)  # (B, H, D)
         s3 = s.to(clean.dtype)[:, None, None]
-        return (1 - s3) * noise + s3 * clean, s
+        return (1 - s3) * noise + s3 * clean, 1 - s
 
     def _sample(self, z_q, history, history_mask, num_steps, generator):
         x = self._initial_sample(z_q, generator)  # (B, H, D) at s = 0
@@ -594,7 +599,7 @@ class TransformerChunkDecoder(ChunkDecoder):
     noisy_input = False
     timestep_conditioned = False
 
-    def _corrupt(self, clean, generator):
+    def corrupt(self, clean, generator=None):
         return None, None
 
     def _sample(self, z_q, history, history_mask, num_steps, generator):

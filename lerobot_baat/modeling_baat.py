@@ -191,9 +191,9 @@ class BAATPolicy(PreTrainedPolicy):
         if backbone:
             groups.append({"params": backbone, "lr": self.config.optimizer_lr_backbone, "baat_stage": "policy"})
         if self.config.trains_tokenizer:
-            groups.insert(
-                0,
-                {"params": list(self.tokenizer.parameters()), "lr": self.config.optimizer_tokenizer_lr, "baat_stage": "tokenizer"},
+            # Last, so that the lr lerobot-train logs (param_groups[0]) is the policy's.
+            groups.append(
+                {"params": list(self.tokenizer.parameters()), "lr": self.config.optimizer_tokenizer_lr, "baat_stage": "tokenizer"}
             )
         return groups
 
@@ -268,7 +268,7 @@ class BAATPolicy(PreTrainedPolicy):
         prefix = self._encode_observation(batch)  # (B, P, d)
         logits = self.ar(prefix, labels.to(prefix.device))  # M x (B, L, K_m)
         loss, acc = self.ar.loss(logits, labels.to(prefix.device), reduction=reduction)
-        stats = {"ar_loss": float(loss.mean()), "stage": 2}
+        stats = {"ar_loss": float(loss.detach().mean()), "stage": 2}
         stats.update({f"acc_f{m}": a for m, a in enumerate(acc)})
         return loss, stats
 

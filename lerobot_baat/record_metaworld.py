@@ -56,6 +56,7 @@ from pathlib import Path
 import draccus
 import numpy as np
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from lerobot_baat.envs.metaworld_state import (
     ACTION_DIM,
@@ -251,6 +252,67 @@ def dataset_features() -> dict[str, dict]:
     }
 
 
+def _record_task(
+    cfg: RecordMetaworldConfig,
+    task: str,
+    dataset,
+    stats: TaskRecordStats,
+    episodes_meta: list[dict],
+    perturbation: PerturbationConfig | None,
+    progress: tqdm,
+) -> None:
+    """Attempt seeds ``cfg.seed + k`` for ``task`` until enough successes; add the kept episodes."""
+    env = MetaworldStateEnv(task=task, render_mode=None, episode_length=cfg.episode_length)
+    policy = make_expert_policy(task)
+    description = TASK_DESCRIPTIONS[task]
+    try:
+        for attempt in range(cfg.max_attempts_per_task):
+            if stats.kept >= cfg.episodes_per_task:
+                break
+            seed = cfg.seed + attempt
+            episode, params = run_demo_episode(env, seed, perturbation, policy=policy)
+            if not episode.success:
+                stats.dropped += 1
+                stats.dropped_seeds.append(seed)
+                progress.set_postfix(task=task, dropped=stats.dropped)
+                continue
+            for t in range(episode.length):
+                dataset.add_frame(
+                    {
+                        "observation.state": episode.agent_pos[t],
+                        "observation.environment_state": episode.environment_state[t],
+                        "action": episode.actions[t],
+                        "task": description,
+                    }
+                )
+            dataset.save_episode()
+            episodes_meta.append(
+                {
+                    "episode_index": len(episodes_meta),
+                    "task": task,
+                    "seed": seed,
+                    "length": episode.length,
+                    "perturbation": params,
+                }
+            )
+            stats.kept += 1
+            stats.kept_seeds.append(seed)
+            stats.frames += episode.length
+            progress.update(1)
+            progress.set_postfix(task=task, dropped=stats.dropped)
+    finally:
+        env.close()
+    if stats.kept < cfg.episodes_per_task:
+        logger.warning(
+            "%s: only %d/%d successful episodes after %d attempts",
+            task,
+            stats.kept,
+            cfg.episodes_per_task,
+            cfg.max_attempts_per_task,
+        )
+    logger.info("%s: kept %d, dropped %d %s", task, stats.kept, stats.dropped, stats.dropped_seeds)
+
+
 def record_metaworld(cfg: RecordMetaworldConfig) -> RecordSummary:
     """Record ``cfg.tasks`` into a new LeRobotDataset at ``cfg.root`` (see the module docstring)."""
     from lerobot.datasets import LeRobotDataset
@@ -281,57 +343,9 @@ def record_metaworld(cfg: RecordMetaworldConfig) -> RecordSummary:
             use_videos=False,
         )
         progress = tqdm(total=len(cfg.task_names) * cfg.episodes_per_task, desc="MetaWorld demos", unit="ep")
-        for task in cfg.task_names:
-            stats = per_task[task]
-            env = MetaworldStateEnv(task=task, render_mode=None, episode_length=cfg.episode_length)
-            policy = make_expert_policy(task)
-            description = TASK_DESCRIPTIONS[task]
-            try:
-                for attempt in range(cfg.max_attempts_per_task):
-                    if stats.kept >= cfg.episodes_per_task:
-                        break
-                    seed = cfg.seed + attempt
-                    episode, params = run_demo_episode(env, seed, perturbation, policy=policy)
-                    if not episode.success:
-                        stats.dropped += 1
-                        stats.dropped_seeds.append(seed)
-                        progress.set_postfix(task=task, dropped=stats.dropped)
-                        continue
-                    for t in range(episode.length):
-                        dataset.add_frame(
-                            {
-                                "observation.state": episode.agent_pos[t],
-                                "observation.environment_state": episode.environment_state[t],
-                                "action": episode.actions[t],
-                                "task": description,
-                            }
-                        )
-                    dataset.save_episode()
-                    episodes_meta.append(
-                        {
-                            "episode_index": len(episodes_meta),
-                            "task": task,
-                            "seed": seed,
-                            "length": episode.length,
-                            "perturbation": params,
-                        }
-                    )
-                    stats.kept += 1
-                    stats.kept_seeds.append(seed)
-                    stats.frames += episode.length
-                    progress.update(1)
-                    progress.set_postfix(task=task, dropped=stats.dropped)
-            finally:
-                env.close()
-            if stats.kept < cfg.episodes_per_task:
-                logger.warning(
-                    "%s: only %d/%d successful episodes after %d attempts",
-                    task,
-                    stats.kept,
-                    cfg.episodes_per_task,
-                    cfg.max_attempts_per_task,
-                )
-            logger.info("%s: kept %d, dropped %d %s", task, stats.kept, stats.dropped, stats.dropped_seeds)
+        with logging_redirect_tqdm():
+            for task in cfg.task_names:
+                _record_task(cfg, task, dataset, per_task[task], episodes_meta, perturbation, progress)
         progress.close()
         if not episodes_meta:
             raise RuntimeError(f"tasks: no successful episode for {cfg.task_names}; nothing to write")

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import logging
 import math
-from numbers import Real
+from numbers import Integral, Real
 
 import torch
 from torch import Tensor
@@ -217,7 +217,12 @@ def pairwise_soft_dtw(x: Tensor, gamma: float) -> Tensor:
     copy is dropped), and each row i has the same number of partners, so a block of rows is one
     batched GEMM for the local costs and one dense pairs-last DP. A pair may thus be computed as
     sdtw(x_j, x_i) with j < i, which is the same quantity (the recursion is symmetric under
-    transposing the cost matrix).
+    transposing the cost matrix). On CPU the rows are processed in cache-sized blocks (a short loop
+    over blocks of pairs, not over pairs); on CUDA all pairs usually fit in one block.
+
+    Precision: the local costs use the expanded form ||u||^2 + ||v||^2 - 2 u.v on centred data; in
+    float32 the values agree with a float64 per-pair recursion to a few 1e-7 relative (measured
+    ~6e-5 absolute on values ~190 for H=20, D=4, gamma=0.1).
 
     Runs under ``torch.no_grad()``: pair selection needs no gradient; the result carries no autograd
     history. Works on CPU and CUDA. float16/bfloat16 inputs are computed in float32 and the result is
@@ -244,6 +249,15 @@ def pairwise_soft_dtw(x: Tensor, gamma: float) -> Tensor:
     x_aug = torch.cat([xs, sq, ones], dim=-1)  # (B, H, K), K = D + 2
     y_aug = torch.cat([-2.0 * xs, ones, sq], dim=-1)  # (B, H, K)
     k_aug = dim + 2
+    big = torch.finfo(dtype).max / 4
+    # Every path value must stay far below the boundary `big`: bound it by (2H - 1) cells of at most
+    # (2 max ||u||)^2 each.
+    bound = (2 * horizon - 1) * 4.0 * float(sq.max())
+    if not bound < big / 16:
+        raise ValueError(
+            f"x: values too large for Soft-DTW in {dtype} with gamma={gamma} (path costs up to ~{bound:.3g} "
+            f"in units of gamma ln 2, limit {big / 16:.3g}); rescale x or increase gamma"
+        )
 
     n_offsets = batch // 2 + 1  # O partners (i + o) mod B per row
     rows_max = max(1, min(batch, _pairs_per_block(horizon, device) // n_offsets))
@@ -255,7 +269,7 @@ def pairwise_soft_dtw(x: Tensor, gamma: float) -> Tensor:
     y_ext = y_aug.repeat(3, 1, 1).permute(2, 1, 0).contiguous()  # (K, H, 3B)
     length = y_ext.shape[-1]
 
-    block = _SoftDTWBlock(horizon, rows_per_block * n_offsets, dtype, device, torch.finfo(dtype).max / 4)
+    block = _SoftDTWBlock(horizon, rows_per_block * n_offsets, dtype, device, big)
     cost_view = block.cost.view(horizon, horizon, rows_per_block, n_offsets)  # (H, H, Bi, O)
     values = torch.empty(n_rows_total, n_offsets, dtype=dtype, device=device)  # (rows, O)
     for b in range(n_blocks):
@@ -361,7 +375,7 @@ def select_pairs(
     """
     xc = _check_x(x)
     batch = xc.shape[0]
-    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+    if isinstance(k, bool) or not isinstance(k, Integral) or k < 1:
         raise ValueError(f"k must be an integer >= 1, got k={k!r}")
     if cost not in COSTS:
         raise ValueError(f"cost must be one of {COSTS}, got cost={cost!r}")
@@ -383,6 +397,7 @@ def select_pairs(
         g = groups.to(xc.device)
         keep = g[rows] != g[cols]  # (P,)
         rows, cols, values = rows[keep], cols[keep], values[keep]  # (P_valid,)
+    k = int(k)
     n = min(k, values.numel())
     if n < k:
         logger.debug("select_pairs: only %d valid pairs for k=%d; returning all of them", n, k)

@@ -135,6 +135,61 @@ def test_single_step_sampler_returns_the_clean_prediction_at_the_noise_end(kind)
     assert not torch.allclose(dec.sample(z_q, history, history_mask, num_steps=4), expected, atol=1e-4)
 
 
+@pytest.mark.parametrize("kind", NOISY_KINDS)
+def test_sampler_with_the_exact_denoiser_transports_noise_to_gaussian_data(kind):
+    # For data A ~ N(mu, sd^2) per element, E[A | x] is linear in x. Plugged into the real sampler in place
+    # of the network, DDIM / Euler must map N(0, I) noise to N(mu, sd^2), and x = 0 (the noise mean) to mu.
+    mu, sd = 0.5, 0.3
+    dec = tiny(kind, num_train_timesteps=200)
+
+    def exact_x0(x_t, t, z_q, history=None, history_mask=None):
+        if kind == "diffusion":  # x_t = a A + b eps with a = sqrt(alpha_bar), b = sqrt(1 - alpha_bar)
+            a = dec.alpha_bar[t].sqrt()[:, None, None]
+            b2 = 1 - a**2
+        else:  # x_s = s A + (1 - s) noise
+            a = t[:, None, None]
+            b2 = (1 - a) ** 2
+        return mu + a * sd**2 / (a**2 * sd**2 + b2) * (x_t - a * mu)
+
+    dec.predict_clean = exact_x0
+    z_q = torch.zeros(512, L, M)
+    out = dec.sample(z_q, num_steps=50, generator=torch.Generator().manual_seed(0))  # (512, H, D)
+    assert abs(out.mean().item() - mu) < 0.02
+    assert abs(out.std().item() - sd) < 0.02
+    torch.testing.assert_close(dec.sample(z_q[:2], num_steps=10), torch.full((2, H, D), mu), atol=1e-3, rtol=0)
+
+
+@pytest.mark.parametrize("kind", NOISY_KINDS)
+def test_forward_process_follows_the_sampler_convention(kind):
+    # Same draws, clean chunk doubled: the difference isolates the signal coefficient of the returned t,
+    # which must be the one the samplers (and the exact-denoiser test above) assume.
+    dec = tiny(kind)
+    actions = inputs(b=64)[0]
+    x1, t = dec.corrupt(actions, torch.Generator().manual_seed(0))
+    x2, t2 = dec.corrupt(2 * actions, torch.Generator().manual_seed(0))
+    assert torch.equal(t, t2) and t.shape == (64,)
+    coef = dec.alpha_bar[t].sqrt() if kind == "diffusion" else t
+    torch.testing.assert_close(x2 - x1, coef[:, None, None] * actions)
+    assert len(set(t.tolist())) > 32  # spread over noise levels, not one level per batch
+    x_pure, _ = dec.corrupt(torch.zeros(64, H, D), torch.Generator().manual_seed(0))
+    noise_scale = (1 - dec.alpha_bar[t]).sqrt() if kind == "diffusion" else 1 - t
+    unit = x_pure / noise_scale[:, None, None]  # the N(0, I) draw
+    assert abs(unit.std().item() - 1) < 0.05
+
+
+@pytest.mark.parametrize("kind", NOISY_KINDS)
+def test_the_timestep_reaches_the_prediction(kind):
+    dec = randomize_zero_init(tiny(kind)).eval()
+    actions, z_q, history, history_mask = inputs()
+    low, high = (torch.full((B,), 5), torch.full((B,), 40)) if kind == "diffusion" else (
+        torch.full((B,), 0.9),
+        torch.full((B,), 0.1),
+    )
+    out_low = dec.predict_clean(actions, low, z_q, history, history_mask)
+    out_high = dec.predict_clean(actions, high, z_q, history, history_mask)
+    assert (out_low - out_high).abs().max() > 1e-3
+
+
 @pytest.mark.parametrize("kind", DECODER_KINDS)
 def test_zero_head_predicts_the_residual_anchor(kind):
     dec = tiny(kind)

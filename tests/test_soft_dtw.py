@@ -234,6 +234,8 @@ def test_bad_inputs_raise_value_error_naming_the_argument():
         pairwise_l2(x[0])
     with pytest.raises(ValueError, match=r"x must have a floating-point dtype"):
         pairwise_soft_dtw(torch.ones(4, 5, 2, dtype=torch.long), 0.1)
+    with pytest.raises(ValueError, match=r"x: values too large for Soft-DTW"):
+        pairwise_soft_dtw(x * 1e18, 0.1)
     for gamma in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match=r"gamma must be .*> 0, got gamma="):
             pairwise_soft_dtw(x, gamma)

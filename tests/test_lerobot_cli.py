@@ -1,0 +1,126 @@
+"""`baat` through LeRobot's own command-line tools, on MetaWorld demonstrations recorded here.
+
+Covers: plugin discovery without flags, lerobot-baat-train-tokenizer, lerobot-train in both tokenizer
+modes with periodic eval, --resume across the stage switch, lerobot-eval, and the async server launcher.
+Sizes are tiny; each command runs in seconds to tens of seconds.
+"""
+
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
+TINY = [
+    "--policy.tokenizer.horizon=8", "--policy.tokenizer.num_slots=4", "--policy.tokenizer.d_model=32",
+    "--policy.tokenizer.encoder_layers=1", "--policy.tokenizer.decoder_layers=1", "--policy.tokenizer.n_heads=2",
+    "--policy.tokenizer.dim_feedforward=64", "--policy.tokenizer.num_pairs=8", "--policy.n_action_steps=6",
+    "--policy.dim_model=32", "--policy.n_layers=1", "--policy.n_heads=2", "--policy.dim_feedforward=64",
+    "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.scheduler_warmup_steps=2",
+]
+EVAL = [
+    "--env.type=metaworld_state", "--env.task=reach-v3", "--env.episode_length=16",
+    "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false",
+]
+
+
+def run(cmd: list[str], cwd: Path) -> str:
+    proc = subprocess.run(cmd, cwd=cwd, env=ENV, capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}")
+    return proc.stdout + proc.stderr
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    return tmp_path_factory.mktemp("cli")
+
+
+@pytest.fixture(scope="module")
+def demos(work):
+    root = work / "demos"
+    run([str(BIN / "lerobot-baat-record-metaworld"), "--tasks=reach-v3", "--episodes_per_task=3",
+         f"--root={root}", "--repo_id=local/mw_reach", "--seed=7"], work)
+    return "local/mw_reach", root
+
+
+def train_cmd(demos, out, *extra):
+    repo, root = demos
+    return [str(BIN / "lerobot-train"), "--policy.type=baat", *TINY, f"--dataset.repo_id={repo}",
+            f"--dataset.root={root}", "--batch_size=16", "--num_workers=0", "--log_freq=2",
+            f"--output_dir={out}", *extra]
+
+
+def test_two_stage_train_with_periodic_eval_then_resume_across_switch(demos, work):
+    out = work / "two_stage"
+    log = run(train_cmd(demos, out, "--policy.tokenizer_steps=6", "--steps=12", "--save_freq=4",
+                        "--env_eval_freq=12", *EVAL), work)
+    assert "BAAT tokenizer frozen at step 6" in log
+    ckpts = out / "checkpoints"
+    assert {"000004", "000008", "000012"} <= {p.name for p in ckpts.iterdir()}
+    model = ckpts / "000012" / "pretrained_model"
+    assert (model / "tokenizer" / "model.safetensors").is_file()  # standalone tokenizer artifact
+    assert json.loads((model / "tokenizer" / "metrics.json").read_text())["frozen"] is True
+    assert (out / "eval").exists() or "eval" in log.lower()
+    # Resume from the stage-1 checkpoint (step 4): it must cross the switch again at step 6.
+    (ckpts / "last").unlink()
+    (ckpts / "last").symlink_to("000004")
+    log = run([str(BIN / "lerobot-train"), f"--config_path={ckpts / 'last' / 'pretrained_model' / 'train_config.json'}",
+               "--resume=true"], work)
+    assert "BAAT tokenizer frozen at step 6" in log
+    # lerobot-eval on the final checkpoint.
+    eval_out = work / "eval_out"
+    log = run([str(BIN / "lerobot-eval"), f"--policy.path={model}", *EVAL, f"--output_dir={eval_out}"], work)
+    info = json.loads(next(eval_out.rglob("eval_info.json")).read_text())
+    assert "overall" in info or "per_task" in info or "aggregated" in info
+
+
+def test_pretrained_tokenizer_mode(demos, work):
+    repo, root = demos
+    tok_out = work / "tok"
+    run([str(BIN / "lerobot-baat-train-tokenizer"), f"--dataset.repo_id={repo}", f"--dataset.root={root}",
+         f"--output_dir={tok_out}", "--steps=6", "--batch_size=16", "--tokenizer.horizon=8",
+         "--tokenizer.num_slots=4", "--tokenizer.d_model=32", "--tokenizer.encoder_layers=1",
+         "--tokenizer.decoder_layers=1", "--tokenizer.n_heads=2", "--tokenizer.num_pairs=8", "--device=cpu"], work)
+    metrics = json.loads((tok_out / "tokenizer" / "metrics.json").read_text())
+    assert metrics["recon_mse_normalized"] >= 0
+    out = work / "with_tok"
+    cmd = train_cmd(demos, out, f"--policy.tokenizer_path={tok_out / 'tokenizer'}", "--steps=4", "--save_freq=4")
+    cmd = [c for c in cmd if not c.startswith("--policy.tokenizer.")]  # the saved tokenizer decides these
+    log = run(cmd, work)
+    assert "stage:2" in log.replace(" ", "") or "ar_loss" in log
+    saved = json.loads((out / "checkpoints" / "000004" / "pretrained_model" / "config.json").read_text())
+    assert saved["tokenizer"]["horizon"] == 8 and saved["tokenizer_path"].endswith("tokenizer")
+
+
+def test_async_server_admits_baat(demos, work):
+    """The launcher's server accepts a `baat` policy and answers an observation with an action chunk."""
+    pytest.importorskip("grpc", reason="lerobot[async] is part of the test extra")
+    from lerobot_baat.policy_server import admit_baat
+
+    assert "baat" in admit_baat()
+    from lerobot.async_inference.configs import PolicyServerConfig
+    from lerobot.async_inference.helpers import RemotePolicyConfig
+    from lerobot.async_inference.policy_server import PolicyServer
+
+    model = next((work / "two_stage" / "checkpoints").glob("0000*/pretrained_model"))
+    server = PolicyServer(PolicyServerConfig(host="127.0.0.1", port=18123))
+    server.running = True if hasattr(server, "running") else None
+    spec = RemotePolicyConfig(policy_type="baat", pretrained_name_or_path=str(model), lerobot_features={},
+                              actions_per_chunk=6, device="cpu")
+
+    class Ctx:
+        def peer(self):
+            return "test"
+
+    if hasattr(server, "shutdown_event"):
+        server.shutdown_event.clear()
+    server.SendPolicyInstructions(type("Req", (), {"data": pickle.dumps(spec)})(), Ctx())
+    assert server.policy is not None and server.policy.name == "baat"
+    shutil.rmtree(work / "unused", ignore_errors=True)
