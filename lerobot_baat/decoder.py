@@ -576,7 +576,7 @@ class FlowChunkDecoder(ChunkDecoder):
         s = _rand(clean.shape[0], generator, clean)  # (B,) uniform in [0, 1)
         noise = _randn(clean.shape, generator, clean)  # (B, H, D)
         s3 = s.to(clean.dtype)[:, None, None]
-        return (1 - s3) * noise + s3 * clean, 1 - s
+        return (1 - s3) * noise + s3 * clean, s
 
     def _sample(self, z_q, history, history_mask, num_steps, generator):
         x = self._initial_sample(z_q, generator)  # (B, H, D) at s = 0

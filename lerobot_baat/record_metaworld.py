@@ -27,8 +27,13 @@ is reproducible:
   expert's xyz command, i.e. the hand's velocity (one action unit moves the mocap 1 cm per step).
   The experts are closed-loop (a proportional controller on the current observation), so a slow
   episode simply takes more steps to converge and a fast one fewer; no step of the stream is
-  skipped or repeated blindly, which is what keeps the episodes succeeding. Commands already at
-  the action bound (large moves) cannot go faster: there ``s > 1`` only shortens the fine phases.
+  skipped or repeated blindly (that would replay commands computed for another state), which is
+  what keeps the episodes succeeding. Commands already at the action bound (large moves) cannot go
+  faster: there ``s > 1`` only shortens the unsaturated phases. Measured on 10 seeds with only this
+  perturbation: s=0.7 makes episodes 30-70% longer; s=1.3 makes reach/push/pick-place/drawer-open
+  8-17% shorter and leaves window-open and button-press-topdown (expert saturated ~all the time)
+  unchanged. Slow execution costs some pushing force in contact-rich tasks (door-open: 14/20
+  successes at s=0.7 against 19/20 plain); such episodes are dropped and retried with new seeds.
   The gripper command is never scaled.
 * Pauses: at each step (after the first), with probability ``pause_prob`` (default 0.01) and at
   most ``max_pauses`` (2) times per episode, the operator stops for ``U{pause_min_steps,
@@ -106,13 +111,16 @@ class PerturbationConfig:
                 f"got speed_min={self.speed_min}, speed_max={self.speed_max}"
             )
         if not 0.0 <= self.pause_prob <= 1.0:
-            raise ValueError(f"perturbation.pause_prob: expected a probability in [0, 1], got {self.pause_prob}")
+            raise ValueError(
+                f"perturbation.pause_prob: expected a probability in [0, 1], got {self.pause_prob}"
+            )
         if self.max_pauses < 0:
             raise ValueError(f"perturbation.max_pauses: expected an integer >= 0, got {self.max_pauses}")
         if not 1 <= self.pause_min_steps <= self.pause_max_steps:
             raise ValueError(
-                "perturbation.pause_min_steps/pause_max_steps: expected 1 <= pause_min_steps <= pause_max_steps, "
-                f"got pause_min_steps={self.pause_min_steps}, pause_max_steps={self.pause_max_steps}"
+                "perturbation.pause_min_steps/pause_max_steps: expected "
+                f"1 <= pause_min_steps <= pause_max_steps, got pause_min_steps={self.pause_min_steps}, "
+                f"pause_max_steps={self.pause_max_steps}"
             )
         if not (np.isfinite(self.noise_std) and self.noise_std >= 0.0):
             raise ValueError(f"perturbation.noise_std: expected a finite value >= 0, got {self.noise_std}")
@@ -154,7 +162,11 @@ class HumanLikePerturbation:
         return np.array([0.0, 0.0, 0.0, self._last_gripper], dtype=np.float32)
 
     def params(self) -> dict:
-        return {"speed": self.speed, "pauses": [list(p) for p in self.pauses], "noise_std": self.cfg.noise_std}
+        return {
+            "speed": self.speed,
+            "pauses": [list(p) for p in self.pauses],
+            "noise_std": self.cfg.noise_std,
+        }
 
 
 def episode_rng(task: str, seed: int) -> np.random.Generator:
@@ -205,8 +217,8 @@ class RecordMetaworldConfig:
             self.max_attempts_per_task = 2 * self.episodes_per_task + 10
         elif self.max_attempts_per_task < self.episodes_per_task:
             raise ValueError(
-                f"max_attempts_per_task: expected an integer >= episodes_per_task ({self.episodes_per_task}), "
-                f"got {self.max_attempts_per_task}"
+                "max_attempts_per_task: expected an integer >= episodes_per_task "
+                f"({self.episodes_per_task}), got {self.max_attempts_per_task}"
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
@@ -397,7 +409,9 @@ def load_recorded_seeds(root: str | Path, include_dropped: bool = False) -> dict
     """
     path = Path(root) / SEEDS_FILE
     if not path.is_file():
-        raise FileNotFoundError(f"root: expected a dataset written by lerobot-baat-record-metaworld with {path}")
+        raise FileNotFoundError(
+            f"root: expected a dataset written by lerobot-baat-record-metaworld with {path}"
+        )
     doc = json.loads(path.read_text())
     seeds = {task: list(map(int, s)) for task, s in doc["seeds"].items()}
     if include_dropped:
@@ -410,21 +424,28 @@ def load_recorded_episodes(root: str | Path) -> list[dict]:
     """Per-episode records (episode_index, task, seed, length, perturbation) of a recorded dataset."""
     path = Path(root) / SEEDS_FILE
     if not path.is_file():
-        raise FileNotFoundError(f"root: expected a dataset written by lerobot-baat-record-metaworld with {path}")
+        raise FileNotFoundError(
+            f"root: expected a dataset written by lerobot-baat-record-metaworld with {path}"
+        )
     return json.loads(path.read_text())["episodes"]
 
 
-def main(argv: list[str] | None = None) -> RecordSummary:
-    from lerobot.utils.utils import init_logging
-
-    init_logging()  # LeRobot's console logging (INFO), as its own scripts do
+def parse_args(argv: list[str] | None = None) -> RecordMetaworldConfig:
+    """Parse CLI flags (``sys.argv[1:]`` when ``argv`` is None) into a validated config."""
     try:
-        cfg = draccus.parse(config_class=RecordMetaworldConfig, args=argv)
+        return draccus.parse(config_class=RecordMetaworldConfig, args=argv)
     except draccus.utils.ParsingError as err:
         if isinstance(err.__cause__, ValueError):  # our __post_init__ message, not draccus' wrapper
             raise err.__cause__ from None
         raise
-    return record_metaworld(cfg)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console script ``lerobot-baat-record-metaworld``."""
+    from lerobot.utils.utils import init_logging
+
+    init_logging()  # LeRobot's console logging (INFO), as its own scripts do
+    record_metaworld(parse_args(argv))
 
 
 if __name__ == "__main__":

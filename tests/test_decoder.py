@@ -222,6 +222,18 @@ def test_absent_history_rows_are_never_read(kind):
 
 
 @pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_absent_rows_use_the_learned_no_history_embedding(kind):
+    dec = randomize_zero_init(tiny(kind)).eval()
+    _, z_q, history, history_mask = inputs()
+    before = dec.sample(z_q, history, history_mask)
+    with torch.no_grad():
+        dec.backbone.no_history.add_(1.0)
+    after = dec.sample(z_q, history, history_mask)
+    assert torch.equal(before[history_mask], after[history_mask])
+    assert (before[~history_mask] - after[~history_mask]).abs().max() > 1e-3
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
 def test_use_history_false_ignores_history(kind):
     dec = randomize_zero_init(tiny(kind, use_history=False)).eval()
     actions, z_q, history, history_mask = inputs()

@@ -8,7 +8,6 @@ Sizes are tiny; each command runs in seconds to tens of seconds.
 import json
 import os
 import pickle
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -30,11 +29,17 @@ EVAL = [
 ]
 
 
+NOISE = ("torchcodec", "libav", "FFmpeg", "load_library", "ctypes", "_dlopen", "direct cause", "Could not load")
+
+
 def run(cmd: list[str], cwd: Path) -> str:
     proc = subprocess.run(cmd, cwd=cwd, env=ENV, capture_output=True, text=True, timeout=600)
+    out = proc.stdout + proc.stderr
     if proc.returncode != 0:
-        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}")
-    return proc.stdout + proc.stderr
+        # LeRobot logs a long torchcodec fallback traceback on machines without FFmpeg: drop it.
+        lines = [ln for ln in out.splitlines() if not any(n in ln for n in NOISE)]
+        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n" + "\n".join(lines[-80:]))
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +105,7 @@ def test_pretrained_tokenizer_mode(demos, work):
 
 
 def test_async_server_admits_baat(demos, work):
-    """The launcher's server accepts a `baat` policy and answers an observation with an action chunk."""
+    """The launcher's server accepts and loads a `baat` checkpoint, and its pipelines yield a chunk."""
     pytest.importorskip("grpc", reason="lerobot[async] is part of the test extra")
     from lerobot_baat.policy_server import admit_baat
 
@@ -111,7 +116,6 @@ def test_async_server_admits_baat(demos, work):
 
     model = next((work / "two_stage" / "checkpoints").glob("0000*/pretrained_model"))
     server = PolicyServer(PolicyServerConfig(host="127.0.0.1", port=18123))
-    server.running = True if hasattr(server, "running") else None
     spec = RemotePolicyConfig(policy_type="baat", pretrained_name_or_path=str(model), lerobot_features={},
                               actions_per_chunk=6, device="cpu")
 
@@ -123,4 +127,11 @@ def test_async_server_admits_baat(demos, work):
         server.shutdown_event.clear()
     server.SendPolicyInstructions(type("Req", (), {"data": pickle.dumps(spec)})(), Ctx())
     assert server.policy is not None and server.policy.name == "baat"
-    shutil.rmtree(work / "unused", ignore_errors=True)
+    import torch
+
+    batch = server.preprocessor({
+        "observation.state": torch.zeros(4), "observation.environment_state": torch.zeros(39), "task": "reach",
+    })
+    chunk = server.policy.predict_action_chunk(batch)  # what the server calls, without select_action
+    assert chunk.shape == (1, 8, 4)
+    assert server.postprocessor(chunk[:, 0]).shape == (1, 4)  # the server post-processes per action

@@ -11,11 +11,11 @@ import draccus  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-
 from lerobot.envs.configs import EnvConfig  # noqa: E402
 from lerobot.envs.factory import make_env, make_env_config  # noqa: E402
 from lerobot.envs.utils import NEW_ROLLOUT_OPTION, close_envs, preprocess_observation  # noqa: E402
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE  # noqa: E402
+
 from lerobot_baat.envs.metaworld_state import (  # noqa: E402
     GYM_ID,
     TASK_DESCRIPTIONS,
@@ -53,7 +53,10 @@ def test_task_selection():
     from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS
 
     assert task_list("easy") == DIFFICULTY_TO_TASKS["easy"]
-    assert resolve_tasks("metaworld-push-v3, reach-v3") == [("push-v3", ["push-v3"]), ("reach-v3", ["reach-v3"])]
+    assert resolve_tasks("metaworld-push-v3, reach-v3") == [
+        ("push-v3", ["push-v3"]),
+        ("reach-v3", ["reach-v3"]),
+    ]
     assert task_list("reach-v3,mt10")[:2] == ["reach-v3", "push-v3"]  # de-duplicated
     with pytest.raises(ValueError, match="task: unknown MetaWorld task or group 'push-v2'.*reach-v3"):
         resolve_tasks("push-v2")
@@ -132,7 +135,9 @@ def test_config_parses_from_cli_and_validates():
     class Cli:
         env: EnvConfig | None = None
 
-    cfg = draccus.parse(Cli, args=["--env.type=metaworld_state", "--env.task=mt10", "--env.episode_length=120"]).env
+    cfg = draccus.parse(
+        Cli, args=["--env.type=metaworld_state", "--env.task=mt10", "--env.episode_length=120"]
+    ).env
     assert isinstance(cfg, MetaworldStateEnvConfig) and cfg.type == "metaworld_state"
     assert cfg.task == "mt10" and cfg.episode_length == 120 and cfg.fps == 80
     assert {k: v.shape for k, v in cfg.features.items()} == {

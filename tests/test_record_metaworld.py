@@ -8,9 +8,13 @@ import json  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-
 from lerobot.datasets import LeRobotDataset  # noqa: E402
-from lerobot_baat.envs.metaworld_state import TASK_DESCRIPTIONS, MetaworldStateEnv, replay_success  # noqa: E402
+
+from lerobot_baat.envs.metaworld_state import (  # noqa: E402
+    TASK_DESCRIPTIONS,
+    MetaworldStateEnv,
+    replay_success,
+)
 from lerobot_baat.record_metaworld import (  # noqa: E402
     SEEDS_FILE,
     PerturbationConfig,
@@ -18,6 +22,7 @@ from lerobot_baat.record_metaworld import (  # noqa: E402
     load_recorded_episodes,
     load_recorded_seeds,
     main,
+    parse_args,
     record_metaworld,
 )
 
@@ -26,14 +31,18 @@ TASKS = "reach-v3,window-close-v3"  # two short expert tasks (~50 and ~80 steps)
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """The same two tasks x 2 episodes recorded with and without perturbation (CLI entry point)."""
+    """The same two tasks x 2 episodes recorded with and without perturbation (CLI flags)."""
     base = tmp_path_factory.mktemp("record")
-    roots = {}
-    for perturb in ("true", "false"):
-        root = base / f"perturb_{perturb}"
-        summary = main([f"--tasks={TASKS}", "--episodes_per_task=2", f"--root={root}", f"--perturb={perturb}"])
-        assert summary.root == root and summary.num_episodes == 4
-        roots[perturb] = root
+    roots = {perturb: base / f"perturb_{perturb}" for perturb in ("true", "false")}
+    args = [f"--tasks={TASKS}", "--episodes_per_task=2"]
+    # The console-script entry point returns None (sys.exit(main()) must exit 0).
+    assert main([*args, f"--root={roots['true']}", "--perturb=true"]) is None
+    summary = record_metaworld(parse_args([*args, f"--root={roots['false']}", "--perturb=false"]))
+    assert summary.root == roots["false"] and summary.num_episodes == 4 and summary.num_frames > 100
+    assert {task: (s.kept, s.dropped) for task, s in summary.per_task.items()} == {
+        "reach-v3": (2, 0),
+        "window-close-v3": (2, 0),
+    }
     return roots
 
 
@@ -51,7 +60,10 @@ def test_dataset_loads_offline_with_expected_content(recorded):
     assert shapes["observation.state"] == (4,)
     assert shapes["observation.environment_state"] == (39,)
     assert shapes["action"] == (4,)
-    assert set(dataset.meta.tasks.index) == {TASK_DESCRIPTIONS["reach-v3"], TASK_DESCRIPTIONS["window-close-v3"]}
+    assert set(dataset.meta.tasks.index) == {
+        TASK_DESCRIPTIONS["reach-v3"],
+        TASK_DESCRIPTIONS["window-close-v3"],
+    }
     frame = dataset[0]
     assert frame["task"] == TASK_DESCRIPTIONS["reach-v3"]
     np.testing.assert_array_equal(frame["observation.state"], frame["observation.environment_state"][:4])
@@ -70,14 +82,18 @@ def test_dataset_loads_offline_with_expected_content(recorded):
 
 
 def test_recorded_actions_replay_to_success(recorded):
-    envs = {task: MetaworldStateEnv(task, render_mode=None) for task in TASKS.split(",")}  # reused across replays
+    envs = {
+        task: MetaworldStateEnv(task, render_mode=None) for task in TASKS.split(",")
+    }  # reused across replays
     try:
         for perturb in ("true", "false"):
             dataset = LeRobotDataset("local/metaworld_reach-v3_window-close-v3", root=recorded[perturb])
             actions = _episode_actions(dataset)
             for record in load_recorded_episodes(recorded[perturb]):
                 episode_actions = actions[record["episode_index"]]
-                assert replay_success(record["task"], record["seed"], episode_actions, env=envs[record["task"]])
+                assert replay_success(
+                    record["task"], record["seed"], episode_actions, env=envs[record["task"]]
+                )
         # A fresh env (the default) gives the same answer.
         assert replay_success(record["task"], record["seed"], episode_actions)
     finally:
@@ -120,7 +136,9 @@ def test_bad_inputs_raise_clear_errors(tmp_path):
         main(["--tasks=push-v3,pick-v3", f"--root={tmp_path / 'a'}"])
     with pytest.raises(ValueError, match="episodes_per_task: expected an integer >= 1, got 0"):
         main(["--episodes_per_task=0", f"--root={tmp_path / 'b'}"])
-    with pytest.raises(ValueError, match=r"max_attempts_per_task: expected an integer >= episodes_per_task \(5\)"):
+    with pytest.raises(
+        ValueError, match=r"max_attempts_per_task: expected an integer >= episodes_per_task \(5\)"
+    ):
         RecordMetaworldConfig(tasks="reach-v3", episodes_per_task=5, max_attempts_per_task=2)
     with pytest.raises(ValueError, match="perturbation.speed_min/speed_max"):
         PerturbationConfig(speed_min=1.5, speed_max=1.0)

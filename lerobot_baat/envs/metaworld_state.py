@@ -52,7 +52,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
@@ -167,7 +166,8 @@ def _import_metaworld():
         import mujoco
     except ImportError as err:
         raise ImportError(
-            "env.type=metaworld_state needs MuJoCo and MetaWorld: pip install 'lerobot_policy_baat[metaworld]'"
+            "env.type=metaworld_state needs MuJoCo and MetaWorld: "
+            "pip install 'lerobot_policy_baat[metaworld]'"
         ) from err
     except Exception as err:  # e.g. MUJOCO_GL=osmesa without a working OSMesa: PyOpenGL fails at import
         raise RuntimeError(
@@ -182,7 +182,10 @@ def _import_metaworld():
         ) from err
     from metaworld.sawyer_xyz_env import SawyerMocapBase
 
-    if getattr(mujoco, "mjNEQDATA", 11) != 11 and SawyerMocapBase.reset_mocap_welds is not _patched_reset_mocap_welds:
+    if (
+        getattr(mujoco, "mjNEQDATA", 11) != 11
+        and SawyerMocapBase.reset_mocap_welds is not _patched_reset_mocap_welds
+    ):
         logger.debug("Patching MetaWorld reset_mocap_welds for mjNEQDATA=%s", mujoco.mjNEQDATA)
         SawyerMocapBase.reset_mocap_welds = _patched_reset_mocap_welds
     return metaworld
@@ -202,9 +205,8 @@ def normalize_task_name(name: str) -> str:
 def task_groups() -> dict[str, tuple[str, ...]]:
     """Named task lists: MetaWorld's ``mt10``/``mt25``/``mt50`` and LeRobot's difficulty groups."""
     _import_metaworld()
-    from metaworld import env_dict
-
     from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS
+    from metaworld import env_dict
 
     groups = {
         "mt10": tuple(env_dict.MT10_V3),
@@ -426,12 +428,16 @@ class MetaworldStateEnv(gym.Env):
                 raise RuntimeError(self._render_error(f"MUJOCO_GL must be one of {list(_GL_BACKENDS)}"))
 
             if mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_CAMERA, self.camera_name) < 0:
-                cams = [mujoco.mj_id2name(env.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(env.model.ncam)]
+                cams = [
+                    mujoco.mj_id2name(env.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(env.model.ncam)
+                ]
                 raise ValueError(f"camera_name: expected one of {cams}, got {self.camera_name!r}")
             w, h = self._render_size
             env.model.vis.global_.offwidth = max(int(env.model.vis.global_.offwidth), w)
             env.model.vis.global_.offheight = max(int(env.model.vis.global_.offheight), h)
-            self._renderer = MujocoRenderer(env.model, env.data, width=w, height=h, camera_name=self.camera_name)
+            self._renderer = MujocoRenderer(
+                env.model, env.data, width=w, height=h, camera_name=self.camera_name
+            )
         try:
             image = self._renderer.render("rgb_array")
         except Exception as err:
@@ -445,8 +451,8 @@ class MetaworldStateEnv(gym.Env):
     def _render_error(reason: str) -> str:
         return (
             f"MetaworldStateEnv: rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} ({reason}). "
-            "Rendering needs an OpenGL backend: on a headless Linux machine set MUJOCO_GL=egl before starting "
-            "Python (osmesa does not work with mujoco 4); or use obs_type='state' without render() "
+            "Rendering needs an OpenGL backend: on a headless Linux machine set MUJOCO_GL=egl before "
+            "starting Python (osmesa does not work with mujoco 4); or use obs_type='state' without render() "
             "(lerobot-eval renders videos)."
         )
 
@@ -549,7 +555,9 @@ class MetaworldStateEnvConfig(EnvConfig):
             "visualization_height": self.visualization_height,
         }
 
-    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+    def create_envs(
+        self, n_envs: int, use_async_envs: bool = False
+    ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         """``{suite: {task_id: VectorEnv}}`` with ``n_envs`` copies of each task.
 
         Async (``use_async_envs`` and ``n_envs > 1``): LeRobot's lazy forkserver AsyncVectorEnv, whose

@@ -1,0 +1,22 @@
+# BAAT policy on MetaWorld-state, CPU preset (2 cores). Stage 2 only: pass the tokenizer trained with
+# configs/tokenizer_cpu.yaml as --policy.tokenizer_path. Used by scripts/quickstart.sh --preset cpu:
+#   lerobot-train --config_path=configs/baat_metaworld_cpu.yaml --policy.tokenizer_path=TOK \
+#     --dataset.repo_id=ID --dataset.root=DIR --output_dir=OUT
+steps: 6000
+batch_size: 64
+num_workers: 1
+log_freq: 200
+save_freq: 2000
+env_eval_freq: 0
+policy:
+  type: baat
+  device: cpu
+  push_to_hub: false
+  n_action_steps: 16
+  dim_model: 128
+  n_layers: 2
+  n_heads: 4
+  dim_feedforward: 512
+  dropout: 0.1
+  optimizer_lr: 0.001
+  scheduler_warmup_steps: 200

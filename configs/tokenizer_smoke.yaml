@@ -1,0 +1,16 @@
+# BAAT tokenizer, smoke preset: proves the plumbing in seconds (not a useful tokenizer).
+steps: 60
+batch_size: 64
+lr: 0.002
+warmup_steps: 10
+save_freq: 30
+log_freq: 20
+eval_fraction: 0.1
+tokenizer:
+  d_model: 64
+  encoder_layers: 1
+  decoder_layers: 1
+  n_heads: 4
+  dropout: 0.0
+  num_pairs: 16
+  matching_increments: false

@@ -1,0 +1,109 @@
+"""Replay success rate (paper Table IV): execute a tokenizer's reconstruction of each demonstration.
+
+For every recorded MetaWorld episode, the demonstration's actions are cut into windows of H steps every
+`n_action_steps` steps (the policy's execution schedule). Each window is encoded and decoded, with the
+previously *reconstructed and executed* action as history (absent for the first window, as at run
+time), and the first `n_action_steps` decoded actions are executed from the episode's initial state
+(same seed). The success rate of these replays sits next to the reconstruction MSE (normalized units).
+
+    python -m lerobot_baat.replay_sr --tokenizer=OUT/tokenizer/tokenizer --dataset_root=OUT/data \
+        [--repo_id=local/metaworld_cpu] [--n_action_steps=16] [--max_episodes_per_task=5] [--out=replay.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from lerobot_baat.chunks import load_episode_actions
+from lerobot_baat.envs.metaworld_state import MetaworldStateEnv, replay_success
+from lerobot_baat.record_metaworld import load_recorded_episodes
+from lerobot_baat.tokenizer import BAATTokenizer
+
+logger = logging.getLogger(__name__)
+
+
+@torch.no_grad()
+def reconstruct_episode(tokenizer: BAATTokenizer, actions: np.ndarray, n_action_steps: int) -> tuple[np.ndarray, float]:
+    """(T, D) demo actions -> (T, D) executed reconstruction and its MSE in normalized units."""
+    h = tokenizer.config.horizon
+    t_len = len(actions)
+    acts = torch.from_numpy(actions).float()
+    out, history = [], None
+    for start in range(0, t_len, n_action_steps):
+        rows = torch.clamp(torch.arange(start, start + h), max=t_len - 1)  # padded as LeRobot pads
+        chunk = acts[rows][None]  # (1, H, D)
+        recon = tokenizer.decode(tokenizer.encode(chunk), history)[0]  # (H, D)
+        executed = recon[: min(n_action_steps, t_len - start)]
+        out.append(executed)
+        history = executed[-1:].clone()  # the action executed just before the next window
+    recon = torch.cat(out)  # (T, D)
+    mse = float((tokenizer.normalize(recon) - tokenizer.normalize(acts)).pow(2).mean())
+    return recon.numpy(), mse
+
+
+def replay_success_rate(
+    tokenizer: BAATTokenizer, repo_id: str, root: str, n_action_steps: int = 16, max_episodes_per_task: int | None = None
+) -> dict:
+    if not 1 <= n_action_steps <= tokenizer.config.horizon:
+        raise ValueError(f"n_action_steps must be in [1, {tokenizer.config.horizon}], got {n_action_steps}")
+    data = load_episode_actions(repo_id, root)
+    bounds = {ep: (s, e) for ep, s, e in data.episode_bounds()}
+    per_task: dict[str, list[float]] = defaultdict(list)
+    mses, gt_ok = [], []
+    envs: dict[str, MetaworldStateEnv] = {}
+    episodes = load_recorded_episodes(root)
+    for rec in tqdm(episodes, desc="replay"):
+        task = rec["task"]
+        if max_episodes_per_task is not None and len(per_task[task]) >= max_episodes_per_task:
+            continue
+        s, e = bounds[rec["episode_index"]]
+        env = envs.setdefault(task, MetaworldStateEnv(task, render_mode=None))
+        recon, mse = reconstruct_episode(tokenizer, data.actions[s:e], n_action_steps)
+        per_task[task].append(float(replay_success(task, rec["seed"], recon, env=env)))
+        gt_ok.append(float(replay_success(task, rec["seed"], data.actions[s:e], env=env)))
+        mses.append(mse)
+    for env in envs.values():
+        env.close()
+    return {
+        "replay_success_rate": float(np.mean([x for v in per_task.values() for x in v])),
+        "ground_truth_replay_success_rate": float(np.mean(gt_ok)),
+        "recon_mse_normalized": float(np.mean(mses)),
+        "n_episodes": len(mses),
+        "n_action_steps": n_action_steps,
+        "per_task": {t: float(np.mean(v)) for t, v in sorted(per_task.items())},
+    }
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--tokenizer", required=True, help="tokenizer directory or hub id")
+    p.add_argument("--dataset_root", required=True, help="a dataset written by lerobot-baat-record-metaworld")
+    p.add_argument("--repo_id", default=None, help="its repo id (default: read from the recording metadata)")
+    p.add_argument("--n_action_steps", type=int, default=16)
+    p.add_argument("--max_episodes_per_task", type=int, default=None)
+    p.add_argument("--out", type=Path, default=None, help="write the result JSON here")
+    args = p.parse_args()
+    meta = json.loads((Path(args.dataset_root) / "meta" / "baat_record_seeds.json").read_text())
+    tokenizer = BAATTokenizer.from_pretrained(args.tokenizer)
+    result = replay_success_rate(
+        tokenizer, args.repo_id or meta["repo_id"], args.dataset_root, args.n_action_steps, args.max_episodes_per_task
+    )
+    logger.info("Replay SR %.3f (ground truth %.3f), recon MSE %.5f over %d episodes",
+                result["replay_success_rate"], result["ground_truth_replay_success_rate"],
+                result["recon_mse_normalized"], result["n_episodes"])
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

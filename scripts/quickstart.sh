@@ -1,0 +1,108 @@
+#!/usr/bin/env bash
+# BAAT on MetaWorld-state, end to end, in one output folder:
+#   record scripted demos -> train the tokenizer -> train the policy -> lerobot-eval on unseen seeds
+#   -> replay SR of the tokenizer -> per-task success table (markdown), JSON, PNG, commands, timings.
+#
+#   scripts/quickstart.sh --preset smoke|cpu|paper [--out DIR]
+#
+# smoke: 3 tasks x 3 demos, seconds-long trainings, 2 eval episodes per task (plumbing, < 10 min on 2 cores)
+# cpu:   MT50 x 10 demos, CPU-sized tokenizer and policy, 10 eval episodes per task (the real CPU run)
+# paper: MT50 x 50 demos, the paper's sizes, 50 eval episodes per task (for a GPU)
+set -euo pipefail
+
+PRESET=""
+OUT=""
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --preset) PRESET="$2"; shift 2 ;;
+    --preset=*) PRESET="${1#*=}"; shift ;;
+    --out) OUT="$2"; shift 2 ;;
+    --out=*) OUT="${1#*=}"; shift ;;
+    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
+    *) echo "quickstart.sh: unknown argument '$1' (expected --preset smoke|cpu|paper [--out DIR])" >&2; exit 2 ;;
+  esac
+done
+
+case "$PRESET" in
+  smoke) TASKS="reach-v3,button-press-v3,drawer-close-v3"; DEMOS=3; EVAL_EPISODES=2; EVAL_BATCH=2; EPISODE_LENGTH=200 ;;
+  cpu)   TASKS="mt50"; DEMOS=10; EVAL_EPISODES=10; EVAL_BATCH=10; EPISODE_LENGTH=500 ;;
+  paper) TASKS="mt50"; DEMOS=50; EVAL_EPISODES=50; EVAL_BATCH=25; EPISODE_LENGTH=500 ;;
+  *) echo "quickstart.sh: --preset must be one of smoke, cpu, paper; got '${PRESET}'" >&2; exit 2 ;;
+esac
+
+HERE="$(cd "$(dirname "$0")/.." && pwd)"
+OUT="${OUT:-outputs/quickstart_${PRESET}}"
+if [[ -e "$OUT" ]]; then
+  echo "quickstart.sh: output folder '$OUT' already exists; remove it or pass --out DIR" >&2
+  exit 2
+fi
+mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"
+REPO_ID="local/metaworld_${PRESET}"
+EVAL_SEED=1000  # lerobot-eval's default; the recorder's demo seeds start at 100000 (checked below)
+export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+PY="${PYTHON:-python}"
+
+: > "$OUT/commands.txt"
+: > "$OUT/timings.txt"
+run() {  # run NAME CMD...: log the command, time it, keep its output
+  local name="$1"; shift
+  printf '%q ' "$@" >> "$OUT/commands.txt"; echo >> "$OUT/commands.txt"
+  local t0=$SECONDS
+  echo "== [$name] $*"
+  "$@" > "$OUT/log_${name}.txt" 2>&1 || { echo "quickstart.sh: step '$name' failed; see $OUT/log_${name}.txt" >&2; tail -n 30 "$OUT/log_${name}.txt" >&2; exit 1; }
+  echo "$name $((SECONDS - t0))" >> "$OUT/timings.txt"
+  echo "   done in $((SECONDS - t0)) s"
+}
+
+run record lerobot-baat-record-metaworld --tasks="$TASKS" --episodes_per_task="$DEMOS" \
+  --root="$OUT/data" --repo_id="$REPO_ID" --episode_length="$EPISODE_LENGTH"
+
+"$PY" - "$OUT/data" "$EVAL_SEED" "$EVAL_EPISODES" <<'EOF'
+import sys
+from lerobot_baat.record_metaworld import load_recorded_seeds
+used = {s for seeds in load_recorded_seeds(sys.argv[1], include_dropped=True).values() for s in seeds}
+start, n = int(sys.argv[2]), int(sys.argv[3])
+clash = sorted(used & set(range(start, start + n)))
+if clash:
+    sys.exit(f"quickstart.sh: evaluation seeds {clash} were used by the demonstrations")
+EOF
+
+run tokenizer lerobot-baat-train-tokenizer --config_path="$HERE/configs/tokenizer_${PRESET}.yaml" \
+  --dataset.repo_id="$REPO_ID" --dataset.root="$OUT/data" --output_dir="$OUT/tokenizer"
+
+run replay "$PY" -m lerobot_baat.replay_sr --tokenizer="$OUT/tokenizer/tokenizer" --dataset_root="$OUT/data" \
+  --repo_id="$REPO_ID" --max_episodes_per_task=3 --out="$OUT/replay_sr.json"
+
+run policy lerobot-train --config_path="$HERE/configs/baat_metaworld_${PRESET}.yaml" \
+  --policy.tokenizer_path="$OUT/tokenizer/tokenizer" --dataset.repo_id="$REPO_ID" --dataset.root="$OUT/data" \
+  --output_dir="$OUT/policy" --job_name="baat_${PRESET}"
+
+# --eval.recording=true keeps the rollouts as a dataset instead of rendering videos: software GL
+# renders ~6 frames/s here, which would dominate an MT50 evaluation.
+run eval lerobot-eval --policy.path="$OUT/policy/checkpoints/last/pretrained_model" \
+  --env.type=metaworld_state --env.task="$TASKS" --env.episode_length="$EPISODE_LENGTH" \
+  --eval.n_episodes="$EVAL_EPISODES" --eval.batch_size="$EVAL_BATCH" --eval.use_async_envs=false \
+  --eval.recording=true --seed="$EVAL_SEED" --output_dir="$OUT/eval"
+
+"$PY" - "$OUT" "$PRESET" "$TASKS" "$DEMOS" "$EVAL_EPISODES" "$EVAL_SEED" <<'EOF'
+import json, os, platform, sys
+from pathlib import Path
+from lerobot_baat.metaworld_report import load_eval_info, write_report
+out, preset, tasks, demos, n_eval, seed = sys.argv[1:]
+times = dict(line.split() for line in Path(out, "timings.txt").read_text().splitlines())
+tok = json.loads(Path(out, "tokenizer", "tokenizer", "metrics.json").read_text())
+replay = json.loads(Path(out, "replay_sr.json").read_text())
+notes = [
+    f"preset `{preset}`: tasks `{tasks}`, {demos} perturbed scripted demos per task",
+    f"evaluation: {n_eval} episodes per task, lerobot-eval seeds {seed}..{int(seed) + int(n_eval) - 1} (never used by the demos)",
+    "wall time (s): " + ", ".join(f"{k} {v}" for k, v in times.items()),
+    f"tokenizer: held-out recon MSE {tok['recon_mse_normalized']:.4f} (normalized); replay SR "
+    f"{100 * replay['replay_success_rate']:.0f}% on {replay['n_episodes']} demos (ground-truth replay "
+    f"{100 * replay['ground_truth_replay_success_rate']:.0f}%)",
+    f"machine: {platform.machine()}, {os.cpu_count()} CPUs",
+]
+paths = write_report({"baat": load_eval_info(Path(out, "eval"), tasks)}, out, f"BAAT on MetaWorld ({preset})", notes)
+print(Path(paths["markdown"]).read_text())
+EOF
+echo "quickstart.sh: results in $OUT (results.md, results.json, results.png, commands.txt)"
