@@ -2,11 +2,11 @@
 # configs/tokenizer_cpu.yaml as --policy.tokenizer_path. Used by scripts/quickstart.sh --preset cpu:
 #   lerobot-train --config_path=configs/baat_metaworld_cpu.yaml --policy.tokenizer_path=TOK \
 #     --dataset.repo_id=ID --dataset.root=DIR --output_dir=OUT
-steps: 6000
+steps: 5000
 batch_size: 64
 num_workers: 1
 log_freq: 200
-save_freq: 2000
+save_freq: 2500
 env_eval_freq: 0
 policy:
   type: baat

@@ -235,20 +235,22 @@ class ChunkDecoder(nn.Module):
 
     def __init__(
         self,
+        *,
         action_dim: int,
         horizon: int,
         num_slots: int,
         code_dim: int,
-        d_model: int = 256,
-        n_layers: int = 4,
-        n_heads: int = 8,
-        dim_feedforward: int = 1024,
-        dropout: float = 0.0,
-        residual_dims: Sequence[int] = (),
-        use_history: bool = True,
-        num_inference_steps: int = 10,
-        smooth_l1_beta: float = 0.1,
+        d_model: int,
+        n_layers: int,
+        n_heads: int,
+        dim_feedforward: int,
+        dropout: float,
+        residual_dims: Sequence[int],
+        use_history: bool,
+        num_inference_steps: int,
+        smooth_l1_beta: float,
     ):
+        # Defaults and argument docs live in `make_decoder`, the one public constructor.
         super().__init__()
         for name, value in (
             ("action_dim", action_dim),
@@ -272,7 +274,9 @@ class ChunkDecoder(nn.Module):
         if not smooth_l1_beta > 0:
             raise ValueError(f"ChunkDecoder expects smooth_l1_beta > 0, got smooth_l1_beta={smooth_l1_beta}")
         residual_dims = [int(d) for d in residual_dims]
-        if len(set(residual_dims)) != len(residual_dims) or any(not 0 <= d < action_dim for d in residual_dims):
+        if len(set(residual_dims)) != len(residual_dims) or any(
+            not 0 <= d < action_dim for d in residual_dims
+        ):
             raise ValueError(
                 f"ChunkDecoder expects residual_dims to be distinct indices in [0, action_dim={action_dim}), "
                 f"got residual_dims={residual_dims}"
@@ -460,11 +464,15 @@ class ChunkDecoder(nn.Module):
                 f"ChunkDecoder expects z_q of shape (B, L={lm[0]}, M={lm[1]}), got {_shape(z_q)}"
             )
         if not z_q.is_floating_point() or not torch.isfinite(z_q).all():
-            raise ValueError(f"ChunkDecoder expects z_q to be finite floats, got dtype {z_q.dtype} with NaN/inf")
+            raise ValueError(
+                f"ChunkDecoder expects z_q to be finite floats, got dtype {z_q.dtype} with NaN/inf"
+            )
         b = z_q.shape[0]
         if history_mask is not None:
             if not isinstance(history_mask, Tensor) or tuple(history_mask.shape) != (b,):
-                raise ValueError(f"ChunkDecoder expects history_mask of shape (B={b},), got {_shape(history_mask)}")
+                raise ValueError(
+                    f"ChunkDecoder expects history_mask of shape (B={b},), got {_shape(history_mask)}"
+                )
             if history_mask.dtype != torch.bool:
                 raise ValueError(f"ChunkDecoder expects history_mask of dtype bool, got {history_mask.dtype}")
             if history is None and bool(history_mask.any()):
@@ -472,13 +480,14 @@ class ChunkDecoder(nn.Module):
         if history is not None:
             if not isinstance(history, Tensor) or tuple(history.shape) != (b, self.action_dim):
                 raise ValueError(
-                    f"ChunkDecoder expects history of shape (B={b}, D={self.action_dim}), got {_shape(history)}"
+                    f"ChunkDecoder expects history of shape (B={b}, D={self.action_dim}), "
+                    f"got {_shape(history)}"
                 )
             present = history if history_mask is None else history[history_mask]
             if not history.is_floating_point() or not torch.isfinite(present).all():
                 raise ValueError(
-                    f"ChunkDecoder expects history to be finite floats where present, got dtype {history.dtype} "
-                    "with NaN/inf"
+                    f"ChunkDecoder expects history to be finite floats where present, "
+                    f"got dtype {history.dtype} with NaN/inf"
                 )
         if actions is None:
             return None
@@ -511,8 +520,8 @@ class DiffusionChunkDecoder(ChunkDecoder):
 
     kind = "diffusion"
 
-    def __init__(self, *args, num_train_timesteps: int = 100, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(self, *, num_train_timesteps: int, **kwargs):
+        super().__init__(**kwargs)
         if not isinstance(num_train_timesteps, int) or num_train_timesteps < 2:
             raise ValueError(
                 f"DiffusionChunkDecoder expects num_train_timesteps to be an integer >= 2, "
@@ -520,8 +529,8 @@ class DiffusionChunkDecoder(ChunkDecoder):
             )
         if self.num_inference_steps > num_train_timesteps:
             raise ValueError(
-                f"DiffusionChunkDecoder expects num_inference_steps <= num_train_timesteps={num_train_timesteps}, "
-                f"got num_inference_steps={self.num_inference_steps}"
+                "DiffusionChunkDecoder expects num_inference_steps <= num_train_timesteps="
+                f"{num_train_timesteps}, got num_inference_steps={self.num_inference_steps}"
             )
         self.num_train_timesteps = num_train_timesteps
         self.register_buffer("alpha_bar", cosine_alpha_bar(num_train_timesteps), persistent=False)  # (T,)
@@ -630,30 +639,42 @@ def make_decoder(
     num_inference_steps: int = 10,
     smooth_l1_beta: float = 0.1,
 ) -> ChunkDecoder:
-    """Build the decoder variant `kind` ("diffusion", "flow" or "transformer").
+    """Build the decoder variant `kind`.
 
-    `num_train_timesteps` only applies to "diffusion"; `num_inference_steps` to "diffusion" and "flow".
+    Args:
+        kind: "diffusion" (the paper's), "flow" or "transformer" (see the module docstring).
+        action_dim: D. horizon: H, the chunk length. num_slots: L. code_dim: M, FSQ factors per slot.
+        d_model, n_layers, n_heads, dim_feedforward, dropout: backbone size; d_model % n_heads == 0.
+        residual_dims: action dims predicted as offsets from a_{t-1} (the paper's arm joints); the
+            others are absolute. Ignored when use_history is False.
+        use_history: condition on a_{t-1}; if False history arguments are accepted and ignored.
+        num_train_timesteps: T of the discrete cosine schedule ("diffusion" only).
+        num_inference_steps: default sampler steps ("diffusion": DDIM steps <= T; "flow": Euler steps).
+        smooth_l1_beta: rho's quadratic-to-linear switch in eq. 5, in normalized action units. 0.1
+            measured slightly better than 1.0 held-out (README "Decoder"); 1.0 is nearly MSE there.
     """
     if kind not in _DECODER_CLASSES:
         raise ValueError(f"make_decoder expects kind in {DECODER_KINDS}, got kind={kind!r}")
-    kwargs = dict(
-        action_dim=action_dim,
-        horizon=horizon,
-        num_slots=num_slots,
-        code_dim=code_dim,
-        d_model=d_model,
-        n_layers=n_layers,
-        n_heads=n_heads,
-        dim_feedforward=dim_feedforward,
-        dropout=dropout,
-        residual_dims=residual_dims,
-        use_history=use_history,
-        num_inference_steps=num_inference_steps,
-        smooth_l1_beta=smooth_l1_beta,
-    )
+    kwargs = {
+        "action_dim": action_dim,
+        "horizon": horizon,
+        "num_slots": num_slots,
+        "code_dim": code_dim,
+        "d_model": d_model,
+        "n_layers": n_layers,
+        "n_heads": n_heads,
+        "dim_feedforward": dim_feedforward,
+        "dropout": dropout,
+        "residual_dims": residual_dims,
+        "use_history": use_history,
+        "num_inference_steps": num_inference_steps,
+        "smooth_l1_beta": smooth_l1_beta,
+    }
     if kind == "diffusion":
         kwargs["num_train_timesteps"] = num_train_timesteps
-    return _DECODER_CLASSES[kind](**kwargs)
+    decoder = _DECODER_CLASSES[kind](**kwargs)
+    logger.debug("built %s decoder with %d parameters", kind, sum(p.numel() for p in decoder.parameters()))
+    return decoder
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -18,31 +18,22 @@ RESIDUAL_DIMS = [0, 1]
 NOISY_KINDS = ("diffusion", "flow")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # Models this small run 10-50x slower with 2 intra-op threads than with 1 on the 2-core test VM.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def tiny(kind, **overrides):
-    kwargs = dict(
-        action_dim=D,
-        horizon=H,
-        num_slots=L,
-        code_dim=M,
-        d_model=32,
-        n_layers=2,
-        n_heads=4,
-        dim_feedforward=64,
-        dropout=0.0,
-        residual_dims=RESIDUAL_DIMS,
-        use_history=True,
-        num_train_timesteps=50,
-        num_inference_steps=5,
-    )
+    kwargs = {
+        "action_dim": D,
+        "horizon": H,
+        "num_slots": L,
+        "code_dim": M,
+        "d_model": 32,
+        "n_layers": 2,
+        "n_heads": 4,
+        "dim_feedforward": 64,
+        "dropout": 0.0,
+        "residual_dims": RESIDUAL_DIMS,
+        "use_history": True,
+        "num_train_timesteps": 50,
+        "num_inference_steps": 5,
+    }
     kwargs.update(overrides)
     torch.manual_seed(0)
     return make_decoder(kind, **kwargs)
@@ -59,7 +50,9 @@ def randomize_zero_init(decoder):
 
 
 def inputs(b=B, seed=0):
-    """(actions (b, H, D), z_q (b, L, M) on a 5-level grid, history (b, D), history_mask (b,), first absent)."""
+    """-> actions (b, H, D), z_q (b, L, M) on a 5-level grid, history (b, D), history_mask (b,).
+
+    Row 0's history is absent."""
     g = torch.Generator().manual_seed(seed)
     actions = torch.randn(b, H, D, generator=g)
     z_q = (torch.randint(0, 5, (b, L, M), generator=g).float() - 2) / 2
@@ -156,7 +149,9 @@ def test_sampler_with_the_exact_denoiser_transports_noise_to_gaussian_data(kind)
     out = dec.sample(z_q, num_steps=50, generator=torch.Generator().manual_seed(0))  # (512, H, D)
     assert abs(out.mean().item() - mu) < 0.02
     assert abs(out.std().item() - sd) < 0.02
-    torch.testing.assert_close(dec.sample(z_q[:2], num_steps=10), torch.full((2, H, D), mu), atol=1e-3, rtol=0)
+    torch.testing.assert_close(
+        dec.sample(z_q[:2], num_steps=10), torch.full((2, H, D), mu), atol=1e-3, rtol=0
+    )
 
 
 @pytest.mark.parametrize("kind", NOISY_KINDS)
@@ -181,10 +176,9 @@ def test_forward_process_follows_the_sampler_convention(kind):
 def test_the_timestep_reaches_the_prediction(kind):
     dec = randomize_zero_init(tiny(kind)).eval()
     actions, z_q, history, history_mask = inputs()
-    low, high = (torch.full((B,), 5), torch.full((B,), 40)) if kind == "diffusion" else (
-        torch.full((B,), 0.9),
-        torch.full((B,), 0.1),
-    )
+    # Little noise vs much noise, in each variant's units.
+    low, high = (5, 40) if kind == "diffusion" else (0.9, 0.1)
+    low, high = torch.full((B,), low), torch.full((B,), high)
     out_low = dec.predict_clean(actions, low, z_q, history, history_mask)
     out_high = dec.predict_clean(actions, high, z_q, history, history_mask)
     assert (out_low - out_high).abs().max() > 1e-3
@@ -193,7 +187,10 @@ def test_the_timestep_reaches_the_prediction(kind):
 @pytest.mark.parametrize("kind", DECODER_KINDS)
 def test_zero_head_predicts_the_residual_anchor(kind):
     dec = tiny(kind)
-    assert torch.count_nonzero(dec.backbone.head.weight) == 0 and torch.count_nonzero(dec.backbone.head.bias) == 0
+    assert (
+        torch.count_nonzero(dec.backbone.head.weight) == 0
+        and torch.count_nonzero(dec.backbone.head.bias) == 0
+    )
     _, z_q, history, history_mask = inputs()
     m = torch.tensor([1.0, 1.0, 0.0, 0.0])
     expected = m * history[:, None, :] * history_mask[:, None, None]  # (B, 1, D): absent -> zeros
@@ -214,11 +211,10 @@ def test_absent_history_rows_are_never_read(kind):
     out = dec.sample(z_q, garbage, history_mask)
     assert torch.isfinite(out).all()
     assert torch.equal(out, dec.sample(z_q, zeros, history_mask))
-    loss_args = dict(reduction="none")
     torch.manual_seed(5)
-    loss_garbage = dec.compute_loss(actions, z_q, garbage, history_mask, **loss_args)
+    loss_garbage = dec.compute_loss(actions, z_q, garbage, history_mask, reduction="none")
     torch.manual_seed(5)
-    assert torch.equal(loss_garbage, dec.compute_loss(actions, z_q, zeros, history_mask, **loss_args))
+    assert torch.equal(loss_garbage, dec.compute_loss(actions, z_q, zeros, history_mask, reduction="none"))
 
 
 @pytest.mark.parametrize("kind", DECODER_KINDS)
@@ -290,6 +286,22 @@ def test_masked_loss_ignores_invalid_elements(kind):
         assert not torch.equal(ref, loss(valid_changed))
 
 
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_training_prediction_returns_the_prediction_behind_the_loss(kind):
+    dec = randomize_zero_init(tiny(kind))
+    actions, z_q, history, history_mask = inputs()
+    valid = torch.ones(B, H, dtype=torch.bool)
+    valid[1, 6:] = False
+    args = (actions, z_q, history, history_mask, valid)
+    pred, loss = dec.training_prediction(*args, reduction="none", generator=torch.Generator().manual_seed(0))
+    assert pred.shape == (B, H, D)
+    torch.testing.assert_close(
+        loss, masked_smooth_l1(pred, actions, valid[..., None].expand(B, H, D), dec.smooth_l1_beta, "none")
+    )
+    same = dec.compute_loss(*args, reduction="none", generator=torch.Generator().manual_seed(0))
+    assert torch.equal(loss, same)
+
+
 def test_masked_smooth_l1_matches_eq5():
     pred = torch.zeros(2, 2, 1)
     target = torch.tensor([[[0.5], [3.0]], [[2.0], [0.0]]])
@@ -319,7 +331,9 @@ def test_cosine_schedule_and_ddim_steps():
     assert steps == list(range(99, -1, -1))
 
 
-@pytest.mark.parametrize("kind,steps,lr", [("diffusion", 300, 1e-2), ("flow", 300, 1e-2), ("transformer", 150, 3e-3)])
+@pytest.mark.parametrize(
+    "kind,steps,lr", [("diffusion", 300, 1e-2), ("flow", 300, 1e-2), ("transformer", 150, 3e-3)]
+)
 def test_overfits_a_tiny_dataset(kind, steps, lr):
     torch.manual_seed(0)
     n = 8
@@ -356,19 +370,39 @@ def _bad_calls():
     nan_h = history.clone()
     nan_h[1, 0] = float("nan")  # row 1 is present
     return [
-        ("z_q wrong L", lambda d: d.sample(z_q[:, :3]), r"z_q of shape \(B, L=4, M=4\), got shape \(3, 3, 4\)"),
+        (
+            "z_q wrong L",
+            lambda d: d.sample(z_q[:, :3]),
+            r"z_q of shape \(B, L=4, M=4\), got shape \(3, 3, 4\)",
+        ),
         ("z_q wrong M", lambda d: d.sample(z_q[..., :2]), r"z_q of shape .*got shape \(3, 4, 2\)"),
         ("z_q 2-D", lambda d: d.sample(z_q[0]), r"z_q of shape .*got shape \(4, 4\)"),
         ("z_q NaN", lambda d: d.sample(nan_z), r"z_q to be finite"),
-        ("actions wrong H", lambda d: d.compute_loss(actions[:, :5], z_q), r"actions of shape \(B=3, H=8, D=4\)"),
-        ("actions wrong D", lambda d: d.compute_loss(actions[..., :2], z_q), r"actions of shape .*\(3, 8, 2\)"),
+        (
+            "actions wrong H",
+            lambda d: d.compute_loss(actions[:, :5], z_q),
+            r"actions of shape \(B=3, H=8, D=4\)",
+        ),
+        (
+            "actions wrong D",
+            lambda d: d.compute_loss(actions[..., :2], z_q),
+            r"actions of shape .*\(3, 8, 2\)",
+        ),
         ("actions wrong B", lambda d: d.compute_loss(actions[:2], z_q), r"actions of shape .*\(2, 8, 4\)"),
         ("actions inf", lambda d: d.compute_loss(inf_a, z_q), r"actions to be finite"),
-        ("history shape", lambda d: d.sample(z_q, history[:, :2]), r"history of shape \(B=3, D=4\), got shape"),
+        (
+            "history shape",
+            lambda d: d.sample(z_q, history[:, :2]),
+            r"history of shape \(B=3, D=4\), got shape",
+        ),
         ("history NaN", lambda d: d.sample(z_q, nan_h, history_mask), r"history to be finite"),
         ("mask shape", lambda d: d.sample(z_q, history, history_mask[:2]), r"history_mask of shape \(B=3,\)"),
         ("mask dtype", lambda d: d.sample(z_q, history, history_mask.float()), r"history_mask of dtype bool"),
-        ("mask no history", lambda d: d.sample(z_q, None, history_mask), r"history_mask with True .* history=None"),
+        (
+            "mask no history",
+            lambda d: d.sample(z_q, None, history_mask),
+            r"history_mask with True .* history=None",
+        ),
         (
             "valid_mask shape",
             lambda d: d.compute_loss(actions, z_q, valid_mask=torch.ones(B, H - 1, dtype=torch.bool)),
@@ -379,17 +413,24 @@ def _bad_calls():
             lambda d: d.compute_loss(actions, z_q, valid_mask=torch.ones(B, H)),
             r"valid_mask of dtype bool",
         ),
-        ("reduction", lambda d: d.compute_loss(actions, z_q, reduction="sum"), r"reduction in .*got reduction='sum'"),
-        ("num_steps", lambda d: d.sample(z_q, num_steps=0), r"num_steps to be an integer >= 1, got num_steps=0"),
+        (
+            "reduction",
+            lambda d: d.compute_loss(actions, z_q, reduction="sum"),
+            r"reduction in .*got reduction='sum'",
+        ),
+        (
+            "num_steps",
+            lambda d: d.sample(z_q, num_steps=0),
+            r"num_steps to be an integer >= 1, got num_steps=0",
+        ),
     ]
 
 
+@pytest.mark.parametrize("call,match", [pytest.param(c, m, id=label) for label, c, m in _bad_calls()])
 @pytest.mark.parametrize("kind", DECODER_KINDS)
-def test_bad_inputs_raise_value_error_naming_the_argument(kind):
-    dec = tiny(kind)
-    for label, call, match in _bad_calls():
-        with pytest.raises(ValueError, match=match):
-            call(dec)
+def test_bad_inputs_raise_value_error_naming_the_argument(kind, call, match):
+    with pytest.raises(ValueError, match=match):
+        call(tiny(kind))
 
 
 def test_bad_construction_raises_value_error():

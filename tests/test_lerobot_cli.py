@@ -102,6 +102,13 @@ def test_pretrained_tokenizer_mode(demos, work):
     assert "stage:2" in log.replace(" ", "") or "ar_loss" in log
     saved = json.loads((out / "checkpoints" / "000004" / "pretrained_model" / "config.json").read_text())
     assert saved["tokenizer"]["horizon"] == 8 and saved["tokenizer_path"].endswith("tokenizer")
+    # The documented multi-GPU launch, with one CPU process.
+    acc_out = work / "accelerate"
+    cmd = train_cmd(demos, acc_out, f"--policy.tokenizer_path={tok_out / 'tokenizer'}", "--steps=2", "--save_freq=2")
+    cmd = [c for c in cmd if not c.startswith("--policy.tokenizer.")]
+    run([str(BIN / "accelerate"), "launch", "--cpu", "--num_processes=1", "--num_machines=1",
+         "--mixed_precision=no", "--dynamo_backend=no", *cmd], work)
+    assert (acc_out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").is_file()
 
 
 def test_async_server_admits_baat(demos, work):

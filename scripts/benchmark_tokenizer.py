@@ -1,0 +1,105 @@
+"""Tokenizer costs: training step per preset, the share of Soft-DTW pair selection in it, and the speed-up
+of offline labels (table lookup) over running the encoder on every policy batch.
+
+    python scripts/benchmark_tokenizer.py [--threads 2] [--repeats 5] [--skip-paper]
+
+Random data of MetaWorld's shape (H=20, D=4); writes a markdown table to stdout and --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+from lerobot_baat.alignment import select_alignment_pairs
+from lerobot_baat.token_cache import OfflineTokenCache
+from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer_config import BAATTokenizerConfig, cpu_preset
+
+logger = logging.getLogger("benchmark_tokenizer")
+
+
+def median_ms(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1000)
+    return statistics.median(times)
+
+
+def step_costs(name: str, cfg: BAATTokenizerConfig, batch: int, repeats: int) -> dict:
+    tok = BAATTokenizer(cfg)
+    opt = torch.optim.AdamW(tok.parameters(), lr=1e-4)
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(batch, cfg.horizon, cfg.action_dim, generator=g)
+    hist, mask, groups = torch.randn(batch, cfg.action_dim, generator=g), torch.ones(batch, dtype=torch.bool), torch.arange(batch)
+
+    def step():
+        loss, _ = tok.compute_loss(a, hist, mask, groups=groups)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    step_ms = median_ms(step, repeats)
+    select_ms = median_ms(lambda: select_alignment_pairs(tok.normalize(a), None, groups, cfg), repeats)
+    return {"config": name, "batch": batch, "step_ms": step_ms, "select_ms": select_ms, "share": select_ms / step_ms}
+
+
+def offline_speedup(cfg: BAATTokenizerConfig, batch: int, repeats: int, n_frames: int = 20000) -> dict:
+    tok = BAATTokenizer(cfg).eval()
+    chunks = torch.randn(batch, cfg.horizon, cfg.action_dim)
+    labels = torch.randint(0, 5, (n_frames, cfg.num_slots, cfg.num_factors), dtype=torch.uint8)
+    cache = OfflineTokenCache(labels, torch.arange(n_frames), key="bench")
+    index = torch.randint(0, n_frames, (batch,))
+    enc = median_ms(lambda: tok.encode(chunks), repeats)
+    look = median_ms(lambda: cache.lookup(index), repeats)
+    return {"batch": batch, "encode_ms": enc, "lookup_ms": look, "speedup": enc / look}
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.INFO)
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--skip-paper", action="store_true", help="skip the paper-size step (~20 s each on 2 cores)")
+    p.add_argument("--out", type=Path, default=Path("outputs/benchmark_tokenizer.md"))
+    args = p.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    base = dict(action_dim=4, matching_increments=False)
+    rows = [step_costs("cpu preset (2+2 x 128)", cpu_preset(**base), b, args.repeats) for b in (128, 256)]
+    if not args.skip_paper:
+        rows.append(step_costs("paper (4+4 x 512)", BAATTokenizerConfig(dropout=0.0, **base), 256, max(1, args.repeats // 2)))
+    off = [offline_speedup(cpu_preset(**base), b, args.repeats) for b in (64, 256)]
+    lines = [
+        "### Tokenizer training step and pair selection (H=20, D=4, K=64 pairs, AdamW)",
+        "",
+        f"- {platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}, {torch.get_num_threads()} threads; median of {args.repeats}",
+        "",
+        "| config | batch | train step (ms) | pair selection (ms) | selection share |",
+        "|---|---:|---:|---:|---:|",
+        *[f"| {r['config']} | {r['batch']} | {r['step_ms']:.0f} | {r['select_ms']:.0f} | {100 * r['share']:.1f}% |" for r in rows],
+        "",
+        "### Offline labels vs encoding every policy batch (cpu preset tokenizer)",
+        "",
+        "| batch | encoder (ms) | table lookup (ms) | speed-up |",
+        "|---:|---:|---:|---:|",
+        *[f"| {r['batch']} | {r['encode_ms']:.1f} | {r['lookup_ms']:.3f} | {r['speedup']:.0f}x |" for r in off],
+    ]
+    table = "\n".join(lines) + "\n"
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(table)
+    print(table)  # noqa: T201 - the script's result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The README's test command: venv + test extras, then the whole suite (about 5 minutes on 2 cores).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup_venv.sh test
+export HF_HUB_OFFLINE=1 MUJOCO_GL=egl
+exec .venv/bin/python -m pytest tests -q "$@"
