@@ -13,15 +13,6 @@ P = 3
 D = 32
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    """Tiny models train fastest on one thread (and are not slowed by other processes' load)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def make_model(seed: int = 0, d_model: int = D, n_layers: int = 2, dropout: float = 0.0, **kw):
     torch.manual_seed(seed)
     return FactorizedARTransformer(

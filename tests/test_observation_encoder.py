@@ -17,14 +17,6 @@ D = 32
 B = 2
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def images(shapes: dict[str, tuple[int, int, int]], b: int = B) -> dict[str, torch.Tensor]:
     g = torch.Generator().manual_seed(0)
     return {k: torch.randn(b, *s, generator=g) for k, s in shapes.items()}

@@ -1,0 +1,64 @@
+"""Pieces of scripts/quickstart.sh beyond the LeRobot CLIs: replay SR, the report, argument errors."""
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+import torch
+from baat_testing import tiny_tokenizer_config
+
+from lerobot_baat.metaworld_report import load_eval_info, write_report
+from lerobot_baat.record_metaworld import RecordMetaworldConfig, record_metaworld
+from lerobot_baat.replay_sr import reconstruct_episode, replay_success_rate
+from lerobot_baat.tokenizer import BAATTokenizer
+
+QUICKSTART = Path(__file__).resolve().parents[1] / "scripts" / "quickstart.sh"
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    root = tmp_path_factory.mktemp("qs") / "demos"
+    record_metaworld(RecordMetaworldConfig(tasks="reach-v3", episodes_per_task=2, root=root, repo_id="local/qs", seed=3))
+    return "local/qs", root
+
+
+def test_replay_sr_of_a_tokenizer(demos):
+    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=4))
+    result = replay_success_rate(tok, demos[0], str(demos[1]), n_action_steps=6)
+    assert result["n_episodes"] == 2
+    assert result["ground_truth_replay_success_rate"] == 1.0  # the harness replays demos faithfully
+    assert 0.0 <= result["replay_success_rate"] <= 1.0 and result["recon_mse_normalized"] > 0
+    with pytest.raises(ValueError, match="n_action_steps must be in"):
+        replay_success_rate(tok, demos[0], str(demos[1]), n_action_steps=9)
+
+
+def test_reconstruction_executes_n_steps_per_window_with_executed_history():
+    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=4))
+    actions = torch.randn(23, 4).numpy()
+    recon, mse = reconstruct_episode(tok, actions, n_action_steps=6)
+    assert recon.shape == (23, 4) and mse > 0
+
+
+def test_report_from_eval_info(tmp_path):
+    info = {"per_task": [
+        {"task_group": "mt10", "task_id": 0, "metrics": {"successes": [True, False]}},
+        {"task_group": "mt10", "task_id": 1, "metrics": {"successes": [True, True]}},
+    ]}
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "eval" / "eval_info.json").write_text(json.dumps(info))
+    per_task = load_eval_info(tmp_path / "eval", "mt10")
+    assert per_task["reach-v3"]["success_rate"] == 0.5 and per_task["push-v3"]["success_rate"] == 1.0
+    paths = write_report({"baat": per_task}, tmp_path / "out", "t", ["note"])
+    assert "| **mean** | **75.0** |" in paths["markdown"].read_text()
+    assert paths["png"].stat().st_size > 1000
+    assert json.loads(paths["json"].read_text())["mean_success"]["baat"] == 0.75
+
+
+def test_quickstart_argument_errors(tmp_path):
+    bad = subprocess.run(["bash", str(QUICKSTART), "--preset", "huge"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--preset must be one of smoke, cpu, paper; got 'huge'" in bad.stderr
+    (tmp_path / "taken").mkdir()
+    taken = subprocess.run(["bash", str(QUICKSTART), "--preset", "smoke", "--out", str(tmp_path / "taken")],
+                           capture_output=True, text=True)
+    assert taken.returncode == 2 and "already exists" in taken.stderr
