@@ -4,7 +4,8 @@ Importing this package registers, in LeRobot's registries:
 - the policy type `baat` (`BAATConfig`; LeRobot finds `BAATPolicy` in `modeling_baat` and
   `make_baat_pre_post_processors` in `processor_baat` by its naming convention),
 - the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
-- the environment type `metaworld_state`.
+- the environment type `metaworld_state`,
+- the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
 LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
 """
 
@@ -16,6 +17,7 @@ except ImportError as err:  # pragma: no cover - a packaging error, not a runtim
 from lerobot_baat.configuration_baat import BAATConfig
 from lerobot_baat.envs.metaworld_state import MetaworldStateEnvConfig
 from lerobot_baat.fsq import FSQ
+from lerobot_baat.mlp_bc.configuration_mlp_bc import MLPBCConfig
 from lerobot_baat.processor_baat import BAATActionTokenizerStep, make_baat_pre_post_processors
 from lerobot_baat.schedulers import BAATTwoStageSchedulerConfig
 from lerobot_baat.tokenizer import BAATTokenizer
@@ -39,6 +41,7 @@ __all__ = [
     "BAATTokenizerConfig",
     "BAATTwoStageSchedulerConfig",
     "FSQ",
+    "MLPBCConfig",
     "MetaworldStateEnvConfig",
     "make_baat_pre_post_processors",
 ]

@@ -90,7 +90,7 @@ def write_report(results: dict[str, dict[str, dict]], out_dir: str | Path, title
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO)
+    logging.basicConfig(level=logging.INFO, force=True)
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--eval_dir", required=True, help="lerobot-eval output dir (or its eval_info.json)")
     p.add_argument("--tasks", required=True, help="the --env.task that was evaluated (e.g. mt50)")

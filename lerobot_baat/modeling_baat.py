@@ -304,10 +304,10 @@ class BAATPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict, **kwargs) -> Tensor:
         """Execute `n_action_steps` of each chunk, then replan with the last executed action as history."""
-        self.eval()
         if not self._queue:
             history = self._last_action
-            b = next(batch[k] for k in self.config.input_features if k in batch).shape[0] if self.config.input_features else None
+            self._check_observation(batch)
+            b = next(batch[k] for k in self.config.input_features).shape[0]
             if history is not None and history.shape[0] != b:
                 raise ValueError(
                     f"select_action got a batch of {b} environments but holds history for {history.shape[0]}; "

@@ -83,7 +83,7 @@ def replay_success_rate(
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s", force=True)
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tokenizer", required=True, help="tokenizer directory or hub id")
     p.add_argument("--dataset_root", required=True, help="a dataset written by lerobot-baat-record-metaworld")

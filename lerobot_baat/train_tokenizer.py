@@ -259,7 +259,7 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> BAATTokenizer:
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s", force=True)
     cfg = draccus.parse(TrainTokenizerConfig)
     tokenizer = train_tokenizer(cfg)
     logger.info("Tokenizer written to %s/tokenizer", cfg.output_dir)

@@ -136,7 +136,7 @@ def bench_one(name, policy, n_exec, args, device) -> dict:
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s", force=True)
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=96, help="select_action steps for the amortised time")
     p.add_argument("--repeats", type=int, default=5, help="chunks timed per policy (median)")

@@ -66,7 +66,7 @@ def offline_speedup(cfg: BAATTokenizerConfig, batch: int, repeats: int, n_frames
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO)
+    logging.basicConfig(level=logging.INFO, force=True)
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--repeats", type=int, default=5)

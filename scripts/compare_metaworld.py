@@ -15,9 +15,9 @@ script runs LeRobot's own command-line tools as subprocesses (each with ``OMP_NU
   tokenizer and its own policy).
 * ``act``: ``lerobot-train --policy.type=act`` at width 128 (2 encoder layers, 1 decoder layer, a
   2-layer VAE encoder; ~1.1M parameters), chunk 20, 16 executed steps, no camera backbone.
-* ``diffusion``: ``lerobot-train --policy.type=diffusion`` with a U-Net of ``down_dims=(64, 128, 256)``
-  (~4.7M parameters, of which the conv U-Net is cheap at horizon 16), 2 observation steps, horizon 16,
-  8 executed steps, DDIM with 10 inference steps.
+* ``diffusion``: ``lerobot-train --policy.type=diffusion`` with a 2-level U-Net, ``down_dims=(96, 192)``
+  (~2.6M parameters; LeRobot's default is 252M), 2 observation steps, horizon 16, 8 executed steps,
+  DDIM with 10 inference steps.
 * ``mlp_bc``: ``lerobot-train --policy.type=mlp_bc`` (3 x 256 GELU MLP, single step; ~0.14M parameters).
 
 BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
@@ -96,7 +96,7 @@ ACT_FLAGS = [
 ]
 DIFFUSION_FLAGS = [
     "--policy.type=diffusion", "--policy.n_obs_steps=2", "--policy.horizon=16", "--policy.n_action_steps=8",
-    "--policy.down_dims=[64,128,256]", "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10",
+    "--policy.down_dims=[96,192]", "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10",
     "--policy.pretrained_backbone_weights=null",
     '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}',
 ]
