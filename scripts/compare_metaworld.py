@@ -26,11 +26,15 @@ entry), so the script adds ``ENV`` with the mode each uses for the robot state (
 Diffusion: MIN_MAX); everything else is the policies' own recipe (ACT: AdamW, constant LR;
 Diffusion: Adam, cosine with warm-up; both with their own loss). Each policy then runs
 ``lerobot-eval --policy.path=<run>/checkpoints/last/pretrained_model --env.type=metaworld_state
---eval.recording=true --seed=<eval seed>``: lerobot-eval seeds episode ``i`` of every task with
+--env.render_mode=null --seed=<eval seed>``: lerobot-eval seeds episode ``i`` of every task with
 ``seed + i`` (``eval_policy``: batch ``b`` of ``n`` envs gets ``seed + b*n ... seed + b*n + n-1``), and
 the script refuses to start when any of those seeds was used by the recorder (kept or dropped;
-``load_recorded_seeds``). ``--eval.recording=true`` stops lerobot-eval rendering 10 videos per task:
-software GL renders only a few frames per second here, which would dominate the evaluation.
+``load_recorded_seeds``). ``--env.render_mode=null``: lerobot-eval renders the first 10 episodes of
+every task for videos, and software GL renders only a few frames per second here (430 s instead of 6 s
+for 4 short episodes); without a render mode the env returns no frame, so no video is written (each
+task's video thread logs a harmless ``AttributeError`` traceback) and the success flags are unchanged.
+``--eval.recording=true`` (quickstart.sh) also avoids rendering but writes every rollout frame to a
+dataset, which cost ~25% more evaluation time here.
 
 Warm-up: each method's scheduler warm-up is ``min(its default, steps // 10)`` (BAAT 200, Diffusion 500,
 MLP 100; ACT has no scheduler), so a short budget is not spent warming up.
@@ -365,13 +369,13 @@ def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -
         cmd += mlp_bc_discovery("env")
     cmd += [
         f"--policy.path={run_dir / 'train' / 'checkpoints' / 'last' / 'pretrained_model'}", "--policy.device=cpu",
-        "--env.type=metaworld_state", f"--env.task={s.tasks}",
+        "--env.type=metaworld_state", f"--env.task={s.tasks}", "--env.render_mode=null",
     ]
     if s.episode_length is not None:
         cmd.append(f"--env.episode_length={s.episode_length}")
     cmd += [
         f"--eval.n_episodes={s.eval_episodes}", f"--eval.batch_size={s.eval_batch_size}",
-        "--eval.use_async_envs=false", "--eval.recording=true", f"--seed={s.eval_seed}",
+        "--eval.use_async_envs=false", f"--seed={s.eval_seed}",
         f"--output_dir={run_dir / 'eval'}",
     ]
     return Stage("eval", cmd, logs / f"{method}_s{seed}_eval.log")
@@ -411,15 +415,21 @@ def log_tail(path: Path, n: int = 40) -> str:
     return "\n".join(lines[-n:])
 
 
-def run_stage(stage: Stage, env: dict[str, str], commands: CommandLog, tag: str) -> float:
+def run_stage(stage: Stage, env: dict[str, str], commands: CommandLog, tag: str) -> tuple[float, float]:
+    """Run one command; (wall seconds, CPU seconds of the process).
+
+    The CPU time (user + system, from ``wait4``) does not grow when other work shares the machine, so it
+    is what budgets an idle machine; the wall time is what this run took."""
     commands.add(stage.cmd, f"{tag} {stage.name} (log: {stage.log.name})")
     start = time.perf_counter()
     with stage.log.open("w") as f:
-        proc = subprocess.run(stage.cmd, cwd=REPO_ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(stage.cmd, cwd=REPO_ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
     wall = time.perf_counter() - start
     if proc.returncode != 0:
         raise RuntimeError(f"{tag} {stage.name} failed (exit {proc.returncode}); log {stage.log}:\n{log_tail(stage.log)}")
-    return wall
+    return wall, usage.ru_utime + usage.ru_stime
 
 
 def parse_train_log(path: Path) -> dict:
@@ -447,12 +457,13 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
 
     tag = f"{p.method} seed {p.seed}"
     walls: dict[str, float] = {}
+    cpus: dict[str, float] = {}
     try:
         p.run_dir.mkdir(parents=True, exist_ok=True)
         for stage in p.stages:
             logger.info("[%s] %s ...", tag, stage.name)
-            walls[stage.name] = run_stage(stage, env, commands, tag)
-            logger.info("[%s] %s done in %.0f s", tag, stage.name, walls[stage.name])
+            walls[stage.name], cpus[stage.name] = run_stage(stage, env, commands, tag)
+            logger.info("[%s] %s done in %.0f s (%.0f s CPU)", tag, stage.name, walls[stage.name], cpus[stage.name])
             bar.update(1)
         per_task = load_eval_info(p.run_dir / "eval", s.tasks)
         info = json.loads(find_eval_info(p.run_dir / "eval").read_text())["overall"]
@@ -464,6 +475,9 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
             "policy_train_wall_s": walls["train"],
             "train_wall_s": walls.get("tokenizer", 0.0) + walls["train"],
             "eval_wall_s": walls["eval"],
+            "tokenizer_cpu_s": cpus.get("tokenizer", 0.0),
+            "policy_train_cpu_s": cpus["train"],
+            "eval_cpu_s": cpus["eval"],
             "eval_rollout_s": info.get("eval_s"),
             "eval_episodes_total": info.get("n_episodes"),
             "eval_s_per_episode": info.get("eval_ep_s"),
@@ -515,8 +529,9 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
             means = [p.result["mean_success"] for p in ok]
             entry["mean_success"] = sum(means) / len(means)
             entry["std_success"] = (sum((m - entry["mean_success"]) ** 2 for m in means) / len(means)) ** 0.5
-            for key in ("train_wall_s", "tokenizer_wall_s", "policy_train_wall_s", "eval_wall_s",
-                        "update_s_per_step", "data_s_per_step", "eval_s_per_episode"):
+            for key in ("train_wall_s", "tokenizer_wall_s", "policy_train_wall_s", "eval_wall_s", "tokenizer_cpu_s",
+                        "policy_train_cpu_s", "eval_cpu_s", "update_s_per_step", "data_s_per_step",
+                        "eval_s_per_episode"):
                 vals = [p.result[key] for p in ok if p.result.get(key) is not None]
                 entry[key] = sum(vals) / len(vals) if vals else None
             entry["num_total_params"] = ok[0].result.get("num_total_params")
@@ -574,13 +589,21 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     failed = {m: e["failed"] for m, e in methods.items() if e["failed"]}
     if failed:
         lines += ["", "Failed runs (see logs/): " + "; ".join(f"{m} seeds {list(f)}" for m, f in failed.items())]
-    lines += ["", "Per-step training cost (lerobot-train's own log: model update / data loading, seconds per step) "
-              "and evaluation cost (seconds per episode, rollouts only):", "",
-              "| method | update s/step | data s/step | eval s/episode |", "|---|---:|---:|---:|"]
+    lines += ["", "Costs. Wall times grow with other load on the machine; CPU times (user + system of each command, "
+              "1 torch thread) are what an idle core needs. Per step: lerobot-train's own log (model update / data "
+              "loading, wall). Per episode: lerobot-eval's rollout time (wall).", "",
+              "| method | tokenizer CPU | train CPU | CPU s/step | update s/step | data s/step | eval CPU | eval s/episode |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for method, e in methods.items():
-        if "mean_success" in e:
-            u, d, ev = e.get("update_s_per_step"), e.get("data_s_per_step"), e.get("eval_s_per_episode")
-            lines.append(f"| {method} | {u:.3f} | {d:.3f} | {ev:.2f} |" if None not in (u, d, ev) else f"| {method} | - | - | - |")
+        if "mean_success" not in e:
+            continue
+        def num(key, digits):
+            return "-" if e.get(key) is None else f"{e[key]:.{digits}f}"
+        lines.append(
+            f"| {method} | {fmt_s(e.get('tokenizer_cpu_s') or None)} | {fmt_s(e.get('policy_train_cpu_s'))} "
+            f"| {e['policy_train_cpu_s'] / e['steps']:.3f} | {num('update_s_per_step', 3)} | {num('data_s_per_step', 3)} "
+            f"| {fmt_s(e.get('eval_cpu_s'))} | {num('eval_s_per_episode', 2)} |"
+        )
     lines += ["", "Per-task success rates: results.md / results.png. Commands: commands.txt.", ""]
     path.write_text("\n".join(lines))
 
