@@ -162,10 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episode-length", type=int, help="evaluation step limit per episode (default: preset / env)")
     p.add_argument("--num-workers", type=int, default=0, help="lerobot-train --num_workers for every method")
     p.add_argument("--jobs", type=int, default=1, help="method pipelines run at the same time (2 on a 2-core CPU)")
-    for method in DEFAULT_LR:
-        p.add_argument(f"--lr-{method.replace('_', '-')}", type=float, default=DEFAULT_LR[method],
-                       help=f"{method} peak learning rate (default {DEFAULT_LR[method]:g}, tuned: see the docstring)")
+    for method, lr in DEFAULT_LR.items():
+        p.add_argument(f"--lr-{method.replace('_', '-')}", type=float, default=lr,
+                       help=f"{method} peak learning rate (default {lr:g}, tuned: see the docstring)")
     p.add_argument("--lr-tokenizer", type=float, help="BAAT tokenizer learning rate (default: tokenizer yaml)")
+    for method in ALIGN_WEIGHT:
+        p.add_argument(f"--{method.replace('_', '-')}-tokenizer", type=Path,
+                       help=f"reuse this trained tokenizer for {method} (skips its tokenizer training and its cost)")
     p.add_argument("--dry-run", action="store_true", help="check inputs and write commands.txt without running")
     return p
 
@@ -193,6 +196,7 @@ class Settings:
     lr_tokenizer: float | None
     tokenizer_config: Path | None
     baat_config: Path | None
+    tokenizers: dict[str, Path] = field(default_factory=dict)  # method -> pre-trained tokenizer to reuse
     dry_run: bool = False
 
     @property
@@ -240,6 +244,15 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         raise FileExistsError(f"--out: expected a folder that does not exist yet, got existing {str(args.out)!r}")
     if not args.dataset_root.is_dir():
         raise FileNotFoundError(f"--dataset-root: no dataset folder at {str(args.dataset_root)!r}")
+    tokenizers = {}
+    for method in ALIGN_WEIGHT:
+        path = getattr(args, f"{method}_tokenizer")
+        if path is not None:
+            if not (path / "config.json").is_file():
+                raise FileNotFoundError(
+                    f"--{method.replace('_', '-')}-tokenizer: expected a tokenizer folder with config.json, got {str(path)!r}"
+                )
+            tokenizers[method] = path.resolve()
     tok_cfg = REPO_ROOT / "configs" / f"tokenizer_{args.preset}.yaml"
     baat_cfg = REPO_ROOT / "configs" / f"baat_metaworld_{args.preset}.yaml"
     return Settings(
@@ -249,7 +262,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         eval_episodes=episodes, eval_batch_size=eval_batch, eval_seed=args.eval_seed,
         episode_length=episode_length, num_workers=args.num_workers, jobs=args.jobs, lrs=lrs,
         lr_tokenizer=args.lr_tokenizer, tokenizer_config=tok_cfg if tok_cfg.is_file() else None,
-        baat_config=baat_cfg if baat_cfg.is_file() else None, dry_run=args.dry_run,
+        baat_config=baat_cfg if baat_cfg.is_file() else None, tokenizers=tokenizers, dry_run=args.dry_run,
     )
 
 
@@ -294,8 +307,9 @@ def mlp_bc_discovery(prefix: str) -> list[str]:
     With `--policy.path`, lerobot-eval forwards every `--policy.*` flag to the saved config, including
     `--policy.discover_packages_path`, so eval loads the plugin through `--env.discover_packages_path`.
     """
-    import lerobot_baat  # noqa: F401  (what LeRobot's plugin discovery imports)
     from lerobot.configs import PreTrainedConfig
+
+    import lerobot_baat  # noqa: F401  (what LeRobot's plugin discovery imports)
 
     if "mlp_bc" in PreTrainedConfig.get_known_choices():
         return []
@@ -344,7 +358,7 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     lr_key = "baat" if method in ALIGN_WEIGHT else method
     if method in ALIGN_WEIGHT:
         cmd += [f"--config_path={s.baat_config}"] if s.baat_config else BAAT_FALLBACK_FLAGS
-        cmd.append(f"--policy.tokenizer_path={run_dir / 'tokenizer' / 'tokenizer'}")
+        cmd.append(f"--policy.tokenizer_path={s.tokenizers.get(method, run_dir / 'tokenizer' / 'tokenizer')}")
     elif method == "act":
         cmd += ACT_FLAGS
     elif method == "diffusion":
@@ -388,7 +402,7 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
         for seed in s.seeds:
             run_dir = s.out / "runs" / method / f"seed{seed}"
             p = Pipeline(method, seed, run_dir)
-            if method in ALIGN_WEIGHT:
+            if method in ALIGN_WEIGHT and method not in s.tokenizers:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
             p.stages += [train_stage(s, method, seed, run_dir, logs), eval_stage(s, method, seed, run_dir, logs)]
             pipelines.append(p)
@@ -483,11 +497,13 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
             "eval_s_per_episode": info.get("eval_ep_s"),
             **parse_train_log(next(st.log for st in p.stages if st.name == "train")),
         }
-        if "tokenizer" in walls:
-            metrics = json.loads((p.run_dir / "tokenizer" / "tokenizer" / "metrics.json").read_text())
+        if p.method in ALIGN_WEIGHT:
+            tok_dir = s.tokenizers.get(p.method, p.run_dir / "tokenizer" / "tokenizer")
+            metrics = json.loads((tok_dir / "metrics.json").read_text())
             p.result["tokenizer_recon_mse"] = metrics.get("recon_mse_normalized")
+            p.result["tokenizer_path"] = str(tok_dir)
         logger.info("[%s] mean success %.1f%%", tag, 100 * p.result["mean_success"])
-    except Exception as err:  # keep the other pipelines going; reported in the table
+    except Exception as err:  # noqa: BLE001  (keep the other pipelines going; reported in the table)
         p.error = str(err)
         logger.error("[%s] %s", tag, err)
         bar.update(len(p.stages) - len(walls))
@@ -496,13 +512,13 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
 
 # --------------------------------------------------------------------------------------------- report
 def machine_info() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
     import torch
 
     try:
-        from importlib.metadata import version
-
         lerobot_version = version("lerobot")
-    except Exception:  # pragma: no cover - metadata missing
+    except PackageNotFoundError:  # pragma: no cover - metadata missing
         lerobot_version = "?"
     return {
         "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
@@ -548,6 +564,10 @@ def fmt_s(x: float | None) -> str:
     return f"{x:.0f} s" if x < 120 else f"{x / 60:.1f} min"
 
 
+def fmt_num(entry: dict, key: str, digits: int) -> str:
+    return "-" if entry.get(key) is None else f"{entry[key]:.{digits}f}"
+
+
 def fmt_params(n: int | None) -> str:
     return "-" if n is None else (f"{n / 1e6:.2f}M" if n >= 1e5 else f"{n / 1e3:.0f}k")
 
@@ -558,18 +578,35 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     n_eps = sum(eps.values())
     lines = [
         f"# MetaWorld-state comparison (`{s.preset}` preset)", "",
-        f"- dataset: `{s.repo_id}` ({s.dataset_root}): {n_eps} demonstrations, "
-        f"{min(eps.values()) if eps else 0}-{max(eps.values()) if eps else 0} per task, "
-        f"recorded with seeds {meta['dataset']['recorded_seed_range']}",
-        f"- evaluation: `{s.tasks}` ({len(s.task_names)} tasks) x {s.eval_episodes} episodes per task with lerobot-eval, "
-        f"seeds {s.eval_seeds[0]}..{s.eval_seeds[0] + s.eval_episodes - 1} (disjoint from the demonstrations), "
-        f"episode length {s.episode_length or 500}",
-        f"- training: {s.steps} policy steps at batch {s.batch_size} for every method (BAAT's tokenizer steps come on top, "
-        f"in its train time), training seeds {', '.join(map(str, s.seeds))}, num_workers {s.num_workers}, "
-        f"{s.jobs} pipeline(s) at a time, 1 torch thread per process",
-        f"- machine: {meta['machine']['processor']}, {meta['machine']['cpus']} CPUs, torch {meta['machine']['torch']}, "
-        f"lerobot {meta['machine']['lerobot']}; load average at start {meta['load_start']}, end {meta['load_end']}",
-        f"- started {meta['started']}, total wall time {fmt_s(meta['total_wall_s'])}", "",
+        (
+            f"- dataset: `{s.repo_id}` ({s.dataset_root}): {n_eps} demonstrations, "
+            f"{min(eps.values()) if eps else 0}-{max(eps.values()) if eps else 0} per task, "
+            f"recorded with seeds {meta['dataset']['recorded_seed_range']}"
+        ),
+        (
+            f"- evaluation: `{s.tasks}` ({len(s.task_names)} tasks) x {s.eval_episodes} episodes per task with "
+            f"lerobot-eval, seeds {s.eval_seeds[0]}..{s.eval_seeds[0] + s.eval_episodes - 1} (disjoint from the "
+            f"demonstrations), episode length {s.episode_length or 500}"
+        ),
+        (
+            f"- training: {s.steps} policy steps at batch {s.batch_size} for every method (BAAT's tokenizer steps "
+            f"come on top, in its train time), training seeds {', '.join(map(str, s.seeds))}, num_workers "
+            f"{s.num_workers}, {s.jobs} pipeline(s) at a time, 1 torch thread per process"
+        ),
+        (
+            f"- machine: {meta['machine']['processor']}, {meta['machine']['cpus']} CPUs, torch "
+            f"{meta['machine']['torch']}, lerobot {meta['machine']['lerobot']}; load average at start "
+            f"{meta['load_start']}, end {meta['load_end']}"
+        ),
+        f"- started {meta['started']}, total wall time {fmt_s(meta['total_wall_s'])}",
+    ]
+    if meta["reused_tokenizers"]:
+        lines.append(f"- reused tokenizers (not trained here, their cost not counted): {meta['reused_tokenizers']}")
+    lines += [
+        f"- BAAT tokenizer: {meta['tokenizer_config'] or 'CPU sizes from flags'}"
+        + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")
+        + (f", lr {s.lr_tokenizer:g}" if s.lr_tokenizer else ""),
+        "",
         "| method | mean success (%) | per seed (%) | params | train wall | eval wall | steps | batch | lr |",
         "|---|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
@@ -589,21 +626,21 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     failed = {m: e["failed"] for m, e in methods.items() if e["failed"]}
     if failed:
         lines += ["", "Failed runs (see logs/): " + "; ".join(f"{m} seeds {list(f)}" for m, f in failed.items())]
-    lines += ["", "Costs. Wall times grow with other load on the machine; CPU times (user + system of each command, "
-              "1 torch thread) are what an idle core needs. Per step: lerobot-train's own log (model update / data "
-              "loading, wall). Per episode: lerobot-eval's rollout time (wall).", "",
+    lines += ["", (
+        "Costs. Wall times grow with other load on the machine; CPU times (user + system of each command, "
+        "1 torch thread) are what an idle core needs. Per step: lerobot-train's own log (model update / data "
+        "loading, wall). Per episode: lerobot-eval's rollout time (wall)."
+    ), "",
               "| method | tokenizer CPU | train CPU | CPU s/step | update s/step | data s/step | eval CPU | eval s/episode |",
               "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for method, e in methods.items():
-        if "mean_success" not in e:
-            continue
-        def num(key, digits):
-            return "-" if e.get(key) is None else f"{e[key]:.{digits}f}"
-        lines.append(
-            f"| {method} | {fmt_s(e.get('tokenizer_cpu_s') or None)} | {fmt_s(e.get('policy_train_cpu_s'))} "
-            f"| {e['policy_train_cpu_s'] / e['steps']:.3f} | {num('update_s_per_step', 3)} | {num('data_s_per_step', 3)} "
-            f"| {fmt_s(e.get('eval_cpu_s'))} | {num('eval_s_per_episode', 2)} |"
-        )
+        if "mean_success" in e:
+            lines.append(
+                f"| {method} | {fmt_s(e.get('tokenizer_cpu_s') or None)} | {fmt_s(e.get('policy_train_cpu_s'))} "
+                f"| {e['policy_train_cpu_s'] / e['steps']:.3f} | {fmt_num(e, 'update_s_per_step', 3)} "
+                f"| {fmt_num(e, 'data_s_per_step', 3)} | {fmt_s(e.get('eval_cpu_s'))} "
+                f"| {fmt_num(e, 'eval_s_per_episode', 2)} |"
+            )
     lines += ["", "Per-task success rates: results.md / results.png. Commands: commands.txt.", ""]
     path.write_text("\n".join(lines))
 
@@ -678,7 +715,8 @@ def main(argv: list[str] | None = None) -> int:
             "preset": s.preset, "repo_id": s.repo_id, "dataset_root": str(s.dataset_root), "tasks": s.tasks,
             "task_names": s.task_names, "seeds": s.seeds, "steps": s.steps, "batch_size": s.batch_size,
             "tokenizer_steps": s.tokenizer_steps, "tokenizer_config": str(s.tokenizer_config) if s.tokenizer_config else None,
-            "baat_config": str(s.baat_config) if s.baat_config else None, "eval_episodes": s.eval_episodes,
+            "baat_config": str(s.baat_config) if s.baat_config else None,
+            "reused_tokenizers": {m: str(t) for m, t in s.tokenizers.items()}, "eval_episodes": s.eval_episodes,
             "eval_batch_size": s.eval_batch_size, "eval_seed": s.eval_seed, "eval_seeds": s.eval_seeds,
             "episode_length": s.episode_length, "num_workers": s.num_workers, "jobs": s.jobs, "lrs": s.lrs,
             "dataset": dataset, "machine": machine_info(), "started": started, "load_start": load_start,

@@ -270,3 +270,34 @@ def test_select_action_bad_observations(tiny_dataset, saved_tokenizer):
     obs["observation.state"] = torch.zeros(2, 5)
     with pytest.raises(ValueError, match=r"must have shape \(B, \(4,\)\)"):
         policy.select_action(obs)
+
+
+def test_cameras_and_state_only_batches():
+    """A camera policy trains and acts (ResNet-18 trunk, random init), and a state-only policy needs no task."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from lerobot_baat.configuration_baat import BAATConfig
+
+    stats = {"action": {"mean": torch.zeros(4), "std": torch.ones(4), "min": -torch.ones(4), "max": torch.ones(4)}}
+    cam = tiny_policy_config(
+        input_features={
+            "observation.state": PolicyFeature(FeatureType.STATE, (4,)),
+            "observation.images.front": PolicyFeature(FeatureType.VISUAL, (3, 32, 32)),
+        },
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))},
+    )
+    policy = BAATPolicy(cam, dataset_stats=stats)
+    batch = {
+        "observation.state": torch.randn(2, 4), "observation.images.front": torch.rand(2, 3, 32, 32),
+        "action": torch.randn(2, 9, 4), "action_is_pad": torch.zeros(2, 9, dtype=torch.bool), "task": ["a", "b"],
+    }
+    loss, out = policy.forward(batch)  # stage 1: tokenizer objective
+    loss.backward()
+    assert out["stage"] == 1 and torch.isfinite(loss)
+    assert any(p.grad is not None for p in policy.tokenizer.parameters())
+    assert all(p.grad is None for p in policy.obs_encoder.parameters())
+    assert policy.select_action({k: v for k, v in batch.items() if not k.startswith("action")}).shape == (2, 4)
+    state_only = BAATConfig(**{**vars(tiny_policy_config()), "use_task": False,
+                               "input_features": {"observation.state": PolicyFeature(FeatureType.STATE, (4,))},
+                               "output_features": {"action": PolicyFeature(FeatureType.ACTION, (4,))}})
+    assert BAATPolicy(state_only, dataset_stats=stats).select_action({"observation.state": torch.randn(3, 4)}).shape == (3, 4)
