@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's test command: venv + test extras, then the whole suite (about 5 minutes on 2 cores).
+# The README's test command: venv + test extras, then the whole suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_venv.sh test

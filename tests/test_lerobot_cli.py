@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 BIN = Path(sys.executable).parent
-ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
+ENV = {"HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
 TINY = [
     "--policy.tokenizer.horizon=8", "--policy.tokenizer.num_slots=4", "--policy.tokenizer.d_model=32",
     "--policy.tokenizer.encoder_layers=1", "--policy.tokenizer.decoder_layers=1", "--policy.tokenizer.n_heads=2",
@@ -33,7 +33,8 @@ NOISE = ("torchcodec", "libav", "FFmpeg", "load_library", "ctypes", "_dlopen", "
 
 
 def run(cmd: list[str], cwd: Path) -> str:
-    proc = subprocess.run(cmd, cwd=cwd, env=ENV, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, cwd=cwd, env={**os.environ, **ENV},  # read now: conftest sets HF_LEROBOT_HOME
+                          capture_output=True, text=True, timeout=600)
     out = proc.stdout + proc.stderr
     if proc.returncode != 0:
         # LeRobot logs a long torchcodec fallback traceback on machines without FFmpeg: drop it.
