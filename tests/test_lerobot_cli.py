@@ -114,7 +114,6 @@ def test_pretrained_tokenizer_mode(demos, work):
 
 def test_async_server_admits_baat(demos, work):
     """The launcher's server accepts and loads a `baat` checkpoint, and its pipelines yield a chunk."""
-    pytest.importorskip("grpc", reason="lerobot[async] is part of the test extra")
     from lerobot_baat.policy_server import admit_baat
 
     assert "baat" in admit_baat()
