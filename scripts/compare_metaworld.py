@@ -359,6 +359,8 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     if method in ALIGN_WEIGHT:
         cmd += [f"--config_path={s.baat_config}"] if s.baat_config else BAAT_FALLBACK_FLAGS
         cmd.append(f"--policy.tokenizer_path={s.tokenizers.get(method, run_dir / 'tokenizer' / 'tokenizer')}")
+        # Its own label cache, so that labelling the dataset with the tokenizer is always in its train time.
+        cmd.append(f"--policy.token_cache_dir={run_dir / 'token_cache'}")
     elif method == "act":
         cmd += ACT_FLAGS
     elif method == "diffusion":
