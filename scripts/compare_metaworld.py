@@ -39,16 +39,12 @@ dataset, which cost ~25% more evaluation time here.
 Warm-up: each method's scheduler warm-up is ``min(its default, steps // 10)`` (BAAT 200, Diffusion 500,
 MLP 100; ACT has no scheduler), so a short budget is not spent warming up.
 
-Learning rates (``--lr-<method>``). The defaults were tuned for short CPU budgets with a small sweep:
-MT50 x 2 demonstrations per task (``--seed=100000``), batch 64, 600 steps per run, one training seed,
-each LR scored by lerobot-eval success on all 50 tasks x 2 episodes (seeds 1000-1001) and by the last
-logged training loss. Candidates and results are in the README section of this comparison:
-
-* act: 1e-5 (LeRobot's preset, made for ~100k-step runs), 1e-4, 3e-4, 1e-3 -> default 3e-4.
-* diffusion: 1e-4 (LeRobot's preset), 3e-4, 1e-3 -> default 1e-3.
-* mlp_bc: 3e-4, 1e-3, 3e-3 -> default 1e-3.
-* baat (policy stage): 3e-4, 1e-3 (configs/baat_metaworld_cpu.yaml), 3e-3 -> default 1e-3; the tokenizer
-  keeps its preset (configs/tokenizer_cpu.yaml, 1e-3).
+Learning rates (``--lr-<method>``). NOT TUNED YET: the defaults are educated guesses for short CPU
+budgets (ACT 3e-4 instead of LeRobot's 1e-5 preset, which suits ~100k-step runs; Diffusion 1e-3; MLP 1e-3;
+BAAT's policy stage 1e-3 as in configs/baat_metaworld_cpu.yaml, its tokenizer its preset's 1e-3). A sweep
+(MT50 x 10 demos, 500 steps, batch 64, 2 eval episodes per task; ACT 1e-5..1e-3, Diffusion 1e-4..1e-3,
+MLP 3e-4..3e-3, BAAT 3e-4..3e-3) was started on 2026-12-13 and stopped unfinished when the session's time
+ran out; run it before trusting a ranking.
 
 Outputs in ``--out`` (which must not exist): ``comparison.md`` (the table: method, mean success over
 tasks, per seed, parameters, train and eval wall time, steps, batch, LR), ``comparison.json``,

@@ -112,9 +112,11 @@ def test_pretrained_tokenizer_mode(demos, work):
     assert (acc_out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").is_file()
 
 
-def test_async_server_admits_baat(demos, work):
+def test_async_server_admits_baat(demos, work, monkeypatch):
     """The launcher's server accepts and loads a `baat` checkpoint, and its pipelines yield a chunk."""
     from lerobot_baat.policy_server import admit_baat
+
+    monkeypatch.chdir(work)  # LeRobot's server writes logs/ into the working directory
 
     assert "baat" in admit_baat()
     from lerobot.async_inference.configs import PolicyServerConfig
