@@ -63,10 +63,17 @@ def train_cmd(demos, out, *extra):
             f"--output_dir={out}", *extra]
 
 
-def test_two_stage_train_with_periodic_eval_then_resume_across_switch(demos, work):
+@pytest.fixture(scope="module")
+def two_stage(demos, work):
+    """A two-stage lerobot-train run with periodic eval: (output dir, log)."""
     out = work / "two_stage"
     log = run(train_cmd(demos, out, "--policy.tokenizer_steps=6", "--steps=12", "--save_freq=4",
                         "--env_eval_freq=12", *EVAL), work)
+    return out, log
+
+
+def test_two_stage_train_with_periodic_eval_then_resume_across_switch(two_stage, work):
+    out, log = two_stage
     assert "BAAT tokenizer frozen at step 6" in log
     ckpts = out / "checkpoints"
     assert {"000004", "000008", "000012"} <= {p.name for p in ckpts.iterdir()}
@@ -112,7 +119,7 @@ def test_pretrained_tokenizer_mode(demos, work):
     assert (acc_out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").is_file()
 
 
-def test_async_server_admits_baat(demos, work, monkeypatch):
+def test_async_server_admits_baat(two_stage, work, monkeypatch):
     """The launcher's server accepts and loads a `baat` checkpoint, and its pipelines yield a chunk."""
     from lerobot_baat.policy_server import admit_baat
 
@@ -123,7 +130,7 @@ def test_async_server_admits_baat(demos, work, monkeypatch):
     from lerobot.async_inference.helpers import RemotePolicyConfig
     from lerobot.async_inference.policy_server import PolicyServer
 
-    model = next((work / "two_stage" / "checkpoints").glob("0000*/pretrained_model"))
+    model = two_stage[0] / "checkpoints" / "000012" / "pretrained_model"
     server = PolicyServer(PolicyServerConfig(host="127.0.0.1", port=18123))
     spec = RemotePolicyConfig(policy_type="baat", pretrained_name_or_path=str(model), lerobot_features={},
                               actions_per_chunk=6, device="cpu")
