@@ -57,3 +57,29 @@ def tiny_tokenizer_config(**overrides):
     )
     values.update(overrides)
     return BAATTokenizerConfig(**values)
+
+
+SCRIPTS_DIR = __import__("pathlib").Path(__file__).resolve().parent.parent / "scripts"
+
+
+def load_script(name: str):
+    """Import ``scripts/<name>.py`` as a module (scripts/ is not a package; its scripts import each other)."""
+    import importlib.util
+    import sys
+
+    if str(SCRIPTS_DIR) not in sys.path:
+        sys.path.insert(0, str(SCRIPTS_DIR))
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS_DIR / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(module)
+    return module
+
+
+def record_reach_demos(root, repo_id: str):
+    """One scripted reach-v3 demonstration recorded from seed 2000 (seeds 2000.. are the recorder's)."""
+    from lerobot_baat.record_metaworld import parse_args, record_metaworld
+
+    record_metaworld(parse_args(["--tasks=reach-v3", "--episodes_per_task=1", f"--root={root}", "--seed=2000",
+                                 f"--repo_id={repo_id}"]))
+    return root
