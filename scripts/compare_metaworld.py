@@ -39,12 +39,15 @@ dataset, which cost ~25% more evaluation time here.
 Warm-up: each method's scheduler warm-up is ``min(its default, steps // 10)`` (BAAT 200, Diffusion 500,
 MLP 100; ACT has no scheduler), so a short budget is not spent warming up.
 
-Learning rates (``--lr-<method>``). NOT TUNED YET: the defaults are educated guesses for short CPU
-budgets (ACT 3e-4 instead of LeRobot's 1e-5 preset, which suits ~100k-step runs; Diffusion 1e-3; MLP 1e-3;
-BAAT's policy stage 1e-3 as in configs/baat_metaworld_cpu.yaml, its tokenizer its preset's 1e-3). A sweep
-(MT50 x 10 demos, 500 steps, batch 64, 2 eval episodes per task; ACT 1e-5..1e-3, Diffusion 1e-4..1e-3,
-MLP 3e-4..3e-3, BAAT 3e-4..3e-3) was started on 2026-12-13 and stopped unfinished when the session's time
-ran out; run it before trusting a ranking.
+Learning rates (``--lr-<method>``): tuned for the ``cpu`` preset with ``scripts/sweep_lr_metaworld.py``
+on 2026-12-13 (MT50 x 10 perturbed demos, 1000 steps at batch 64, training seed 1000, scored on MT50 x 2
+episodes with lerobot-eval seeds 2000-2001, which neither the demos nor the comparison's seeds use; BAAT's
+policy stage on the quickstart's tokenizer). Mean success per learning rate, best in brackets:
+ACT 1e-4: 35, [3e-4: 45], 1e-3: 30 (LeRobot's preset is 1e-5, for ~100k-step runs); Diffusion 1e-4: 22,
+[3e-4: 24], 1e-3: 21; MLP 3e-4: 33, 1e-3: 48, 3e-3: 59, [1e-2: 71], 3e-2: 10; BAAT 3e-4: 22, 1e-3: 27,
+3e-3: 29, [1e-2: 32], 3e-2: 15. The defaults below are those best values; the tables are in
+``docs/results/lr_sweep/``. BAAT's tokenizer keeps its preset's 1e-3 (not swept: each point costs a
+tokenizer training). With 100 tuning episodes per point, differences under ~10 points are noise.
 
 Outputs in ``--out`` (which must not exist): ``comparison.md`` (the table: method, mean success over
 tasks, per seed, parameters, train and eval wall time, steps, batch, LR), ``comparison.json``,
@@ -83,7 +86,7 @@ METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc")
 # Longest first, so that `--jobs 2` packs the pipelines well.
 RUN_ORDER = ("diffusion", "baat", "baat_noalign", "act", "mlp_bc")
 ALIGN_WEIGHT = {"baat": 0.1, "baat_noalign": 0.0}
-DEFAULT_LR = {"baat": 1e-3, "act": 3e-4, "diffusion": 1e-3, "mlp_bc": 1e-3}
+DEFAULT_LR = {"baat": 1e-2, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2}  # tuned: see the docstring
 DEFAULT_WARMUP = {"baat": 200, "diffusion": 500, "mlp_bc": 100}
 SUBPROCESS_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1", "TOKENIZERS_PARALLELISM": "false"}
 

@@ -68,7 +68,7 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     assert "--policy.optimizer_lr=0.002" in act and any('"ENV": "MEAN_STD"' in a for a in act)
     assert "--policy.pretrained_backbone_weights=null" in act
     mlp = next(c for c in trains if "--policy.type=mlp_bc" in c)
-    assert "--policy.optimizer_lr=0.001" in mlp
+    assert "--policy.optimizer_lr=0.01" in mlp
 
 
 # ------------------------------------------------------------------ scripts/sweep_lr_metaworld.py
