@@ -334,6 +334,10 @@ class Pipeline:
     stages: list[Stage] = field(default_factory=list)
     result: dict = field(default_factory=dict)
     error: str | None = None
+    label: str = ""  # how logs and commands.txt name this pipeline; default "<method> seed <seed>"
+
+    def __post_init__(self):
+        self.label = self.label or f"{self.method} seed {self.seed}"
 
 
 def dataset_flags(s: Settings) -> list[str]:
@@ -470,7 +474,7 @@ def parse_train_log(path: Path) -> dict:
 def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: CommandLog, bar: tqdm) -> Pipeline:
     from lerobot_baat.metaworld_report import find_eval_info, load_eval_info
 
-    tag = f"{p.method} seed {p.seed}"
+    tag = p.label
     walls: dict[str, float] = {}
     cpus: dict[str, float] = {}
     try:
@@ -511,6 +515,31 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
     return p
 
 
+def start_output(out: Path) -> tuple[dict[str, str], CommandLog]:
+    """Create ``out`` and ``out/logs``; the subprocesses' environment and the commands.txt log."""
+    out.mkdir(parents=True)
+    (out / "logs").mkdir()
+    env = {**os.environ, **SUBPROCESS_ENV}
+    env.setdefault("MUJOCO_GL", "egl")
+    return env, CommandLog(out / "commands.txt", {**SUBPROCESS_ENV, "MUJOCO_GL": env["MUJOCO_GL"]})
+
+
+def run_pipelines(runs: list[tuple[Settings, Pipeline]], jobs: int, env: dict[str, str], commands: CommandLog,
+                  desc: str, dry_run: bool = False) -> None:
+    """Run every (settings, pipeline) pair, ``jobs`` at a time, with one progress bar over their commands;
+    with ``dry_run``, only write the commands to commands.txt."""
+    if dry_run:
+        for _, p in runs:
+            for st in p.stages:
+                commands.add(st.cmd, f"{p.label} {st.name} (dry run)")
+        logger.info("Dry run: commands in %s", commands.path)
+        return
+    bar = tqdm(total=sum(len(p.stages) for _, p in runs), desc=desc, unit="cmd", dynamic_ncols=True)
+    with logging_redirect_tqdm(), cf.ThreadPoolExecutor(max_workers=jobs) as pool:
+        list(pool.map(lambda sp: run_pipeline(sp[1], sp[0], env, commands, bar), runs))
+    bar.close()
+
+
 # --------------------------------------------------------------------------------------------- report
 def machine_info() -> dict:
     from importlib.metadata import PackageNotFoundError, version
@@ -548,7 +577,7 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
             entry["std_success"] = (sum((m - entry["mean_success"]) ** 2 for m in means) / len(means)) ** 0.5
             for key in ("train_wall_s", "tokenizer_wall_s", "policy_train_wall_s", "eval_wall_s", "tokenizer_cpu_s",
                         "policy_train_cpu_s", "eval_cpu_s", "update_s_per_step", "data_s_per_step",
-                        "eval_s_per_episode"):
+                        "eval_s_per_episode", "last_logged_loss"):
                 vals = [p.result[key] for p in ok if p.result.get(key) is not None]
                 entry[key] = sum(vals) / len(vals) if vals else None
             entry["num_total_params"] = ok[0].result.get("num_total_params")
@@ -687,30 +716,19 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     s = resolve_settings(args)
     dataset = check_eval_seeds(s)
-    s.out.mkdir(parents=True)
-    (s.out / "logs").mkdir()
-    env = {**os.environ, **SUBPROCESS_ENV}
-    env.setdefault("MUJOCO_GL", "egl")
-    commands = CommandLog(s.out / "commands.txt", {**SUBPROCESS_ENV, "MUJOCO_GL": env["MUJOCO_GL"]})
+    env, commands = start_output(s.out)
     pipelines = build_pipelines(s)
     logger.info(
         "%d pipeline(s) (%s x seeds %s), %d steps at batch %d, eval %s x %d episodes from seed %d, %d at a time -> %s",
         len(pipelines), ",".join(s.methods), s.seeds, s.steps, s.batch_size, s.tasks, s.eval_episodes,
         s.eval_seed, s.jobs, s.out,
     )
-    if s.dry_run:
-        for p in pipelines:
-            for st in p.stages:
-                commands.add(st.cmd, f"{p.method} seed {p.seed} {st.name} (dry run)")
-        logger.info("Dry run: commands in %s", s.out / "commands.txt")
-        return 0
     started = dt.datetime.now().isoformat(timespec="seconds")
     load_start = [round(x, 2) for x in os.getloadavg()]
     t0 = time.perf_counter()
-    bar = tqdm(total=sum(len(p.stages) for p in pipelines), desc="comparison", unit="cmd", dynamic_ncols=True)
-    with logging_redirect_tqdm(), cf.ThreadPoolExecutor(max_workers=s.jobs) as pool:
-        list(pool.map(lambda p: run_pipeline(p, s, env, commands, bar), pipelines))
-    bar.close()
+    run_pipelines([(s, p) for p in pipelines], s.jobs, env, commands, "comparison", dry_run=s.dry_run)
+    if s.dry_run:
+        return 0
     doc = {
         "settings": {
             "preset": s.preset, "repo_id": s.repo_id, "dataset_root": str(s.dataset_root), "tasks": s.tasks,

@@ -20,17 +20,12 @@ the lower last logged training loss; pass it to ``compare_metaworld.py --lr-<met
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import dataclasses
 import json
 import logging
-import os
 import sys
 import time
 from pathlib import Path
-
-from tqdm import tqdm
-from tqdm.contrib.logging import logging_redirect_tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import compare_metaworld as compare  # noqa: E402  (the harness this sweep shares)
@@ -79,6 +74,7 @@ def build_points(s: compare.Settings, grid: dict[str, list[float]]) -> list[tupl
         for lr in grid[method]:
             ps = point_settings(s, method, lr)
             for p in compare.build_pipelines(ps):
+                p.label = f"{method} lr {lr:g} seed {p.seed}"
                 for stage in p.stages:  # one log folder for the whole sweep
                     stage.log = s.out / "logs" / f"{method}_lr{lr:g}_s{p.seed}_{stage.name}.log"
                 points.append((ps, p))
@@ -89,29 +85,18 @@ def best_lr(rows: list[dict]) -> float | None:
     ok = [r for r in rows if r.get("mean_success") is not None]
     if not ok:
         return None
-    return min(ok, key=lambda r: (-r["mean_success"], r.get("last_logged_loss", float("inf"))))["lr"]
+    loss = [float("inf") if r.get("last_logged_loss") is None else r["last_logged_loss"] for r in ok]
+    return min(zip(ok, loss, strict=True), key=lambda rl: (-rl[0]["mean_success"], rl[1]))[0]["lr"]
 
 
 def summarize(points: list[tuple[compare.Settings, compare.Pipeline]]) -> dict[str, dict]:
+    """Per method: one row per learning rate (the comparison's summary of that point's seeds), the best one."""
     methods: dict[str, dict] = {}
-    for ps, p in points:
-        rows = methods.setdefault(p.method, {"rows": []})["rows"]
-        lr = ps.lrs[p.method]
-        row = next((r for r in rows if r["lr"] == lr), None)
-        if row is None:
-            row = {"lr": lr, "per_seed": {}, "failed": {}}
-            rows.append(row)
-        if p.error is None:
-            row["per_seed"][str(p.seed)] = {k: p.result.get(k) for k in (
-                "mean_success", "last_logged_loss", "train_wall_s", "policy_train_cpu_s", "eval_wall_s")}
-        else:
-            row["failed"][str(p.seed)] = p.error
+    for ps in {id(ps): ps for ps, _ in points}.values():  # one Settings object per sweep point
+        method = ps.methods[0]
+        entry = compare.summarize(ps, [p for q, p in points if q is ps])[method]
+        methods.setdefault(method, {"rows": []})["rows"].append(entry)
     for entry in methods.values():
-        for row in entry["rows"]:
-            seeds = list(row["per_seed"].values())
-            for key in ("mean_success", "last_logged_loss", "train_wall_s", "eval_wall_s"):
-                vals = [r[key] for r in seeds if r.get(key) is not None]
-                row[key] = sum(vals) / len(vals) if vals else None
         entry["best_lr"] = best_lr(entry["rows"])
     return methods
 
@@ -134,11 +119,11 @@ def write_markdown(s: compare.Settings, doc: dict, path: Path) -> None:
     ]
     for method, entry in doc["methods"].items():
         for row in sorted(entry["rows"], key=lambda r: r["lr"]):
-            success = "failed" if row["mean_success"] is None else f"{100 * row['mean_success']:.1f}"
-            loss = "-" if row["last_logged_loss"] is None else f"{row['last_logged_loss']:.4g}"
+            success = "failed" if row.get("mean_success") is None else f"{100 * row['mean_success']:.1f}"
+            loss = "-" if row.get("last_logged_loss") is None else f"{row['last_logged_loss']:.4g}"
             mark = "**best**" if row["lr"] == entry["best_lr"] else ""
-            lines.append(f"| {method} | {row['lr']:g} | {success} | {loss} | {compare.fmt_s(row['train_wall_s'])} "
-                         f"| {compare.fmt_s(row['eval_wall_s'])} | {mark} |")
+            lines.append(f"| {method} | {row['lr']:g} | {success} | {loss} | {compare.fmt_s(row.get('train_wall_s'))} "
+                         f"| {compare.fmt_s(row.get('eval_wall_s'))} | {mark} |")
     lines += ["", "Best = highest mean success, ties broken by the lower last logged training loss.", ""]
     path.write_text("\n".join(lines))
 
@@ -154,23 +139,13 @@ def main(argv: list[str] | None = None) -> int:
                          "trained tokenizer), got none")
     dataset = compare.check_eval_seeds(s)
     points = build_points(s, grid)
-    s.out.mkdir(parents=True)
-    (s.out / "logs").mkdir()
-    env = {**os.environ, **compare.SUBPROCESS_ENV}
-    env.setdefault("MUJOCO_GL", "egl")
-    commands = compare.CommandLog(s.out / "commands.txt", {**compare.SUBPROCESS_ENV, "MUJOCO_GL": env["MUJOCO_GL"]})
+    env, commands = compare.start_output(s.out)
     logger.info("%d sweep point(s): %s; %d steps at batch %d -> %s", len(points), grid, s.steps, s.batch_size, s.out)
-    if s.dry_run:
-        for ps, p in points:
-            for st in p.stages:
-                commands.add(st.cmd, f"{p.method} lr {ps.lrs[p.method]:g} seed {p.seed} {st.name} (dry run)")
-        return 0
     started = time.strftime("%Y-%m-%dT%H:%M:%S")
     t0 = time.perf_counter()
-    bar = tqdm(total=sum(len(p.stages) for _, p in points), desc="lr sweep", unit="cmd", dynamic_ncols=True)
-    with logging_redirect_tqdm(), cf.ThreadPoolExecutor(max_workers=s.jobs) as pool:
-        list(pool.map(lambda sp: compare.run_pipeline(sp[1], sp[0], env, commands, bar), points))
-    bar.close()
+    compare.run_pipelines(points, s.jobs, env, commands, "lr sweep", dry_run=s.dry_run)
+    if s.dry_run:
+        return 0
     doc = {
         "settings": {
             "repo_id": s.repo_id, "dataset_root": str(s.dataset_root), "tasks": s.tasks, "seeds": s.seeds,

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+from pathlib import Path
+
 import numpy as np
 
 STATE_DIM, ENV_DIM, ACTION_DIM = 4, 6, 4
@@ -59,14 +63,11 @@ def tiny_tokenizer_config(**overrides):
     return BAATTokenizerConfig(**values)
 
 
-SCRIPTS_DIR = __import__("pathlib").Path(__file__).resolve().parent.parent / "scripts"
+SCRIPTS_DIR = Path(__file__).resolve().parent.parent / "scripts"
 
 
 def load_script(name: str):
     """Import ``scripts/<name>.py`` as a module (scripts/ is not a package; its scripts import each other)."""
-    import importlib.util
-    import sys
-
     if str(SCRIPTS_DIR) not in sys.path:
         sys.path.insert(0, str(SCRIPTS_DIR))
     spec = importlib.util.spec_from_file_location(name, SCRIPTS_DIR / f"{name}.py")

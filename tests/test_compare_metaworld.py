@@ -9,7 +9,6 @@ import pytest
 from baat_testing import load_script, record_reach_demos
 
 
-
 @pytest.fixture(scope="module")
 def compare():
     return load_script("compare_metaworld")
