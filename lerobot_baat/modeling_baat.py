@@ -18,15 +18,23 @@ frame. Run time: `select_action` keeps the last action it actually emitted per e
 to the decoder when a new chunk is planned (with H=20 and 16 executed, that is executed action 16, not
 predicted action 20). At an episode's first chunk there is no executed action: the history is flagged
 absent, exactly as at an episode's first frame in training. `reset()` clears it.
-"""
 
-from __future__ import annotations
+Action statistics. The tokenizer normalizes actions with its own (loc, scale) buffers. A policy built
+without dataset statistics (e.g. `BAATPolicy(config)`, as LeRobot's generic policy tests do) constructs,
+saves and reloads with those buffers at NaN, meaning "not known yet"; stage 1 fills them when it starts
+(from the dataset metadata, else from its first batch). Using such a policy for anything that needs them
+(select_action, predict_action_chunk, stage-2 forward) raises a ValueError saying so.
+
+No `from __future__ import annotations` here: LeRobot inspects `BAATPolicy.__init__`'s `config`
+annotation at run time (`issubclass(cfg_cls, annotation)`), which must be the class, not a string.
+"""
 
 import dataclasses
 import logging
 import threading
 from collections import deque
 from pathlib import Path
+from typing import Self
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
@@ -38,7 +46,7 @@ from lerobot_baat.configuration_baat import BAATConfig
 from lerobot_baat.observation_encoder import ObservationEncoder
 from lerobot_baat.processor_baat import LABELS_KEY
 from lerobot_baat.token_cache import TokenLabeler, register_labeler
-from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer import BAATTokenizer, normalization_from_actions
 from lerobot_baat.tokenizer_config import BAATTokenizerConfig
 
 logger = logging.getLogger(__name__)
@@ -72,6 +80,11 @@ def action_stats_to_normalization(stats: dict | None, cfg: BAATTokenizerConfig) 
     return loc, scale.clamp_min(cfg.normalization_eps)
 
 
+def unknown_action_statistics(action_dim: int) -> tuple[Tensor, Tensor]:
+    """(loc, scale) of a tokenizer whose statistics are not known yet: NaN, filled when stage 1 starts."""
+    return torch.full((action_dim,), float("nan")), torch.full((action_dim,), float("nan"))
+
+
 class BAATPolicy(PreTrainedPolicy):
     config_class = BAATConfig
     name = "baat"
@@ -87,15 +100,13 @@ class BAATPolicy(PreTrainedPolicy):
             config.tokenizer = reconcile_tokenizer_config(config.tokenizer, artifact.config, config.tokenizer_path)
         tcfg = config.tokenizer
         norm = None if artifact is not None else action_stats_to_normalization(dataset_stats, tcfg)
+        if artifact is None and norm is None:
+            # No statistics yet (or a checkpoint, whose weights hold them): stage 1 fills them.
+            norm = unknown_action_statistics(tcfg.action_dim)
         self.tokenizer = BAATTokenizer(tcfg, *(norm or (None, None)))
         if artifact is not None:
             self.tokenizer.load_state_dict(artifact.state_dict())
             self.tokenizer.metrics = artifact.metrics
-        elif norm is None and config.trains_tokenizer and not from_checkpoint:
-            raise ValueError(
-                "BAAT trains its tokenizer in stage 1 and needs the dataset's action statistics "
-                "(dataset_stats['action']); none were given"
-            )
         self.obs_encoder = ObservationEncoder(
             d_model=config.dim_model,
             state_dim=config.robot_state_feature.shape[0] if config.robot_state_feature else None,
@@ -128,7 +139,7 @@ class BAATPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ loading / saving
     @classmethod
-    def from_pretrained(cls, pretrained_name_or_path, *, config: BAATConfig | None = None, **kwargs) -> BAATPolicy:
+    def from_pretrained(cls, pretrained_name_or_path, *, config: BAATConfig | None = None, **kwargs) -> Self:
         """Load a checkpoint: the tokenizer comes from its weights, not from `tokenizer_path`."""
         kwargs.setdefault("strict", True)
         _loading.active = True
@@ -159,6 +170,40 @@ class BAATPolicy(PreTrainedPolicy):
         metrics["frozen"] = not self.in_tokenizer_stage
         self.tokenizer.save_pretrained(Path(save_directory) / TOKENIZER_SUBDIR, metrics=metrics)
 
+    # ------------------------------------------------------------------ action statistics
+    @property
+    def has_action_statistics(self) -> bool:
+        """Whether the tokenizer knows the actions' (loc, scale); False for a policy built without stats."""
+        tok = self.tokenizer
+        return bool(torch.isfinite(tok.action_loc).all() and torch.isfinite(tok.action_scale).all())
+
+    def require_action_statistics(self, use: str) -> None:
+        if not self.has_action_statistics:
+            raise ValueError(
+                f"BAAT cannot {use}: the policy has no action statistics yet (it was built without dataset "
+                "statistics and has not started training). Build it with dataset_stats "
+                "(make_policy(cfg, ds_meta=...) or BAATPolicy(cfg, dataset_stats=meta.stats)), train it "
+                "(stage 1 takes them from the dataset), or load a trained checkpoint or tokenizer_path"
+            )
+
+    def _ensure_action_statistics(self, chunk: Tensor, valid: Tensor, history: Tensor, history_mask: Tensor) -> None:
+        """Stage 1 start: a policy built without statistics takes them from the dataset metadata, else
+        from the valid actions of its first batch."""
+        if self.has_action_statistics:
+            return
+        tcfg = self.config.tokenizer
+        norm = action_stats_to_normalization(getattr(self._dataset_meta, "stats", None), tcfg)
+        if norm is not None:
+            logger.info("BAAT action statistics taken from the dataset metadata at step %d", int(self.train_step))
+        else:
+            actions = torch.cat([chunk[valid], history[history_mask]]).detach().cpu().double().numpy()
+            norm = normalization_from_actions(actions, tcfg.normalization, tcfg.normalization_eps)
+            logger.warning(
+                "BAAT has no dataset statistics: action normalization estimated from the first batch "
+                "(%d actions); pass dataset_stats or dataset_meta for the dataset's own", len(actions)
+            )
+        self.tokenizer.set_normalization(*(t.to(self.tokenizer.action_loc) for t in norm))
+
     # ------------------------------------------------------------------ stages
     @property
     def in_tokenizer_stage(self) -> bool:
@@ -172,12 +217,13 @@ class BAATPolicy(PreTrainedPolicy):
         """Stage 2 entry: freeze the tokenizer and tokenize the dataset once (idempotent)."""
         if self.labeler.active:
             return
+        self.require_action_statistics("tokenize the dataset")
         self.tokenizer.requires_grad_(False)
         self.tokenizer.eval()
         self.labeler.activate(self._dataset_meta)
         logger.info("BAAT tokenizer frozen at step %d (fingerprint %s)", int(self.train_step), self.tokenizer.fingerprint())
 
-    def train(self, mode: bool = True) -> BAATPolicy:
+    def train(self, mode: bool = True) -> Self:
         super().train(mode)
         if not self.in_tokenizer_stage:
             self.tokenizer.eval()  # frozen: no dropout in the labels or the decoder
@@ -255,12 +301,14 @@ class BAATPolicy(PreTrainedPolicy):
         if self.in_tokenizer_stage:
             if reduction != "mean":
                 raise ValueError(f"BAAT's tokenizer stage supports reduction='mean' only, got {reduction!r}")
+            self._ensure_action_statistics(chunk, valid, history, history_mask)
             exclusion = self.config.tokenizer.pair_exclusion
             groups = {"episode": batch.get("episode_index"), "task": batch.get("task_index")}.get(exclusion)
             loss, stats = self.tokenizer.compute_loss(
                 chunk, history, history_mask, valid, groups=groups, task_index=batch.get("task_index")
             )
             return loss, {**stats, "stage": 1}
+        self.require_action_statistics("train the policy (stage 2)")
         self._ensure_frozen()
         labels = batch.get(LABELS_KEY)
         if labels is None:
@@ -296,6 +344,7 @@ class BAATPolicy(PreTrainedPolicy):
         `history` (B, A) is the action executed just before this chunk; None = absent (an episode's first
         chunk). Called directly (e.g. by LeRobot's async server) it uses no internal state.
         """
+        self.require_action_statistics("predict actions")
         self.eval()
         labels = self.predict_labels(batch, generator=kwargs.get("generator"))  # (B, L, M)
         z_q = self.tokenizer.labels_to_coords(labels)  # (B, L, M)

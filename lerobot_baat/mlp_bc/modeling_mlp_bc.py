@@ -3,9 +3,10 @@
 ``MLP`` is the network (tensors in, tensors out); ``MLPBCPolicy`` adapts it to LeRobot batches:
 inputs are the config's STATE/ENV features concatenated (already normalized by the preprocessor),
 the target is ``batch["action"]`` at delta index 0.
-"""
 
-from __future__ import annotations
+No ``from __future__ import annotations``: LeRobot checks ``issubclass(cfg_cls, <config annotation of
+__init__>)``, so the annotation must be the class itself, not a string.
+"""
 
 import logging
 
