@@ -4,7 +4,7 @@ Importing this package registers, in LeRobot's registries:
 - the policy type `baat` (`BAATConfig`; LeRobot finds `BAATPolicy` in `modeling_baat` and
   `make_baat_pre_post_processors` in `processor_baat` by its naming convention),
 - the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
-- the environment type `metaworld_state`,
+- the environment types `metaworld_state` and `aloha_state`,
 - the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
 LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
 """
@@ -15,6 +15,7 @@ except ImportError as err:  # pragma: no cover - a packaging error, not a runtim
     raise ImportError("lerobot_baat needs LeRobot: pip install 'lerobot[training]>=0.6.1,<0.7'") from err
 
 from lerobot_baat.configuration_baat import BAATConfig
+from lerobot_baat.envs.aloha_state import AlohaStateEnvConfig
 from lerobot_baat.envs.metaworld_state import MetaworldStateEnvConfig
 from lerobot_baat.fsq import FSQ
 from lerobot_baat.mlp_bc.configuration_mlp_bc import MLPBCConfig
@@ -34,6 +35,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "AlohaStateEnvConfig",
     "BAATActionTokenizerStep",
     "BAATConfig",
     "BAATPolicy",

@@ -1,0 +1,499 @@
+"""Scripted ALOHA demonstrations (joint targets) recorded as a state-only LeRobotDataset (v3).
+
+``lerobot-baat-record-aloha --tasks=transfer_cube --episodes_per_task=30 --root=data/aloha_transfer``
+
+The scripted expert plans end-effector waypoints from the initial object pose (the handover of
+ACT's scripted ALOHA demonstrations: the right arm descends on the cube, closes, lifts it to a
+meeting point in the middle, the left arm comes in with its gripper open and closes on it; for
+insertion each arm grasps one object and the two meet). ``gym_aloha`` executes such waypoints with
+mocap bodies in a separate end-effector model; here each waypoint pose, linearly interpolated per
+step (normalized-lerp for orientations), is turned into absolute joint targets by damped
+least-squares inverse kinematics with MuJoCo's Jacobian on a private copy of the model (warm
+started from the previous step's solution, so the plan is a smooth joint trajectory). The end
+effector point is the one ``gym_aloha``'s mocap weld holds (0.1347 m ahead of ``gripper_link``,
+between the fingertips). The joint targets are then executed in ``aloha_state`` (the env
+``lerobot-eval`` uses) and the episode is kept only if it reaches ``gym_aloha``'s max reward and a
+second, independent replay of the recorded actions from the same seed succeeds too.
+
+Frames: ``observation.state`` (14 joint positions, ``agent_pos``), ``observation.environment_state``
+(object pose(s)), ``action`` (14 joint targets, exactly what was stepped), the task description;
+50 fps. An episode ends at success (the env terminates there, as in evaluation) or after
+``episode_length`` steps.
+
+Seeds: attempt ``k`` resets with ``seed + k`` (default base 100000; ``lerobot-eval`` seeds its
+episodes from ``--seed``, 1000 in this project, so the two never meet). ``meta/baat_record_seeds.json``
+stores kept and dropped seeds per task; ``load_recorded_seeds(root)`` reads them. The dataset is
+written to a temporary folder and renamed at the end: an existing ``--root`` is refused and nothing
+is left behind on failure.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+import draccus
+import numpy as np
+
+from lerobot_baat.envs.aloha_state import (
+    ACTION_DIM,
+    ACTION_NAMES,
+    AGENT_POS_DIM,
+    AGENT_POS_NAMES,
+    ALOHA_EPISODE_LENGTH,
+    ALOHA_FPS,
+    ENV_STATE_DIMS,
+    START_ARM_POSE,
+    TASK_DESCRIPTIONS,
+    TASKS,
+    AlohaStateEnv,
+    env_state_names,
+    load_model,
+    normalize_task_name,
+    replay_success,
+)
+
+logger = logging.getLogger(__name__)
+
+SEEDS_FILE = "meta/baat_record_seeds.json"
+SEEDS_FORMAT_VERSION = 1
+DEFAULT_BASE_SEED = 100_000
+
+# gym_aloha's mocap weld holds this point of gripper_link's frame (read from the compiled weld's
+# relative pose in bimanual_viperx_end_effector_*.xml); the right arm's mocap frame is turned 180
+# degrees about z relative to its gripper_link.
+TOOL_OFFSET = np.array([0.1347, 0.0, -0.00205])
+_MOCAP_TO_GRIPPER = {"left": np.array([1.0, 0.0, 0.0, 0.0]), "right": np.array([0.0, 0.0, 0.0, 1.0])}
+_ARM_QPOS = {"left": np.arange(0, 6), "right": np.arange(8, 14)}  # qpos == qvel index for these hinges
+_ACTION_SLICE = {"left": slice(0, 6), "right": slice(7, 13)}
+_GRIPPER_INDEX = {"left": 6, "right": 13}
+
+
+# ---------------------------------------------------------------------------------------------
+# Quaternion helpers (w, x, y, z)
+# ---------------------------------------------------------------------------------------------
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
+    return out
+
+
+def _qconj(a: np.ndarray) -> np.ndarray:
+    return np.array([a[0], -a[1], -a[2], -a[3]], dtype=float)
+
+
+def _axis_quat(axis, degrees: float) -> np.ndarray:
+    half = np.deg2rad(degrees) / 2
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    return np.concatenate([[np.cos(half)], np.sin(half) * axis])
+
+
+# ---------------------------------------------------------------------------------------------
+# Inverse kinematics
+# ---------------------------------------------------------------------------------------------
+
+
+class ArmIK:
+    """Damped least-squares IK for both ViperX arms on a private copy of the task's MuJoCo model.
+
+    ``solve(side, pos, quat)`` moves that arm's 6 joints (from the last solution) until the tool point
+    reaches ``pos`` and the mocap-frame orientation reaches ``quat`` (wxyz), and returns the joints.
+    """
+
+    def __init__(self, task: str = "transfer_cube", damping: float = 1e-2, iterations: int = 30):
+        import mujoco
+
+        self.model = load_model(task)
+        self.data = mujoco.MjData(self.model)
+        self.data.qpos[: len(START_ARM_POSE)] = START_ARM_POSE
+        self.damping = float(damping)
+        self.iterations = int(iterations)
+        self._body = {s: self.model.body(f"vx300s_{s}/gripper_link").id for s in ("left", "right")}
+        self._low = self.model.jnt_range[:, 0].copy()
+        self._high = self.model.jnt_range[:, 1].copy()
+        self._jacp = np.zeros((3, self.model.nv))
+        self._jacr = np.zeros((3, self.model.nv))
+        self.max_pos_error = 0.0
+        self.max_rot_error = 0.0
+
+    def tool_pose(self, side: str) -> tuple[np.ndarray, np.ndarray]:
+        """Tool point (3,) and mocap-frame orientation (4,) at the current joints."""
+        import mujoco
+
+        mujoco.mj_kinematics(self.model, self.data)
+        body = self.data.body(self._body[side])
+        pos = body.xpos + body.xmat.reshape(3, 3) @ TOOL_OFFSET
+        return pos.copy(), _qmul(body.xquat, _qconj(_MOCAP_TO_GRIPPER[side]))
+
+    def solve(self, side: str, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        import mujoco
+
+        m, d = self.model, self.data
+        idx = _ARM_QPOS[side]
+        target_q = _qmul(quat, _MOCAP_TO_GRIPPER[side])
+        target_q /= np.linalg.norm(target_q)
+        err_p = err_r = np.inf
+        for _ in range(self.iterations):
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            body = d.body(self._body[side])
+            tool = body.xpos + body.xmat.reshape(3, 3) @ TOOL_OFFSET
+            e_pos = np.asarray(pos, float) - tool
+            e_rot = np.zeros(3)
+            mujoco.mju_quat2Vel(e_rot, _qmul(target_q, _qconj(body.xquat)), 1.0)  # world-frame rotation
+            err_p, err_r = float(np.linalg.norm(e_pos)), float(np.linalg.norm(e_rot))
+            if err_p < 1e-5 and err_r < 1e-4:
+                break
+            mujoco.mj_jac(m, d, self._jacp, self._jacr, tool, self._body[side])
+            jac = np.vstack([self._jacp[:, idx], self._jacr[:, idx]])  # (6, 6)
+            rhs = np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(6), np.concatenate([e_pos, e_rot]))
+            d.qpos[idx] = np.clip(d.qpos[idx] + jac.T @ rhs, self._low[idx], self._high[idx])
+        self.max_pos_error = max(self.max_pos_error, err_p)
+        self.max_rot_error = max(self.max_rot_error, err_r)
+        return d.qpos[idx].copy()
+
+
+# ---------------------------------------------------------------------------------------------
+# Scripted waypoints
+# ---------------------------------------------------------------------------------------------
+
+Waypoint = tuple[int, np.ndarray, np.ndarray, float]  # (step, tool xyz, mocap quat wxyz, gripper 0..1)
+
+
+def scripted_waypoints(task: str, env_state: np.ndarray, ik: ArmIK) -> dict[str, list[Waypoint]]:
+    """End-effector waypoints of both arms planned from the initial object pose(s)."""
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    start = {side: ik.tool_pose(side) for side in ("left", "right")}
+    right_down = _qmul(level, _axis_quat([0, 1, 0], -60))  # right gripper pitched down onto the object
+    if task == "transfer_cube":
+        cube = np.asarray(env_state[:3], float)
+        meet = np.array([0.0, 0.5, 0.25])
+        left_meet = _axis_quat([1, 0, 0], 90)  # left gripper rolled to face the held cube
+        left = [
+            (0, *start["left"], 0.0),
+            (100, meet + [-0.1, 0, -0.02], left_meet, 1.0),  # approach the meeting point, open
+            (260, meet + [0.02, 0, -0.02], left_meet, 1.0),  # around the cube
+            (310, meet + [0.02, 0, -0.02], left_meet, 0.0),  # close on it
+            (360, meet + [-0.1, 0, -0.02], level, 0.0),  # pull it away
+            (400, meet + [-0.1, 0, -0.02], level, 0.0),
+        ]
+        right = [
+            (0, *start["right"], 0.0),
+            (90, cube + [0, 0, 0.08], right_down, 1.0),  # above the cube, open
+            (130, cube + [0, 0, -0.015], right_down, 1.0),  # down around it
+            (170, cube + [0, 0, -0.015], right_down, 0.0),  # close
+            (200, meet + [0.05, 0, 0], right_down, 0.0),  # lift towards the meeting point
+            (220, meet, right_down, 0.0),
+            (310, meet, right_down, 1.0),  # release once the left arm holds it
+            (360, meet + [0.1, 0, 0], right_down, 1.0),  # move away
+            (400, meet + [0.1, 0, 0], right_down, 1.0),
+        ]
+        return {"left": left, "right": right}
+    peg, socket = np.asarray(env_state[:3], float), np.asarray(env_state[7:10], float)
+    meet = np.array([0.0, 0.5, 0.15])
+    left_down = _qmul(level, _axis_quat([0, 1, 0], 60))
+    lift = 0.00715  # the peg rides slightly higher so it enters the socket's opening
+    left = [
+        (0, *start["left"], 0.0),
+        (120, socket + [0, 0, 0.08], left_down, 1.0),
+        (170, socket + [0, 0, -0.03], left_down, 1.0),
+        (220, socket + [0, 0, -0.03], left_down, 0.0),
+        (285, meet + [-0.1, 0, 0], left_down, 0.0),
+        (340, meet + [-0.05, 0, 0], left_down, 0.0),
+        (400, meet + [-0.05, 0, 0], left_down, 0.0),
+    ]
+    right = [
+        (0, *start["right"], 0.0),
+        (120, peg + [0, 0, 0.08], right_down, 1.0),
+        (170, peg + [0, 0, -0.03], right_down, 1.0),
+        (220, peg + [0, 0, -0.03], right_down, 0.0),
+        (285, meet + [0.1, 0, lift], right_down, 0.0),
+        (340, meet + [0.05, 0, lift], right_down, 0.0),
+        (400, meet + [0.05, 0, lift], right_down, 0.0),
+    ]
+    return {"left": left, "right": right}
+
+
+def _interpolate(waypoints: list[Waypoint], t: float) -> tuple[np.ndarray, np.ndarray, float]:
+    for (t0, p0, q0, g0), (t1, p1, q1, g1) in zip(waypoints[:-1], waypoints[1:]):
+        if t0 <= t <= t1:
+            a = (t - t0) / (t1 - t0)
+            q = (1 - a) * np.asarray(q0) + a * np.asarray(q1)
+            return (1 - a) * np.asarray(p0) + a * np.asarray(p1), q / np.linalg.norm(q), (1 - a) * g0 + a * g1
+    _, p, q, g = waypoints[-1]
+    return np.asarray(p), np.asarray(q), g
+
+
+def scripted_joint_targets(task: str, env_state: np.ndarray, num_steps: int = ALOHA_EPISODE_LENGTH) -> np.ndarray:
+    """Joint-target actions (num_steps, 14) of the scripted expert for the initial object pose(s)."""
+    task = normalize_task_name(task)
+    ik = ArmIK(task)
+    plan = scripted_waypoints(task, env_state, ik)
+    actions = np.zeros((num_steps, ACTION_DIM), dtype=np.float32)
+    for t in range(num_steps):
+        for side in ("left", "right"):
+            pos, quat, grip = _interpolate(plan[side], t + 1)  # the target of the step's end
+            actions[t, _ACTION_SLICE[side]] = ik.solve(side, pos, quat)
+            actions[t, _GRIPPER_INDEX[side]] = grip
+    if ik.max_pos_error > 5e-3:
+        logger.debug("IK residual up to %.4f m (a waypoint out of reach)", ik.max_pos_error)
+    return actions
+
+
+@dataclass
+class AlohaEpisode:
+    """One executed episode: ``agent_pos[t]``/``environment_state[t]`` are seen before ``actions[t]``."""
+
+    task: str
+    seed: int
+    agent_pos: np.ndarray  # (T, 14) float32
+    environment_state: np.ndarray  # (T, 7 or 14) float32
+    actions: np.ndarray  # (T, 14) float32, exactly what was stepped
+    success: bool
+    max_reward: int
+
+    @property
+    def length(self) -> int:
+        return int(self.actions.shape[0])
+
+
+def run_scripted_episode(env: AlohaStateEnv, seed: int) -> AlohaEpisode:
+    """Reset ``env`` with ``seed``, plan the scripted joint targets and execute them until the episode ends."""
+    obs, _ = env.reset(seed=int(seed))
+    plan = scripted_joint_targets(env.task, obs["environment_state"], env._max_episode_steps)
+    agent_pos, env_state, actions = [], [], []
+    info = {"is_success": False, "max_reward": 0}
+    for action in plan:
+        agent_pos.append(obs["agent_pos"])
+        env_state.append(obs["environment_state"])
+        actions.append(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    return AlohaEpisode(
+        task=env.task,
+        seed=int(seed),
+        agent_pos=np.stack(agent_pos),
+        environment_state=np.stack(env_state),
+        actions=np.stack(actions),
+        success=bool(info["is_success"]),
+        max_reward=int(info["max_reward"]),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Recorder
+# ---------------------------------------------------------------------------------------------
+
+
+def _task_list(spec: str) -> list[str]:
+    tokens = [t.strip() for t in str(spec).split(",") if t.strip()]
+    if not tokens:
+        raise ValueError(f"tasks: expected a comma list of {list(TASKS)}, got {spec!r}")
+    try:
+        tasks = list(dict.fromkeys(normalize_task_name(t) for t in tokens))
+    except ValueError:
+        raise ValueError(f"tasks: expected a comma list of {list(TASKS)}, got {spec!r}") from None
+    if len({ENV_STATE_DIMS[t] for t in tasks}) > 1:
+        raise ValueError(
+            f"tasks: {tasks} have different environment_state sizes "
+            f"({ {t: ENV_STATE_DIMS[t] for t in tasks} }); record them into separate datasets"
+        )
+    return tasks
+
+
+@dataclass
+class RecordAlohaConfig:
+    # transfer_cube, insertion (one dataset holds tasks of one environment_state size).
+    tasks: str = "transfer_cube"
+    # Successful episodes to keep per task.
+    episodes_per_task: int = 50
+    # Output folder (must not exist). Default: $HF_LEROBOT_HOME/<repo_id>.
+    root: Path | None = None
+    # Dataset id written in the metadata. Default: local/aloha_<tasks>.
+    repo_id: str | None = None
+    # Base reset seed: attempt k of every task resets with seed + k (keep it away from eval seeds).
+    seed: int = DEFAULT_BASE_SEED
+    # Attempts per task before giving up. Default: 2 * episodes_per_task + 10.
+    max_attempts_per_task: int | None = None
+    # Step limit per episode (LeRobot's aloha env: 400); episodes end at success.
+    episode_length: int = ALOHA_EPISODE_LENGTH
+
+    def __post_init__(self):
+        for name in ("episodes_per_task", "episode_length"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+        if self.max_attempts_per_task is None:
+            self.max_attempts_per_task = 2 * self.episodes_per_task + 10
+        elif (
+            isinstance(self.max_attempts_per_task, bool)
+            or not isinstance(self.max_attempts_per_task, int)
+            or self.max_attempts_per_task < self.episodes_per_task
+        ):
+            raise ValueError(
+                "max_attempts_per_task: expected an integer >= episodes_per_task "
+                f"({self.episodes_per_task}), got {self.max_attempts_per_task!r}"
+            )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
+        self.task_names = _task_list(self.tasks)
+        if self.repo_id is None:
+            self.repo_id = "local/aloha_" + "_".join(self.task_names)
+        if self.root is None:
+            from lerobot.utils.constants import HF_LEROBOT_HOME
+
+            self.root = HF_LEROBOT_HOME / self.repo_id
+        self.root = Path(self.root).expanduser()
+
+
+def dataset_features(task: str) -> dict[str, dict]:
+    return {
+        "observation.state": {"dtype": "float32", "shape": (AGENT_POS_DIM,), "names": AGENT_POS_NAMES},
+        "observation.environment_state": {
+            "dtype": "float32",
+            "shape": (ENV_STATE_DIMS[task],),
+            "names": env_state_names(task),
+        },
+        "action": {"dtype": "float32", "shape": (ACTION_DIM,), "names": ACTION_NAMES},
+    }
+
+
+@dataclass
+class RecordSummary:
+    root: Path
+    repo_id: str
+    num_episodes: int
+    num_frames: int
+    kept_seeds: dict[str, list[int]]
+    dropped_seeds: dict[str, list[int]]
+    seconds: float
+
+
+def record_aloha(cfg: RecordAlohaConfig) -> RecordSummary:
+    """Record ``cfg.tasks`` into a new LeRobotDataset at ``cfg.root`` (see the module docstring)."""
+    from lerobot.datasets import LeRobotDataset
+
+    root: Path = cfg.root
+    if root.exists():
+        raise FileExistsError(f"root: expected a path that does not exist yet, got existing {str(root)!r}")
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp_root = root.parent / f".{root.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    kept = {t: [] for t in cfg.task_names}
+    dropped = {t: [] for t in cfg.task_names}
+    episodes_meta: list[dict] = []
+    frames = 0
+    start = time.perf_counter()
+    try:
+        dataset = LeRobotDataset.create(
+            repo_id=cfg.repo_id,
+            fps=ALOHA_FPS,
+            features=dataset_features(cfg.task_names[0]),
+            root=tmp_root,
+            robot_type="aloha",
+            use_videos=False,
+        )
+        for task in cfg.task_names:
+            env = AlohaStateEnv(task=task, render_mode=None, episode_length=cfg.episode_length)
+            replay_env = AlohaStateEnv(task=task, render_mode=None, episode_length=cfg.episode_length)
+            for attempt in range(cfg.max_attempts_per_task):
+                if len(kept[task]) >= cfg.episodes_per_task:
+                    break
+                seed = cfg.seed + attempt
+                episode = run_scripted_episode(env, seed)
+                if not (episode.success and replay_success(task, seed, episode.actions, env=replay_env)):
+                    dropped[task].append(seed)
+                    logger.info("%s seed %d: dropped (max reward %d)", task, seed, episode.max_reward)
+                    continue
+                for t in range(episode.length):
+                    dataset.add_frame(
+                        {
+                            "observation.state": episode.agent_pos[t],
+                            "observation.environment_state": episode.environment_state[t],
+                            "action": episode.actions[t],
+                            "task": TASK_DESCRIPTIONS[task],
+                        }
+                    )
+                dataset.save_episode()
+                episodes_meta.append(
+                    {"episode_index": len(episodes_meta), "task": task, "seed": seed, "length": episode.length}
+                )
+                kept[task].append(seed)
+                frames += episode.length
+            if len(kept[task]) < cfg.episodes_per_task:
+                logger.warning(
+                    "%s: only %d/%d successful episodes after %d attempts",
+                    task, len(kept[task]), cfg.episodes_per_task, cfg.max_attempts_per_task,
+                )
+            logger.info("%s: kept %d, dropped %d %s", task, len(kept[task]), len(dropped[task]), dropped[task])
+        if not episodes_meta:
+            raise RuntimeError(f"tasks: no successful episode for {cfg.task_names}; nothing to write")
+        dataset.finalize()
+        doc = {
+            "format_version": SEEDS_FORMAT_VERSION,
+            "recorder": "lerobot-baat-record-aloha",
+            "repo_id": cfg.repo_id,
+            "tasks": cfg.tasks,
+            "base_seed": cfg.seed,
+            "episodes_per_task": cfg.episodes_per_task,
+            "max_attempts_per_task": cfg.max_attempts_per_task,
+            "episode_length": cfg.episode_length,
+            "seeds": kept,
+            "dropped_seeds": dropped,
+            "episodes": episodes_meta,
+        }
+        (tmp_root / SEEDS_FILE).write_text(json.dumps(doc, indent=1))
+        if root.exists():
+            raise FileExistsError(f"root: {str(root)!r} appeared while recording; not overwriting it")
+        os.rename(tmp_root, root)
+    except BaseException:
+        shutil.rmtree(tmp_root, ignore_errors=True)
+        raise
+    summary = RecordSummary(root, cfg.repo_id, len(episodes_meta), frames, kept, dropped, time.perf_counter() - start)
+    logger.info("Wrote %d episodes (%d frames) to %s in %.1f s", summary.num_episodes, frames, root, summary.seconds)
+    return summary
+
+
+def load_recorded_seeds(root: str | Path, include_dropped: bool = False) -> dict[str, list[int]]:
+    """``{task: [seed, ...]}`` of the episodes recorded at ``root`` (with ``include_dropped``, failed ones too)."""
+    path = Path(root) / SEEDS_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"root: expected a dataset written by lerobot-baat-record-aloha with {path}")
+    doc = json.loads(path.read_text())
+    seeds = {task: list(map(int, s)) for task, s in doc["seeds"].items()}
+    if include_dropped:
+        for task, extra in doc.get("dropped_seeds", {}).items():
+            seeds.setdefault(task, []).extend(map(int, extra))
+    return seeds
+
+
+def parse_args(argv: list[str] | None = None) -> RecordAlohaConfig:
+    """Parse CLI flags (``sys.argv[1:]`` when ``argv`` is None) into a validated config."""
+    try:
+        return draccus.parse(config_class=RecordAlohaConfig, args=argv)
+    except draccus.utils.ParsingError as err:
+        if isinstance(err.__cause__, ValueError):  # our __post_init__ message, not draccus' wrapper
+            raise err.__cause__ from None
+        raise
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console script ``lerobot-baat-record-aloha``."""
+    from lerobot.utils.utils import init_logging
+
+    init_logging()
+    record_aloha(parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
