@@ -1,0 +1,238 @@
+"""``--env.type=aloha_state`` and ``lerobot-baat-record-aloha``: env behaviour, recorder, lerobot-eval."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lerobot.datasets import LeRobotDataset
+
+from lerobot_baat.envs.aloha_state import (
+    ACTION_NAMES,
+    AlohaStateEnv,
+    AlohaStateEnvConfig,
+    MAX_REWARD,
+    START_ARM_POSE,
+    replay_success,
+)
+from lerobot_baat.record_aloha import (
+    SEEDS_FILE,
+    load_recorded_seeds,
+    main,
+    parse_args,
+    record_aloha,
+    run_scripted_episode,
+    scripted_joint_targets,
+)
+
+SEED = 100_000
+START_ACTION = np.concatenate([START_ARM_POSE[:6], [1.0], START_ARM_POSE[8:14], [1.0]]).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = AlohaStateEnv("transfer_cube", render_mode=None)
+    yield e
+    e.close()
+
+
+@pytest.fixture(scope="module")
+def demo(env):
+    return run_scripted_episode(env, SEED)
+
+
+def rollout(env, seed, actions):
+    """Step ``actions`` until the episode ends: (max reward seen, last info, steps, rewards)."""
+    env.reset(seed=seed)
+    rewards, info = [], {}
+    for t, action in enumerate(actions):
+        _, reward, terminated, truncated, info = env.step(action)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return max(rewards), info, t + 1, rewards
+
+
+def test_reset_shapes_seeding_and_gym_aloha_cube_draw(env):
+    from gym_aloha.utils import sample_box_pose  # gym_aloha's own sampler (no dm_control import)
+
+    obs, info = env.reset(seed=3)
+    assert set(obs) == {"agent_pos", "environment_state"} and info["is_success"] is False
+    assert obs["agent_pos"].shape == (14,) and obs["agent_pos"].dtype == np.float32
+    assert obs["environment_state"].shape == (7,) and obs["environment_state"].dtype == np.float32
+    assert env.observation_space.contains(obs) and env.action_space.shape == (14,)
+    # agent_pos = 6 joints + normalized gripper per arm, at gym_aloha's start pose.
+    np.testing.assert_allclose(obs["agent_pos"][[0, 1, 2, 4, 7, 8, 9, 11]], [0, -0.96, 1.16, -0.3] * 2, atol=1e-6)
+    np.testing.assert_allclose(obs["agent_pos"][[6, 13]], (0.02239 - 0.01844) / (0.058 - 0.01844), atol=1e-5)
+    np.testing.assert_allclose(obs["environment_state"], sample_box_pose(3), atol=1e-6)
+    again, _ = env.reset(seed=3)
+    other, _ = env.reset(seed=4)
+    np.testing.assert_array_equal(again["environment_state"], obs["environment_state"])
+    assert not np.allclose(other["environment_state"][:2], obs["environment_state"][:2])
+
+
+def test_step_contract_and_errors():
+    e = AlohaStateEnv("transfer_cube", render_mode=None, episode_length=5)
+    with pytest.raises(RuntimeError, match="reset"):
+        e.step(START_ACTION)
+    e.reset(seed=0)
+    with pytest.raises(ValueError, match="action: expected shape \\(14,\\)"):
+        e.step(np.zeros(13, dtype=np.float32))
+    with pytest.raises(ValueError, match="action: expected finite"):
+        e.step(np.full(14, np.nan, dtype=np.float32))
+    for t in range(5):
+        obs, reward, terminated, truncated, info = e.step(START_ACTION)
+        assert obs["agent_pos"].shape == (14,) and isinstance(reward, float)
+    assert truncated and not terminated and info["final_info"]["is_success"] is False
+    with pytest.raises(ValueError, match="task: expected one of"):
+        AlohaStateEnv("stack_cubes")
+    with pytest.raises(ValueError, match="episode_length"):
+        AlohaStateEnv(episode_length=0)
+
+
+def test_actions_are_joint_targets_that_the_arms_track(env):
+    env.reset(seed=0)
+    target = START_ACTION.copy()
+    target[[0, 7]] = [0.3, -0.3]  # waists
+    target[[6, 13]] = [1.0, 0.0]  # left gripper open, right closed
+    for _ in range(50):
+        obs, *_ = env.step(target)
+    np.testing.assert_allclose(obs["agent_pos"][[0, 7]], [0.3, -0.3], atol=0.02)
+    assert obs["agent_pos"][6] > 0.85 and obs["agent_pos"][13] < 0.15
+
+
+def test_scripted_demo_succeeds_and_success_is_the_max_reward(env, demo):
+    assert demo.success and demo.max_reward == MAX_REWARD
+    assert 150 < demo.length < 400 and demo.actions.shape == (demo.length, 14)
+    best, info, steps, rewards = rollout(env, SEED, demo.actions)
+    # Terminated at the first step with reward 4; every step before was below it and not a success.
+    assert info["is_success"] and steps == demo.length and rewards[-1] == MAX_REWARD
+    assert max(rewards[:-1]) < MAX_REWARD and "final_info" in info
+    assert replay_success("transfer_cube", SEED, demo.actions, env=env)
+    # The demo is a real pick and lift: stage 2 (lifted by the right gripper) precedes the transfer.
+    assert 2 in rewards[:-1]
+
+
+def test_do_nothing_and_partial_demos_are_not_successes(env, demo):
+    best, info, steps, _ = rollout(env, SEED, [START_ACTION] * 400)
+    assert steps == 400 and not info["is_success"] and best == 0 and info["final_info"]["max_reward"] == 0
+    # Right arm only (left arm held at its start pose): the cube is lifted (stage 2) but never transferred.
+    right_only = scripted_joint_targets("transfer_cube", env.reset(seed=SEED)[0]["environment_state"])
+    right_only[:, :7] = START_ACTION[:7]
+    best, info, _, _ = rollout(env, SEED, right_only)
+    assert best == 2 and not info["is_success"]
+    # Same plan, right gripper never closes: the cube is touched at most, never lifted.
+    no_grasp = scripted_joint_targets("transfer_cube", env.reset(seed=SEED)[0]["environment_state"])
+    no_grasp[:, 13] = 1.0
+    best, info, _, _ = rollout(env, SEED, no_grasp)
+    assert best <= 1 and not info["is_success"]
+    # A plan for another cube pose fails here.
+    assert not replay_success("transfer_cube", SEED + 7, demo.actions, env=env)
+
+
+def test_insertion_task_shapes():
+    e = AlohaStateEnv("insertion", render_mode=None)
+    obs, _ = e.reset(seed=0)
+    assert obs["environment_state"].shape == (14,)
+    _, reward, *_ = e.step(START_ACTION)
+    assert reward == 0.0
+
+
+def test_env_config_for_lerobot():
+    from lerobot.envs.configs import EnvConfig
+    from lerobot.envs.utils import preprocess_observation
+
+    cfg = EnvConfig.get_choice_class("aloha_state")()
+    assert isinstance(cfg, AlohaStateEnvConfig) and cfg.fps == 50 and cfg.episode_length == 400
+    assert {k: v.shape for k, v in cfg.features.items()} == {
+        "action": (14,), "agent_pos": (14,), "environment_state": (7,)
+    }
+    assert AlohaStateEnvConfig(task="insertion").features["environment_state"].shape == (14,)
+    with pytest.raises(ValueError, match="task"):
+        AlohaStateEnvConfig(task="cube")
+    envs = AlohaStateEnvConfig(render_mode=None, episode_length=3).create_envs(n_envs=2)
+    vec = envs["transfer_cube"][0]
+    obs, _ = vec.reset(seed=[5, 6])
+    batch = preprocess_observation(obs)
+    assert batch["observation.state"].shape == (2, 14)
+    assert batch["observation.environment_state"].shape == (2, 7)
+    vec.close()
+
+
+# ------------------------------------------------------------------------------------------- recorder
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    root = tmp_path_factory.mktemp("aloha_rec") / "data"
+    assert main([f"--root={root}", "--episodes_per_task=2", "--repo_id=local/aloha_t", "--seed=500"]) is None
+    return root
+
+
+def test_recorder_writes_a_loadable_dataset_with_seeds(recorded, env):
+    ds = LeRobotDataset("local/aloha_t", root=recorded)
+    assert ds.num_episodes == 2 and ds.fps == 50
+    feats = ds.features
+    assert tuple(feats["observation.state"]["shape"]) == (14,)
+    assert tuple(feats["observation.environment_state"]["shape"]) == (7,)
+    assert tuple(feats["action"]["shape"]) == (14,) and feats["action"]["names"] == ACTION_NAMES
+    doc = json.loads((recorded / SEEDS_FILE).read_text())
+    assert load_recorded_seeds(recorded) == {"transfer_cube": [500, 501]} and doc["dropped_seeds"] == {"transfer_cube": []}
+    # The first frame is the seeded reset; the stored actions replay to success from that seed.
+    index = np.array([int(i) for i in ds.hf_dataset["episode_index"]])
+    actions = np.stack([a.numpy() for a in ds.hf_dataset["action"]])
+    states = np.stack([s.numpy() for s in ds.hf_dataset["observation.environment_state"]])
+    for ep, seed in enumerate((500, 501)):
+        first = np.flatnonzero(index == ep)[0]
+        np.testing.assert_allclose(states[first], env.reset(seed=seed)[0]["environment_state"], atol=1e-6)
+        assert replay_success("transfer_cube", seed, actions[index == ep], env=env)
+    assert ds[0]["task"].startswith("Pick up the cube")
+
+
+def test_recorder_refuses_bad_input_and_leaves_nothing(tmp_path, recorded):
+    with pytest.raises(FileExistsError, match="root"):
+        record_aloha(parse_args([f"--root={recorded}", "--episodes_per_task=1"]))
+    with pytest.raises(ValueError, match="episodes_per_task"):
+        parse_args([f"--root={tmp_path / 'a'}", "--episodes_per_task=0"])
+    with pytest.raises(ValueError, match="tasks"):
+        parse_args([f"--root={tmp_path / 'a'}", "--tasks=stack"])
+    with pytest.raises(ValueError, match="tasks: .* different environment_state"):
+        parse_args([f"--root={tmp_path / 'a'}", "--tasks=transfer_cube,insertion"])
+    with pytest.raises(ValueError, match="max_attempts_per_task"):
+        parse_args([f"--root={tmp_path / 'a'}", "--episodes_per_task=3", "--max_attempts_per_task=2"])
+    with pytest.raises(ValueError, match="seed"):
+        parse_args([f"--root={tmp_path / 'a'}", "--seed=-1"])
+    # 50 steps are too short for the handover: no success, nothing written, no temporary folder left.
+    with pytest.raises(RuntimeError, match="no successful episode"):
+        record_aloha(parse_args([f"--root={tmp_path / 'b'}", "--episodes_per_task=1", "--episode_length=50"]))
+    assert os.listdir(tmp_path) == []
+
+
+# ------------------------------------------------------------------------------------------- lerobot-eval
+def test_lerobot_train_then_eval_on_aloha_state(recorded, tmp_path):
+    bin_dir = Path(sys.executable).parent
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    train = tmp_path / "train"
+    subprocess.run(
+        [str(bin_dir / "lerobot-train"), "--policy.type=act", "--policy.dim_model=32", "--policy.n_heads=2",
+         "--policy.dim_feedforward=64", "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1",
+         "--policy.n_vae_encoder_layers=1", "--policy.chunk_size=10", "--policy.n_action_steps=10",
+         "--policy.pretrained_backbone_weights=null", "--policy.device=cpu", "--policy.push_to_hub=false",
+         "--dataset.repo_id=local/aloha_t", f"--dataset.root={recorded}", f"--output_dir={train}",
+         "--steps=2", "--batch_size=8", "--num_workers=0", "--save_freq=2", "--wandb.enable=false"],
+        env=env, check=True, capture_output=True, timeout=300,
+    )
+    out = tmp_path / "eval"
+    proc = subprocess.run(
+        [str(bin_dir / "lerobot-eval"), f"--policy.path={train}/checkpoints/last/pretrained_model",
+         "--policy.device=cpu", "--env.type=aloha_state", "--env.episode_length=30", "--env.render_mode=null",
+         "--eval.n_episodes=2", "--eval.batch_size=2", "--eval.use_async_envs=false", "--seed=1000",
+         f"--output_dir={out}"],
+        env=env, capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2 and info["overall"]["pc_success"] == 0.0  # 30 steps: no handover
+    (task,) = info["per_task"]
+    assert task["task_group"] == "transfer_cube" and task["metrics"]["successes"] == [False, False]
