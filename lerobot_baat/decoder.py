@@ -215,6 +215,81 @@ class ChunkDecoderBackbone(nn.Module):
         return self.head(self.norm_out(x))  # (B, H, D)
 
 
+class MLPDecoderBackbone(nn.Module):
+    """The `backbone="mlp"` network r = f(x_t, level, z_q, a_{t-1}): one token per chunk.
+
+    The flattened Z_q (plus the flattened noisy chunk) is embedded to d_model, refined by residual MLP
+    blocks whose pre-norm is FiLM-modulated by the same global vector c (history + timestep) as the
+    attention backbone, and a zero-initialised head emits the flattened (H, D) chunk. Same arguments,
+    attributes (`history_mlp`, `no_history`, `time_mlp`, `head`) and forward as `ChunkDecoderBackbone`.
+    """
+
+    def __init__(
+        self,
+        action_dim: int,
+        horizon: int,
+        num_slots: int,
+        code_dim: int,
+        d_model: int,
+        n_layers: int,
+        n_heads: int,
+        dim_feedforward: int,
+        dropout: float,
+        use_history: bool,
+        noisy_input: bool,
+        timestep_conditioned: bool,
+    ):
+        super().__init__()
+        del n_heads  # an MLP has no heads
+        self.horizon, self.action_dim = horizon, action_dim
+        self.cond_proj = nn.Linear(num_slots * code_dim, d_model)
+        self.action_in = nn.Linear(horizon * action_dim, d_model) if noisy_input else None
+        self.time_mlp = (
+            nn.Sequential(nn.Linear(d_model, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
+            if timestep_conditioned
+            else None
+        )
+        self.history_mlp = (
+            nn.Sequential(nn.Linear(action_dim, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
+            if use_history
+            else None
+        )
+        self.no_history = nn.Parameter(torch.randn(d_model) * 0.02)
+        self.norms = nn.ModuleList(nn.LayerNorm(d_model, elementwise_affine=False) for _ in range(n_layers))
+        self.films = nn.ModuleList(nn.Linear(d_model, 2 * d_model) for _ in range(n_layers))
+        for film in self.films:  # x * (1 + 0) + 0 at start, as in DecoderBlock
+            nn.init.zeros_(film.weight)
+            nn.init.zeros_(film.bias)
+        self.mlps = nn.ModuleList(
+            nn.Sequential(
+                nn.Linear(d_model, dim_feedforward), nn.GELU(), nn.Dropout(dropout), nn.Linear(dim_feedforward, d_model)
+            )
+            for _ in range(n_layers)
+        )
+        self.norm_out = nn.LayerNorm(d_model)
+        self.head = nn.Linear(d_model, horizon * action_dim)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    def forward(self, x_t, level, z_q, history, history_mask):
+        """Arguments and return as `ChunkDecoderBackbone.forward`: r (B, H, D)."""
+        x = self.cond_proj(z_q.flatten(1))  # (B, d)
+        if self.action_in is not None:
+            x = x + self.action_in(x_t.flatten(1))
+        c = self.no_history.expand(z_q.shape[0], -1)  # (B, d)
+        if self.history_mlp is not None:
+            c = torch.where(history_mask[:, None], self.history_mlp(history), c)
+        if self.time_mlp is not None:
+            c = c + self.time_mlp(sinusoidal_embedding(level * 1000.0, c.shape[-1]))
+        for norm, film, mlp in zip(self.norms, self.films, self.mlps, strict=True):
+            scale, shift = film(c).chunk(2, dim=-1)  # 2 x (B, d)
+            x = x + mlp(norm(x) * (1 + scale) + shift)
+        return self.head(self.norm_out(x)).view(-1, self.horizon, self.action_dim)  # (B, H, D)
+
+
+DECODER_BACKBONES = {"attention": ChunkDecoderBackbone, "mlp": MLPDecoderBackbone}
+
+
 # ---------------------------------------------------------------------------------------------------
 # The decoders.
 
@@ -249,6 +324,8 @@ class ChunkDecoder(nn.Module):
         use_history: bool,
         num_inference_steps: int,
         smooth_l1_beta: float,
+        code_only_fraction: float = 0.0,
+        backbone: str = "attention",
     ):
         # Defaults and argument docs live in `make_decoder`, the one public constructor.
         super().__init__()
@@ -273,6 +350,12 @@ class ChunkDecoder(nn.Module):
             raise ValueError(f"ChunkDecoder expects dropout in [0, 1), got dropout={dropout}")
         if not smooth_l1_beta > 0:
             raise ValueError(f"ChunkDecoder expects smooth_l1_beta > 0, got smooth_l1_beta={smooth_l1_beta}")
+        if backbone not in DECODER_BACKBONES:
+            raise ValueError(f"ChunkDecoder expects backbone in {list(DECODER_BACKBONES)}, got backbone={backbone!r}")
+        if not 0.0 <= code_only_fraction <= 1.0:
+            raise ValueError(
+                f"ChunkDecoder expects code_only_fraction in [0, 1], got code_only_fraction={code_only_fraction}"
+            )
         residual_dims = [int(d) for d in residual_dims]
         if len(set(residual_dims)) != len(residual_dims) or any(
             not 0 <= d < action_dim for d in residual_dims
@@ -289,11 +372,12 @@ class ChunkDecoder(nn.Module):
         self.residual_dims = residual_dims
         self.num_inference_steps = num_inference_steps
         self.smooth_l1_beta = smooth_l1_beta
+        self.code_only_fraction = float(code_only_fraction)
         mask = torch.zeros(action_dim)
         mask[residual_dims] = 1.0
         # Derived from `residual_dims` (a constructor argument), so not saved in checkpoints.
         self.register_buffer("residual_mask", mask, persistent=False)  # (D,)
-        self.backbone = ChunkDecoderBackbone(
+        self.backbone = DECODER_BACKBONES[backbone](
             action_dim,
             horizon,
             num_slots,
@@ -405,7 +489,23 @@ class ChunkDecoder(nn.Module):
         """The forward process at a uniformly sampled noise level: (B, H, D) clean chunk -> (x_t, t).
 
         x_t is (B, H, D) and t (B,) in the units `predict_clean` takes; (None, None) for "transformer".
+        A `code_only_fraction` of the rows is put at the sampler's deterministic start instead
+        (`code_only_start`): the input deterministic decoding sees first, where the chunk must come
+        from z_q and a_{t-1} alone.
         """
+        x_t, t = self._corrupt_uniform(clean, generator)
+        if self.code_only_fraction <= 0.0:
+            return x_t, t
+        start_x, start_t = self.code_only_start(clean.shape[0], clean)
+        pick = _rand(clean.shape[0], generator, clean) < self.code_only_fraction  # (B,)
+        x_t = torch.where(pick[:, None, None], start_x, x_t)
+        return x_t, torch.where(pick, start_t.to(t.dtype), t)
+
+    def _corrupt_uniform(self, clean: Tensor, generator: torch.Generator | None) -> tuple[Tensor, Tensor]:
+        raise NotImplementedError
+
+    def code_only_start(self, batch: int, like: Tensor) -> tuple[Tensor, Tensor]:
+        """(x, t) where deterministic sampling starts: x = 0 (B, H, D) at the pure-noise level (B,)."""
         raise NotImplementedError
 
     # ----- inference -----------------------------------------------------------------------------------
@@ -538,12 +638,17 @@ class DiffusionChunkDecoder(ChunkDecoder):
     def _noise_level(self, t: Tensor) -> Tensor:
         return t.float() / self.num_train_timesteps
 
-    def corrupt(self, clean, generator=None):
+    def _corrupt_uniform(self, clean, generator=None):
         b = clean.shape[0]
         t = _randint(self.num_train_timesteps, b, generator, clean)  # (B,)
         eps = _randn(clean.shape, generator, clean)  # (B, H, D)
         ab = self.alpha_bar[t].to(clean.dtype)[:, None, None]  # (B, 1, 1)
         return ab.sqrt() * clean + (1 - ab).sqrt() * eps, t
+
+    def code_only_start(self, batch, like):
+        # DDIM's first step is T-1 (trailing spacing) from x_T = 0.
+        t = torch.full((batch,), self.num_train_timesteps - 1, dtype=torch.long, device=like.device)
+        return like.new_zeros(batch, self.horizon, self.action_dim), t
 
     def _check_num_steps(self, num_steps: int) -> None:
         super()._check_num_steps(num_steps)
@@ -581,7 +686,11 @@ class FlowChunkDecoder(ChunkDecoder):
     def _noise_level(self, t: Tensor) -> Tensor:
         return 1.0 - t.float()
 
-    def corrupt(self, clean, generator=None):
+    def code_only_start(self, batch, like):
+        # Euler starts at s = 0 from x = 0.
+        return like.new_zeros(batch, self.horizon, self.action_dim), like.new_zeros(batch)
+
+    def _corrupt_uniform(self, clean, generator=None):
         s = _rand(clean.shape[0], generator, clean)  # (B,) uniform in [0, 1)
         noise = _randn(clean.shape, generator, clean)  # (B, H, D)
         s3 = s.to(clean.dtype)[:, None, None]
@@ -609,7 +718,7 @@ class TransformerChunkDecoder(ChunkDecoder):
     timestep_conditioned = False
 
     def corrupt(self, clean, generator=None):
-        return None, None
+        return None, None  # no noise: every pass is already code-only
 
     def _sample(self, z_q, history, history_mask, num_steps, generator):
         # One pass; num_steps and generator do not apply.
@@ -638,6 +747,8 @@ def make_decoder(
     num_train_timesteps: int = 100,
     num_inference_steps: int = 10,
     smooth_l1_beta: float = 0.1,
+    code_only_fraction: float = 0.0,
+    backbone: str = "attention",
 ) -> ChunkDecoder:
     """Build the decoder variant `kind`.
 
@@ -652,6 +763,11 @@ def make_decoder(
         num_inference_steps: default sampler steps ("diffusion": DDIM steps <= T; "flow": Euler steps).
         smooth_l1_beta: rho's quadratic-to-linear switch in eq. 5, in normalized action units. 0.1
             measured slightly better than 1.0 held-out (README "Decoder"); 1.0 is nearly MSE there.
+        code_only_fraction: share of each training batch ("diffusion", "flow") put at the sampler's
+            deterministic start (x = 0 at the pure-noise level) instead of a uniform noise level, so the
+            code-only regime where decoding starts gets its share of the gradient. 0 = uniform levels.
+        backbone: "attention" (H query tokens cross-attending to L slot tokens) or "mlp" (one token per
+            chunk, residual FiLM MLP blocks; ~10x cheaper per step on a CPU).
     """
     if kind not in _DECODER_CLASSES:
         raise ValueError(f"make_decoder expects kind in {DECODER_KINDS}, got kind={kind!r}")
@@ -669,6 +785,8 @@ def make_decoder(
         "use_history": use_history,
         "num_inference_steps": num_inference_steps,
         "smooth_l1_beta": smooth_l1_beta,
+        "code_only_fraction": code_only_fraction,
+        "backbone": backbone,
     }
     if kind == "diffusion":
         kwargs["num_train_timesteps"] = num_train_timesteps

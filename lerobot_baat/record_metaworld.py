@@ -39,8 +39,13 @@ is reproducible:
   most ``max_pauses`` (2) times per episode, the operator stops for ``U{pause_min_steps,
   pause_max_steps}`` (3-10) steps: zero xyz motion, gripper command held at its last value (a
   grasped object stays grasped).
-* Noise: i.i.d. Gaussian noise with std ``noise_std`` (0.05 action units = 0.5 mm per step) on the
-  xyz command of every non-pause step; the closed-loop expert corrects it.
+* Noise: Gaussian noise with per-step std ``noise_std`` (0.05 action units = 0.5 mm per step) on the
+  xyz command of every non-pause step; the closed-loop expert corrects it. By default
+  (``noise_kind=smooth``) it is temporally smooth, as a person's deviations are: a first-order
+  low-pass filter (a stationary AR(1) process n_t = rho n_{t-1} + sqrt(1 - rho^2) e_t, e_t ~ N(0,
+  noise_std^2), rho = exp(-1 / noise_time_constant)) with the same per-step std as the i.i.d. noise
+  (``noise_kind=iid``, the recorder's earlier default, ~0.006 MSE of unpredictable jitter per chunk
+  element in normalized units). A pause does not reset the filter.
 Actions are clipped to [-1, 1]. Only successful episodes are kept, as without perturbation.
 
 The dataset is written into a temporary folder next to ``root`` and renamed to ``root`` at the end;
@@ -86,6 +91,7 @@ SEEDS_FILE = "meta/baat_record_seeds.json"
 SEEDS_FORMAT_VERSION = 1
 DEFAULT_BASE_SEED = 100_000
 _TASK_INDEX = {name: i for i, name in enumerate(sorted(TASK_DESCRIPTIONS))}  # perturbation RNG stream id
+NOISE_KINDS = ("smooth", "iid")
 
 
 @dataclass
@@ -101,8 +107,12 @@ class PerturbationConfig:
     # Pause length range in steps (inclusive).
     pause_min_steps: int = 3
     pause_max_steps: int = 10
-    # Std of the Gaussian noise on the xyz command, in action units (1 = 1 cm per step).
+    # Per-step std of the Gaussian noise on the xyz command, in action units (1 = 1 cm per step).
     noise_std: float = 0.05
+    # "smooth": low-pass-filtered (AR(1)) noise with that per-step std; "iid": independent per step.
+    noise_kind: str = "smooth"
+    # Time constant of the smooth noise's filter, in steps (rho = exp(-1 / it)); 10 steps = 0.125 s.
+    noise_time_constant: float = 10.0
 
     def __post_init__(self):
         if not 0.0 < self.speed_min <= self.speed_max:
@@ -124,6 +134,20 @@ class PerturbationConfig:
             )
         if not (np.isfinite(self.noise_std) and self.noise_std >= 0.0):
             raise ValueError(f"perturbation.noise_std: expected a finite value >= 0, got {self.noise_std}")
+        if self.noise_kind not in NOISE_KINDS:
+            raise ValueError(
+                f"perturbation.noise_kind: expected one of {list(NOISE_KINDS)}, got {self.noise_kind!r}"
+            )
+        if not (np.isfinite(self.noise_time_constant) and self.noise_time_constant > 0.0):
+            raise ValueError(
+                f"perturbation.noise_time_constant: expected a finite value > 0 (steps), "
+                f"got {self.noise_time_constant}"
+            )
+
+    @property
+    def noise_rho(self) -> float:
+        """Per-step correlation of consecutive noise samples (0 for i.i.d. noise)."""
+        return 0.0 if self.noise_kind == "iid" else float(np.exp(-1.0 / self.noise_time_constant))
 
 
 class HumanLikePerturbation:
@@ -140,6 +164,15 @@ class HumanLikePerturbation:
         self.pauses: list[tuple[int, int]] = []  # (start step, length)
         self._pause_left = 0
         self._last_gripper = 0.0
+        # Stationary start: the first sample already has the per-step std.
+        self._noise = rng.normal(0.0, cfg.noise_std, size=3)
+
+    def next_noise(self) -> np.ndarray:
+        """One xyz noise sample (3,): AR(1) with stationary std noise_std (rho = 0 gives i.i.d.)."""
+        rho = self.cfg.noise_rho
+        innovation = self.rng.normal(0.0, self.cfg.noise_std, size=3)
+        self._noise = rho * self._noise + np.sqrt(1.0 - rho**2) * innovation
+        return self._noise
 
     def __call__(self, expert_action: np.ndarray, step: int) -> np.ndarray:
         cfg = self.cfg
@@ -153,7 +186,7 @@ class HumanLikePerturbation:
             self._pause_left = length - 1
             return self._hold()
         action = np.array(expert_action, dtype=np.float64)  # (4,)
-        action[:3] = action[:3] * self.speed + self.rng.normal(0.0, cfg.noise_std, size=3)
+        action[:3] = action[:3] * self.speed + self.next_noise()
         action = np.clip(action, -1.0, 1.0).astype(np.float32)
         self._last_gripper = float(action[3])
         return action
@@ -166,6 +199,8 @@ class HumanLikePerturbation:
             "speed": self.speed,
             "pauses": [list(p) for p in self.pauses],
             "noise_std": self.cfg.noise_std,
+            "noise_kind": self.cfg.noise_kind,
+            "noise_time_constant": self.cfg.noise_time_constant,
         }
 
 

@@ -50,23 +50,40 @@ def reconstruct_episode(tokenizer: BAATTokenizer, actions: np.ndarray, n_action_
 
 
 def replay_success_rate(
-    tokenizer: BAATTokenizer, repo_id: str, root: str, n_action_steps: int = 16, max_episodes_per_task: int | None = None
+    tokenizer: BAATTokenizer | None,
+    repo_id: str,
+    root: str,
+    n_action_steps: int = 16,
+    max_episodes_per_task: int | None = None,
+    episodes: list[int] | None = None,
+    reconstruct=None,
 ) -> dict:
-    if not 1 <= n_action_steps <= tokenizer.config.horizon:
+    """Replay SR over the recorded episodes (all, or those in `episodes`, at most
+    `max_episodes_per_task` per task). `reconstruct(actions (T, D)) -> (recon (T, D), mse)` replaces the
+    tokenizer's round trip (the reference codes of scripts/benchmark_reconstruction.py use it; the
+    tokenizer may then be None)."""
+    if tokenizer is None and reconstruct is None:
+        raise ValueError("replay_success_rate needs a tokenizer or a reconstruct function, got neither")
+    if tokenizer is not None and not 1 <= n_action_steps <= tokenizer.config.horizon:
         raise ValueError(f"n_action_steps must be in [1, {tokenizer.config.horizon}], got {n_action_steps}")
     data = load_episode_actions(repo_id, root)
     bounds = {ep: (s, e) for ep, s, e in data.episode_bounds()}
     per_task: dict[str, list[float]] = defaultdict(list)
     mses, gt_ok = [], []
     envs: dict[str, MetaworldStateEnv] = {}
-    episodes = load_recorded_episodes(root)
-    for rec in tqdm(episodes, desc="replay"):
+    keep = None if episodes is None else set(episodes)
+    if reconstruct is None:
+        def reconstruct(actions):
+            return reconstruct_episode(tokenizer, actions, n_action_steps)
+    for rec in tqdm(load_recorded_episodes(root), desc="replay"):
         task = rec["task"]
+        if keep is not None and rec["episode_index"] not in keep:
+            continue
         if max_episodes_per_task is not None and len(per_task[task]) >= max_episodes_per_task:
             continue
         s, e = bounds[rec["episode_index"]]
         env = envs.setdefault(task, MetaworldStateEnv(task, render_mode=None))
-        recon, mse = reconstruct_episode(tokenizer, data.actions[s:e], n_action_steps)
+        recon, mse = reconstruct(data.actions[s:e])
         per_task[task].append(float(replay_success(task, rec["seed"], recon, env=env)))
         gt_ok.append(float(replay_success(task, rec["seed"], data.actions[s:e], env=env)))
         mses.append(mse)

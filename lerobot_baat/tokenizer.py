@@ -26,7 +26,7 @@ from torch import Tensor, nn
 
 from lerobot_baat.alignment import alignment_loss, select_alignment_pairs
 from lerobot_baat.decoder import make_decoder
-from lerobot_baat.encoder import ChunkEncoder
+from lerobot_baat.encoder import ENCODER_BACKBONES
 from lerobot_baat.fsq import FSQ
 from lerobot_baat.tokenizer_config import BAATTokenizerConfig
 
@@ -51,6 +51,13 @@ def normalization_from_actions(actions: np.ndarray, mode: str, eps: float) -> tu
         loc, scale = (hi + lo) / 2, (hi - lo) / 2
     scale = np.maximum(scale, eps)
     return torch.tensor(loc, dtype=torch.float32), torch.tensor(scale, dtype=torch.float32)
+
+
+def drop_history(history_mask: Tensor, p: float) -> Tensor:
+    """History dropout: each present history is flagged absent with probability p (B,) bool."""
+    if p <= 0.0:
+        return history_mask
+    return history_mask & (torch.rand(history_mask.shape, device=history_mask.device) >= p)
 
 
 def read_tokenizer_config(path_or_repo: str) -> BAATTokenizerConfig | None:
@@ -79,7 +86,7 @@ class BAATTokenizer(nn.Module):
         self.config = config
         d = config.action_dim
         self.fsq = FSQ(config.fsq_levels)
-        self.encoder = ChunkEncoder(
+        self.encoder = ENCODER_BACKBONES[config.backbone](
             action_dim=d,
             horizon=config.horizon,
             num_slots=config.num_slots,
@@ -106,6 +113,8 @@ class BAATTokenizer(nn.Module):
             num_train_timesteps=config.num_train_timesteps,
             num_inference_steps=config.num_inference_steps,
             smooth_l1_beta=config.smooth_l1_beta,
+            code_only_fraction=config.code_only_fraction,
+            backbone=config.backbone,
         )
         loc = torch.zeros(d) if action_loc is None else torch.as_tensor(action_loc, dtype=torch.float32)
         scale = torch.ones(d) if action_scale is None else torch.as_tensor(action_scale, dtype=torch.float32)
@@ -240,7 +249,7 @@ class BAATTokenizer(nn.Module):
         self.check_actions(actions)
         a = self.normalize(actions.float())  # (B, H, D)
         hist = self.normalize(history.float())  # (B, D)
-        hmask = history_mask.to(torch.bool)
+        hmask = drop_history(history_mask.to(torch.bool), cfg.history_dropout)
         z_q, labels = self.quantize(a)  # (B, L, M) each
         pred, rec = self.decoder.training_prediction(a, z_q, hist, hmask, valid)  # (B, H, D), scalar
         loss = rec

@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 
 DECODER_KINDS = ("diffusion", "flow", "transformer")
+BACKBONES = ("attention", "mlp")
 PAIRINGS = ("soft_dtw", "l2", "none")
 PAIR_COSTS = ("raw", "divergence")
 PAIR_EXCLUSIONS = ("episode", "task", "none")
@@ -49,6 +50,10 @@ class BAATTokenizerConfig:
     n_heads: int = 8
     # Width of the feed-forward layers; None = 4 * d_model.
     dim_feedforward: int | None = None
+    # Network of the encoder and of the decoder: "attention" (paper: transformers over the H step tokens
+    # and the L slot tokens) or "mlp" (residual MLP blocks over the flattened chunk, one token per chunk:
+    # ~10x cheaper per step on a CPU). Same L x M FSQ code and the same decoder kinds either way.
+    backbone: str = "attention"
     # Dropout inside the encoder and decoder transformers.
     dropout: float = 0.1
     # K_m: FSQ levels of the M factors of each slot. (8,5,5,5) = 1000 codes per slot.
@@ -72,6 +77,13 @@ class BAATTokenizerConfig:
     residual_dims: list[int] | None = None
     # Smooth-L1 transition point (in normalized action units) of the reconstruction loss, eq. (5).
     smooth_l1_beta: float = 0.1
+    # Share of each training batch ("diffusion", "flow") trained at the sampler's deterministic start
+    # (x = 0 at the pure-noise level), where decoding must rely on Z_q and a_{t-1} alone; the rest keep
+    # uniformly sampled noise levels. 0 = the plain uniform schedule. README "Reconstruction" measures it.
+    code_only_fraction: float = 0.0
+    # Probability that a training chunk's history is dropped (decoded as an episode's first chunk), so
+    # the no-history path that every first chunk takes is trained on more than ~1.5% of the chunks.
+    history_dropout: float = 0.0
 
     # ---- behavioural alignment (Section III-B) ----
     # Pair construction: "soft_dtw" (paper), "l2" (pointwise ablation) or "none" (no alignment).
@@ -134,9 +146,13 @@ class BAATTokenizerConfig:
             raise ValueError(f"BAATTokenizerConfig.dim_feedforward must be >= 1, got {self.dim_feedforward}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"BAATTokenizerConfig.dropout must be in [0, 1), got {self.dropout}")
+        for name in ("code_only_fraction", "history_dropout"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"BAATTokenizerConfig.{name} must be in [0, 1], got {getattr(self, name)}")
         if len(self.fsq_levels) == 0 or any(k < 2 for k in self.fsq_levels):
             raise ValueError(f"BAATTokenizerConfig.fsq_levels must be integers >= 2, got {self.fsq_levels}")
         _check_choice("decoder", self.decoder, DECODER_KINDS)
+        _check_choice("backbone", self.backbone, BACKBONES)
         _check_choice("pairing", self.pairing, PAIRINGS)
         _check_choice("pair_cost", self.pair_cost, PAIR_COSTS)
         _check_choice("pair_exclusion", self.pair_exclusion, PAIR_EXCLUSIONS)

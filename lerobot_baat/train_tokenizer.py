@@ -59,10 +59,12 @@ class TrainTokenizerConfig:
     steps: int = 5000
     # Chunks per mini-batch; Soft-DTW pairs are selected among them.
     batch_size: int = 256
-    # AdamW peak learning rate, reached after `warmup_steps`, then cosine decay to 10%.
+    # AdamW peak learning rate, reached after `warmup_steps`, then cosine decay to `min_lr_ratio` of it.
     lr: float = 3e-4
     weight_decay: float = 1e-4
     warmup_steps: int = 200
+    # Learning rate at the last step as a fraction of the peak (cosine floor), in [0, 1].
+    min_lr_ratio: float = 0.1
     # Gradient-norm clip; 0 disables clipping.
     grad_clip_norm: float = 1.0
     seed: int = 1000
@@ -91,6 +93,8 @@ class TrainTokenizerConfig:
             raise ValueError(f"--batch_size must be >= 2 for pair selection, got {self.batch_size}")
         if self.lr <= 0:
             raise ValueError(f"--lr must be > 0, got {self.lr}")
+        if not 0.0 <= self.min_lr_ratio <= 1.0:
+            raise ValueError(f"--min_lr_ratio must be in [0, 1], got {self.min_lr_ratio}")
         if not 0.0 <= self.eval_fraction < 1.0:
             raise ValueError(f"--eval_fraction must be in [0, 1), got {self.eval_fraction}")
         if self.push_to_hub and not self.hub_repo_id:
@@ -101,12 +105,12 @@ class TrainTokenizerConfig:
         return {k: v for k, v in d.items() if k not in RESUMABLE_FIELDS}
 
 
-def lr_lambda(step: int, warmup: int, total: int) -> float:
-    """Linear warm-up, then cosine decay to 10% of the peak."""
+def lr_lambda(step: int, warmup: int, total: int, floor: float = 0.1) -> float:
+    """Linear warm-up, then cosine decay to `floor` of the peak."""
     if step < warmup:
         return (step + 1) / max(warmup, 1)
     progress = min(1.0, (step - warmup) / max(total - warmup, 1))
-    return 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * progress))
+    return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
 def pair_groups(window: dict[str, torch.Tensor], exclusion: str) -> torch.Tensor | None:
@@ -213,7 +217,7 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> BAATTokenizer:
         sum(p.numel() for p in tokenizer.parameters()), len(sampler), len(sampler.episodes), len(eval_eps), device,
     )
     optimizer = torch.optim.AdamW(tokenizer.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_lambda(s, cfg.warmup_steps, cfg.steps))
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_lambda(s, cfg.warmup_steps, cfg.steps, cfg.min_lr_ratio))
     generator = torch.Generator().manual_seed(cfg.seed)
     start = 0
     if cfg.resume:

@@ -173,6 +173,40 @@ def test_forward_process_follows_the_sampler_convention(kind):
 
 
 @pytest.mark.parametrize("kind", NOISY_KINDS)
+def test_code_only_rows_sit_where_deterministic_sampling_starts(kind):
+    actions = inputs(b=256)[0]
+    start_t = 49 if kind == "diffusion" else 0.0  # DDIM's first trailing step T-1; Euler's s = 0
+    x, t = tiny(kind, code_only_fraction=0.25).corrupt(actions, torch.Generator().manual_seed(0))
+    picked = x.abs().sum(dim=(1, 2)) == 0  # the sampler's x = 0, not a noisy chunk
+    assert 0.15 < picked.float().mean() < 0.35  # about a quarter of the rows
+    assert (t[picked] == start_t).all()  # at the level where sampling starts
+    x_all, t_all = tiny(kind, code_only_fraction=1.0).corrupt(actions, torch.Generator().manual_seed(0))
+    assert torch.equal(x_all, torch.zeros_like(x_all)) and (t_all == start_t).all()
+    # 0 keeps the uniform schedule draw for draw.
+    x0, t0 = tiny(kind, code_only_fraction=0.0).corrupt(actions, torch.Generator().manual_seed(0))
+    x_ref, t_ref = tiny(kind)._corrupt_uniform(actions, torch.Generator().manual_seed(0))
+    assert torch.equal(x0, x_ref) and torch.equal(t0, t_ref)
+
+
+@pytest.mark.parametrize("kind", NOISY_KINDS)
+def test_code_only_training_improves_one_step_decoding(kind):
+    # Same data, budget and seed: training on the start point lowers the one-step decoding error that
+    # deterministic decoding makes from z_q alone (the regime uniform levels rarely train).
+    torch.manual_seed(0)
+    n = 16
+    t = torch.linspace(0, 1, H)
+    freq = torch.rand(n, 1, D) * 3 + 0.5
+    actions = torch.sin(2 * math.pi * freq * t[None, :, None] + torch.rand(n, 1, D) * 6)
+    z_q = (torch.randint(0, 5, (n, L, M)).float() - 2) / 2
+    errors = {}
+    for frac in (0.0, 0.5):
+        dec = tiny(kind, code_only_fraction=frac)
+        train(dec, actions, z_q, None, None, steps=150, lr=3e-3)
+        errors[frac] = ((dec.sample(z_q, num_steps=1) - actions) ** 2).mean().item()
+    assert errors[0.5] < 0.5 * errors[0.0], errors
+
+
+@pytest.mark.parametrize("kind", NOISY_KINDS)
 def test_the_timestep_reaches_the_prediction(kind):
     dec = randomize_zero_init(tiny(kind)).eval()
     actions, z_q, history, history_mask = inputs()
@@ -443,3 +477,39 @@ def test_bad_construction_raises_value_error():
     with pytest.raises(ValueError, match=r"num_steps <= num_train_timesteps=50, got num_steps=60"):
         tiny("diffusion").sample(inputs()[1], num_steps=60)
     assert isinstance(tiny("diffusion"), DiffusionChunkDecoder)
+
+
+@pytest.mark.parametrize("kind", DECODER_KINDS)
+def test_mlp_backbone_follows_the_same_contract(kind):
+    dec = tiny(kind, backbone="mlp")
+    assert type(dec.backbone).__name__ == "MLPDecoderBackbone"
+    actions, z_q, history, history_mask = inputs()
+    # Zero-init head: an untrained MLP decoder predicts exactly the residual anchor, like the attention one.
+    anchor = torch.zeros(B, H, D)
+    anchor[:, :, RESIDUAL_DIMS] = torch.where(history_mask[:, None], history, 0)[:, None, RESIDUAL_DIMS]
+    torch.testing.assert_close(dec.sample(z_q, history, history_mask), anchor)
+    dec = randomize_zero_init(dec).eval()
+    out = dec.sample(z_q, history, history_mask)
+    assert torch.equal(out, dec.sample(z_q, history, history_mask))
+    # Every input reaches the output: the code, and the history where present.
+    assert (dec.sample(z_q + 0.5, history, history_mask) - out).abs().max() > 1e-3
+    moved = dec.sample(z_q, history + 1.0, history_mask)
+    assert (moved[1:] - out[1:]).abs().max() > 1e-3 and torch.equal(moved[0], out[0])  # row 0 absent
+
+
+@pytest.mark.parametrize("kind,steps", [("diffusion", 300), ("transformer", 200)])
+def test_mlp_backbone_overfits_a_tiny_dataset(kind, steps):
+    torch.manual_seed(0)
+    n = 8
+    t = torch.linspace(0, 1, H)
+    actions = torch.sin(2 * math.pi * (torch.rand(n, 1, D) * 3 + 0.5) * t[None, :, None] + torch.rand(n, 1, D) * 6)
+    z_q = (torch.randint(0, 5, (n, L, M)).float() - 2) / 2
+    dec = tiny(kind, backbone="mlp", code_only_fraction=0.5 if kind == "diffusion" else 0.0)
+    train(dec, actions, z_q, None, None, steps=steps, lr=3e-3)
+    mse = ((dec.sample(z_q, num_steps=1) - actions) ** 2).mean().item()
+    assert mse < 5e-3, mse  # the chunks' variance is 0.5
+
+
+def test_unknown_backbone_is_refused():
+    with pytest.raises(ValueError, match=r"backbone in \['attention', 'mlp'\], got backbone='cnn'"):
+        tiny("diffusion", backbone="cnn")

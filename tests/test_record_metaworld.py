@@ -5,6 +5,7 @@ import os
 os.environ["HF_HUB_OFFLINE"] = "1"
 
 import json  # noqa: E402
+import math  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -17,6 +18,7 @@ from lerobot_baat.envs.metaworld_state import (  # noqa: E402
 )
 from lerobot_baat.record_metaworld import (  # noqa: E402
     SEEDS_FILE,
+    HumanLikePerturbation,
     PerturbationConfig,
     RecordMetaworldConfig,
     load_recorded_episodes,
@@ -148,3 +150,21 @@ def test_bad_inputs_raise_clear_errors(tmp_path):
     cfg = RecordMetaworldConfig(tasks="mt10", root=tmp_path / "c")
     assert cfg.repo_id == "local/metaworld_mt10" and len(cfg.task_names) == 10
     assert cfg.max_attempts_per_task == 2 * 50 + 10
+
+
+@pytest.mark.parametrize("kind,expected_rho", [("smooth", math.exp(-1 / 10)), ("iid", 0.0)])
+def test_noise_has_the_per_step_std_and_the_filter_correlation(kind, expected_rho):
+    cfg = PerturbationConfig(noise_kind=kind, noise_time_constant=10.0, noise_std=0.05, pause_prob=0.0)
+    transform = HumanLikePerturbation(cfg, np.random.default_rng(0))
+    zero = np.zeros(4, dtype=np.float32)
+    noise = np.stack([transform(zero, step)[:3] for step in range(20000)])  # (T, 3): speed * 0 + noise
+    assert abs(noise.std() - 0.05) < 0.003  # same per-step std as the i.i.d. noise
+    lag1 = np.mean([np.corrcoef(noise[:-1, i], noise[1:, i])[0, 1] for i in range(3)])
+    assert abs(lag1 - expected_rho) < 0.03, lag1
+
+
+def test_noise_options_are_validated():
+    with pytest.raises(ValueError, match="perturbation.noise_kind: expected one of \\['smooth', 'iid'\\], got 'pink'"):
+        PerturbationConfig(noise_kind="pink")
+    with pytest.raises(ValueError, match="perturbation.noise_time_constant: expected a finite value > 0"):
+        PerturbationConfig(noise_time_constant=0.0)

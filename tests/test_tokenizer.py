@@ -136,3 +136,32 @@ def test_dataset_action_dim_differs_from_configured(tiny_dataset, tmp_path):
 def test_unreadable_tokenizer_path(tmp_path):
     with pytest.raises(FileNotFoundError, match="Cannot read a BAAT tokenizer"):
         BAATTokenizer.from_pretrained(str(tmp_path / "missing"))
+
+
+def test_history_dropout_trains_the_no_history_path(tiny_dataset):
+    from lerobot_baat.tokenizer import drop_history
+
+    mask = torch.ones(20000, dtype=torch.bool)
+    mask[:5000] = False
+    torch.manual_seed(0)
+    dropped = drop_history(mask, 0.3)
+    assert not dropped[:5000].any()  # absent stays absent
+    assert abs((~dropped[5000:]).float().mean().item() - 0.3) < 0.02  # present rows dropped at rate p
+    assert torch.equal(drop_history(mask, 0.0), mask)
+    # p = 1: the loss is the no-history loss, draw for draw.
+    data = load_episode_actions(*tiny_dataset)
+    w = ChunkSampler(data, 8).sample(16, torch.Generator().manual_seed(0))
+    cfg = tiny_tokenizer_config(action_dim=4, history_dropout=1.0, align_weight=0.0)
+    tok = BAATTokenizer(cfg)
+    torch.nn.init.normal_(tok.decoder.backbone.head.weight, std=0.1)  # let the output depend on history
+    torch.manual_seed(1)
+    loss_dropped, _ = tok.compute_loss(w["actions"], w["history"], w["history_mask"])
+    tok.config.history_dropout = 0.0
+    torch.manual_seed(1)
+    torch.rand(16)  # the draw drop_history made
+    loss_absent, _ = tok.compute_loss(w["actions"], w["history"], torch.zeros(16, dtype=torch.bool))
+    torch.manual_seed(1)
+    torch.rand(16)
+    loss_present, _ = tok.compute_loss(w["actions"], w["history"], w["history_mask"])
+    assert loss_dropped.item() == pytest.approx(loss_absent.item(), rel=1e-6)
+    assert abs(loss_present.item() - loss_absent.item()) > 1e-4
