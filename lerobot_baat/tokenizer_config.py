@@ -1,8 +1,8 @@
 """Configuration of the BAAT action tokenizer (paper Sections III-A to III-C).
 
 The same dataclass is used by `lerobot-baat-train-tokenizer` (`--tokenizer.*`) and nested in the policy
-config (`--policy.tokenizer.*`). Defaults are the paper's sizes; `cpu_preset()` gives the sizes we use on
-a 2-core CPU (see README for the measured step times).
+config (`--policy.tokenizer.*`). Defaults are the paper's sizes; `configs/tokenizer_cpu.yaml` holds the sizes we
+use on a 2-core CPU (`tokenizer_config_from_yaml` reads a preset file; README for the measured step times).
 """
 
 from __future__ import annotations
@@ -219,11 +219,10 @@ class BAATTokenizerConfig:
         return cls(**data)
 
 
-def cpu_preset(**overrides) -> BAATTokenizerConfig:
-    """Sizes for a 2-core CPU: 2-layer width-128 encoder and decoder (README has the measured step time)."""
-    values = dict(d_model=128, encoder_layers=2, decoder_layers=2, n_heads=4, dropout=0.0)
-    values.update(overrides)
-    return BAATTokenizerConfig(**values)
+def tokenizer_config_from_yaml(path, **overrides) -> BAATTokenizerConfig:
+    """The `tokenizer:` section of a preset file (configs/tokenizer_*.yaml, the one source of each preset)."""
+    import yaml
 
-
-PRESETS = {"paper": BAATTokenizerConfig, "cpu": cpu_preset}
+    with open(path) as f:
+        section = (yaml.safe_load(f) or {}).get("tokenizer") or {}
+    return BAATTokenizerConfig.from_dict({**section, **overrides})

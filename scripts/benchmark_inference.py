@@ -46,14 +46,15 @@ def make_policies(args, device: str):
 
     from lerobot_baat.configuration_baat import BAATConfig
     from lerobot_baat.modeling_baat import BAATPolicy
-    from lerobot_baat.tokenizer_config import cpu_preset
+    from lerobot_baat.tokenizer_config import tokenizer_config_from_yaml
 
     inputs, outputs = features(args.state_dim, args.env_dim, args.action_dim)
     ds_stats = {"action": stats(args.action_dim)}
     common = dict(input_features=inputs, output_features=outputs, device=device, push_to_hub=False)
     out = []
-    baat_cpu = BAATConfig(tokenizer=cpu_preset(), dim_model=128, n_layers=2, n_heads=4, dim_feedforward=512, dropout=0.0, **common)
-    out.append(("BAAT cpu preset (AR 2x128, tokenizer 2+2x128)", BAATPolicy(baat_cpu, dataset_stats=ds_stats), 16))
+    cpu_tokenizer = tokenizer_config_from_yaml(Path(__file__).resolve().parents[1] / "configs" / "tokenizer_cpu.yaml")
+    baat_cpu = BAATConfig(tokenizer=cpu_tokenizer, dim_model=128, n_layers=2, n_heads=4, dim_feedforward=512, dropout=0.0, **common)
+    out.append(("BAAT cpu preset (AR 2x128, configs/tokenizer_cpu.yaml)", BAATPolicy(baat_cpu, dataset_stats=ds_stats), 16))
     out.append(("BAAT paper size (AR 4x512, tokenizer 4+4x512)", BAATPolicy(BAATConfig(**common), dataset_stats=ds_stats), 16))
     out.append(("ACT default (4+1x512, chunk 100, exec 100)", ACTPolicy(ACTConfig(pretrained_backbone_weights=None, **common)), 100))
     out.append((

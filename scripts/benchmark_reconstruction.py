@@ -12,7 +12,7 @@ file plus the variant's overrides, same seed and steps) and evaluated at each of
 
     python scripts/benchmark_reconstruction.py --dataset-root outputs/quickstart_cpu/data \
         --repo-id local/metaworld_cpu --out outputs/reconstruction --steps 1500 --jobs 2 \
-        [--variants default,paper_cpu,flow,transformer,residual_on,no_history_dropout,uniform_levels,align0,no_history]
+        [--variants default,paper_cpu,attention,flow,transformer,residual_on,no_history_dropout,uniform_levels,align0,no_history]
 
 Writes `reconstruction.md`, `reconstruction.json`, `commands.txt` and one training log per variant; a
 variant whose `tok_<name>/tokenizer` already exists in --out is reused (its train time then comes from its
@@ -53,11 +53,15 @@ class Variant:
 
 # The preset (configs/tokenizer_cpu.yaml) is the default; each other row changes one thing from it.
 VARIANTS: dict[str, Variant] = {
-    "default": Variant((), (1, 10), "the preset: diffusion, code-only share, history dropout, residual off"),
+    "default": Variant((), (1, 10), "the preset: MLP backbone, diffusion, code-only share, history dropout, residual off"),
     "paper_cpu": Variant(
-        ("--tokenizer.residual_dims=null", "--tokenizer.code_only_fraction=0", "--tokenizer.history_dropout=0"),
-        (1, 10), "the earlier preset: residual on all arm dims, uniform noise levels, no history dropout",
+        ("--tokenizer.backbone=attention", "--tokenizer.d_model=128", "--tokenizer.residual_dims=null",
+         "--tokenizer.code_only_fraction=0", "--tokenizer.history_dropout=0", "--tokenizer.num_inference_steps=10",
+         "--lr=0.001", "--min_lr_ratio=0.1"),
+        (1, 10), "the earlier preset: 2+2 transformer layers at width 128, residual on, uniform levels",
     ),
+    "attention": Variant(("--tokenizer.backbone=attention", "--tokenizer.d_model=128"), (1,),
+                         "2+2 transformer layers at width 128, the rest as the preset"),
     "flow": Variant(("--tokenizer.decoder=flow",), (1, 10), "flow-matching decoder"),
     "transformer": Variant(("--tokenizer.decoder=transformer",), (1,), "single-pass decoder"),
     "residual_on": Variant(("--tokenizer.residual_dims=null",), (1,), "residual anchor r + a_{t-1} on arm dims"),

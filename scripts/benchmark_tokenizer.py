@@ -21,7 +21,7 @@ import torch
 from lerobot_baat.alignment import select_alignment_pairs
 from lerobot_baat.token_cache import OfflineTokenCache
 from lerobot_baat.tokenizer import BAATTokenizer
-from lerobot_baat.tokenizer_config import BAATTokenizerConfig, cpu_preset
+from lerobot_baat.tokenizer_config import BAATTokenizerConfig, tokenizer_config_from_yaml
 
 logger = logging.getLogger("benchmark_tokenizer")
 
@@ -76,10 +76,11 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     base = dict(action_dim=4, matching_increments=False)
-    rows = [step_costs("cpu preset (2+2 x 128)", cpu_preset(**base), b, args.repeats) for b in (128, 256)]
+    cpu = tokenizer_config_from_yaml(Path(__file__).resolve().parents[1] / "configs" / "tokenizer_cpu.yaml", **base)
+    rows = [step_costs("cpu preset (configs/tokenizer_cpu.yaml)", cpu, b, args.repeats) for b in (128, 256)]
     if not args.skip_paper:
         rows.append(step_costs("paper (4+4 x 512)", BAATTokenizerConfig(dropout=0.0, **base), 256, max(1, args.repeats // 2)))
-    off = [offline_speedup(cpu_preset(**base), b, args.repeats) for b in (64, 256)]
+    off = [offline_speedup(cpu, b, args.repeats) for b in (64, 256)]
     lines = [
         "### Tokenizer training step and pair selection (H=20, D=4, K=64 pairs, AdamW)",
         "",

@@ -82,10 +82,12 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 logger = logging.getLogger("compare_metaworld")
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc")
+METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8")
 # Longest first, so that `--jobs 2` packs the pipelines well.
-RUN_ORDER = ("diffusion", "baat", "baat_noalign", "act", "mlp_bc")
-ALIGN_WEIGHT = {"baat": 0.1, "baat_noalign": 0.0}
+RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "act", "act_exec8", "mlp_bc")
+ALIGN_WEIGHT = {"baat": 0.1, "baat_noalign": 0.0, "baat_exec8": 0.1}
+# Our replanning rows: the same policy executing 8 of its 20 steps before replanning (twice as often).
+EXEC_STEPS = {"baat_exec8": 8, "act_exec8": 8}
 DEFAULT_LR = {"baat": 1e-2, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2}  # tuned: see the docstring
 DEFAULT_WARMUP = {"baat": 200, "diffusion": 500, "mlp_bc": 100}
 SUBPROCESS_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1", "TOKENIZERS_PARALLELISM": "false"}
@@ -252,6 +254,8 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
                     f"--{method.replace('_', '-')}-tokenizer: expected a tokenizer folder with config.json, got {str(path)!r}"
                 )
             tokenizers[method] = path.resolve()
+    if "baat" in tokenizers:  # baat_exec8 is baat's policy replanning more often: same tokenizer
+        tokenizers.setdefault("baat_exec8", tokenizers["baat"])
     tok_cfg = REPO_ROOT / "configs" / f"tokenizer_{args.preset}.yaml"
     baat_cfg = REPO_ROOT / "configs" / f"baat_metaworld_{args.preset}.yaml"
     return Settings(
@@ -315,6 +319,11 @@ def mlp_bc_discovery(prefix: str) -> list[str]:
     return [f"--{prefix}.discover_packages_path=lerobot_baat.mlp_bc"]
 
 
+def recipe(method: str) -> str:
+    """The method whose learning rate and warm-up a method uses (every BAAT variant: baat's)."""
+    return "baat" if method in ALIGN_WEIGHT else method.removesuffix("_exec8")
+
+
 def warmup(method: str, steps: int) -> int:
     return max(1, min(DEFAULT_WARMUP[method], steps // 10))
 
@@ -358,13 +367,13 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
 
 def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
     cmd = [cli("lerobot-train")]
-    lr_key = "baat" if method in ALIGN_WEIGHT else method
+    lr_key = recipe(method)
     if method in ALIGN_WEIGHT:
         cmd += [f"--config_path={s.baat_config}"] if s.baat_config else BAAT_FALLBACK_FLAGS
         cmd.append(f"--policy.tokenizer_path={s.tokenizers.get(method, run_dir / 'tokenizer' / 'tokenizer')}")
         # Its own label cache, so that labelling the dataset with the tokenizer is always in its train time.
         cmd.append(f"--policy.token_cache_dir={run_dir / 'token_cache'}")
-    elif method == "act":
+    elif lr_key == "act":
         cmd += ACT_FLAGS
     elif method == "diffusion":
         cmd += DIFFUSION_FLAGS
@@ -379,6 +388,9 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     ]
     if lr_key in DEFAULT_WARMUP:
         cmd.append(f"--policy.scheduler_warmup_steps={warmup(lr_key, s.steps)}")
+    if method in EXEC_STEPS:
+        cmd = [c for c in cmd if not c.startswith("--policy.n_action_steps=")]
+        cmd.append(f"--policy.n_action_steps={EXEC_STEPS[method]}")
     return Stage("train", cmd, logs / f"{method}_s{seed}_train.log")
 
 
@@ -562,7 +574,7 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
     for method in s.methods:
         runs = [p for p in pipelines if p.method == method]
         ok = [p for p in runs if p.error is None]
-        lr_key = "baat" if method in ALIGN_WEIGHT else method
+        lr_key = recipe(method)
         entry = {
             "lr": s.lrs[lr_key], "steps": s.steps, "batch_size": s.batch_size,
             "warmup_steps": warmup(lr_key, s.steps) if lr_key in DEFAULT_WARMUP else None,

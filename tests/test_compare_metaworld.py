@@ -54,7 +54,7 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     trains = [c for c in cmds if c[0].endswith("lerobot-train")]
     evals = [c for c in cmds if c[0].endswith("lerobot-eval")]
     tokenizers = [c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer")]
-    assert len(trains) == len(evals) == 10 and len(tokenizers) == 4  # 5 methods x 2 seeds; 2 BAAT variants
+    assert len(trains) == len(evals) == 14 and len(tokenizers) == 6  # 7 methods x 2 seeds; 3 BAAT variants
     for c in trains:
         assert {"--steps=7", "--batch_size=5", "--policy.device=cpu", "--policy.push_to_hub=false"} <= set(c)
     for c in evals:
@@ -62,7 +62,15 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     assert sorted(c for t in tokenizers for c in t if c.startswith("--tokenizer.align_weight")) == [
         "--tokenizer.align_weight=0.0", "--tokenizer.align_weight=0.0",
         "--tokenizer.align_weight=0.1", "--tokenizer.align_weight=0.1",
+        "--tokenizer.align_weight=0.1", "--tokenizer.align_weight=0.1",
     ]
+    # The replanning rows differ from their method only in executed steps (8 instead of 16).
+    for method, base in (("baat_exec8", "baat"), ("act_exec8", "act")):
+        row = next(c for c in trains if f"--job_name={method}_s1" in c)
+        ref = next(c for c in trains if f"--job_name={base}_s1" in c)
+        assert [a for a in row if "n_action_steps" in a] == ["--policy.n_action_steps=8"]
+        changed = {a for a in set(row) ^ set(ref) if "n_action_steps" not in a and method not in a and base not in a}
+        assert not changed, changed
     act = next(c for c in trains if "--policy.type=act" in c)
     assert "--policy.optimizer_lr=0.002" in act and any('"ENV": "MEAN_STD"' in a for a in act)
     assert "--policy.pretrained_backbone_weights=null" in act

@@ -165,3 +165,37 @@ def test_history_dropout_trains_the_no_history_path(tiny_dataset):
     loss_present, _ = tok.compute_loss(w["actions"], w["history"], w["history_mask"])
     assert loss_dropped.item() == pytest.approx(loss_absent.item(), rel=1e-6)
     assert abs(loss_present.item() - loss_absent.item()) > 1e-4
+
+
+def test_smooth_synthetic_chunks_reconstruct_within_a_fixed_budget():
+    # Behaviour, not shape: the paper's chunk and code sizes (H=20, D=4 -> 16 x 4, levels 8,5,5,5) on smooth
+    # random sinusoids (variance 0.54), the CPU preset's MLP backbone at width 64, 300 steps of batch 64
+    # (~10 s on one core). Measured 0.052 held-out; a decoder that ignored its code would sit at ~0.54.
+    import math
+
+    def chunks(n, g):
+        t = torch.linspace(0, 1, 20)
+        freq = torch.rand(n, 1, 4, generator=g) * 1.5 + 0.25
+        phase = torch.rand(n, 1, 4, generator=g) * 2 * math.pi
+        amp = torch.rand(n, 1, 4, generator=g) + 0.5
+        return amp * torch.sin(2 * math.pi * freq * t[None, :, None] + phase)  # (n, 20, 4)
+
+    from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+
+    torch.manual_seed(0)
+    cfg = BAATTokenizerConfig(
+        action_dim=4, d_model=64, encoder_layers=2, decoder_layers=2, n_heads=4, dropout=0.0, backbone="mlp",
+        residual_dims=[], matching_increments=False, num_pairs=8, code_only_fraction=0.5, num_inference_steps=1,
+    )
+    tok = BAATTokenizer(cfg)
+    opt = torch.optim.AdamW(tok.parameters(), 2e-3)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(300):
+        a = chunks(64, g)
+        loss, _ = tok.compute_loss(a, a[:, 0], torch.zeros(64, dtype=torch.bool), groups=torch.arange(64))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    test = chunks(512, torch.Generator().manual_seed(99))
+    mse = ((tok.decode(tok.encode(test)) - test) ** 2).mean().item()
+    assert mse < 0.08, mse
