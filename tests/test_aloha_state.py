@@ -133,6 +133,28 @@ def test_do_nothing_and_partial_demos_are_not_successes(env, demo):
     assert not replay_success("transfer_cube", SEED + 7, demo.actions, env=env)
 
 
+def test_reward_stages_and_success_need_the_cube_off_the_table(env):
+    """gym_aloha's staged reward, on contact sets (MuJoCo's data.contact replaced by plain pairs)."""
+    from types import SimpleNamespace
+
+    from lerobot_baat.envs.aloha_state import _ContactReward
+
+    env.reset(seed=0)
+    fn = _ContactReward(env.model, "transfer_cube")
+    cube, left, right, table = fn.cube, fn.left_finger, fn.right_finger, fn.table
+
+    def reward(*pairs):
+        contacts = [SimpleNamespace(geom1=a, geom2=b) for a, b in pairs]
+        return fn(SimpleNamespace(ncon=len(contacts), contact=contacts))
+
+    assert reward() == 0 and reward((cube, table)) == 0
+    assert reward((cube, right), (cube, table)) == 1  # touched, still on the table
+    assert reward((right, cube)) == 2  # lifted (either geom order)
+    assert reward((cube, left), (cube, table)) == 3  # the left touches it on the table: not a success
+    assert reward((cube, left), (cube, table), (cube, right)) == 3
+    assert reward((cube, left)) == MAX_REWARD and reward((cube, left), (cube, right)) == MAX_REWARD
+
+
 def test_insertion_task_shapes():
     e = AlohaStateEnv("insertion", render_mode=None)
     obs, _ = e.reset(seed=0)
