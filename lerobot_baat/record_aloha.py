@@ -17,8 +17,10 @@ second, independent replay of the recorded actions from the same seed succeeds t
 
 Frames: ``observation.state`` (14 joint positions, ``agent_pos``), ``observation.environment_state``
 (object pose(s)), ``action`` (14 joint targets, exactly what was stepped), the task description;
-50 fps. An episode ends at success (the env terminates there, as in evaluation) or after
-``episode_length`` steps.
+50 fps. By default every demo runs the whole plan (``episode_length`` = 400 steps), past its first
+max-reward step (where evaluation stops), so it shows the complete handover; ``--stop_on_success=true``
+ends each demo there instead. Demos ended at first success (213 steps) trained an ACT that lifted the
+cube but never reached the handover (0/20, docs/results/aloha/).
 
 Seeds: attempt ``k`` resets with ``seed + k`` (default base 100000; ``lerobot-eval`` seeds its
 episodes from ``--seed``, 1000 in this project, so the two never meet). ``meta/baat_record_seeds.json``
@@ -267,18 +269,26 @@ class AlohaEpisode:
         return int(self.actions.shape[0])
 
 
-def run_scripted_episode(env: AlohaStateEnv, seed: int) -> AlohaEpisode:
-    """Reset ``env`` with ``seed``, plan the scripted joint targets and execute them until the episode ends."""
+def run_scripted_episode(env: AlohaStateEnv, seed: int, stop_on_success: bool = False) -> AlohaEpisode:
+    """Reset ``env`` with ``seed``, plan the scripted joint targets and execute them.
+
+    With ``stop_on_success`` the episode ends where the env terminates (the first max-reward step);
+    otherwise the whole plan (``episode_length`` steps) is executed past it, so the demonstration shows
+    the complete handover (the left gripper closing and pulling the cube away), not only its first
+    contact. ``success`` is whether any step reached the max reward.
+    """
     obs, _ = env.reset(seed=int(seed))
     plan = scripted_joint_targets(env.task, obs["environment_state"], env._max_episode_steps)
     agent_pos, env_state, actions = [], [], []
-    info = {"is_success": False, "max_reward": 0}
+    success, max_reward = False, 0
     for action in plan:
         agent_pos.append(obs["agent_pos"])
         env_state.append(obs["environment_state"])
         actions.append(action)
         obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
+        success = success or bool(info["is_success"])
+        max_reward = max(max_reward, int(info["max_reward"]))
+        if (terminated and stop_on_success) or truncated:
             break
     return AlohaEpisode(
         task=env.task,
@@ -286,8 +296,8 @@ def run_scripted_episode(env: AlohaStateEnv, seed: int) -> AlohaEpisode:
         agent_pos=np.stack(agent_pos),
         environment_state=np.stack(env_state),
         actions=np.stack(actions),
-        success=bool(info["is_success"]),
-        max_reward=int(info["max_reward"]),
+        success=success,
+        max_reward=max_reward,
     )
 
 
@@ -326,8 +336,11 @@ class RecordAlohaConfig:
     seed: int = DEFAULT_BASE_SEED
     # Attempts per task before giving up. Default: 2 * episodes_per_task + 10.
     max_attempts_per_task: int | None = None
-    # Step limit per episode (LeRobot's aloha env: 400); episodes end at success.
+    # Step limit per episode (LeRobot's aloha env: 400).
     episode_length: int = ALOHA_EPISODE_LENGTH
+    # false (default): record the whole scripted episode (episode_length steps), past the first max-reward
+    # step, so the demos show the complete handover; true: end each demo at its first success (as eval does).
+    stop_on_success: bool = False
 
     def __post_init__(self):
         for name in ("episodes_per_task", "episode_length"):
@@ -410,7 +423,7 @@ def record_aloha(cfg: RecordAlohaConfig) -> RecordSummary:
                 if len(kept[task]) >= cfg.episodes_per_task:
                     break
                 seed = cfg.seed + attempt
-                episode = run_scripted_episode(env, seed)
+                episode = run_scripted_episode(env, seed, stop_on_success=cfg.stop_on_success)
                 if not (episode.success and replay_success(task, seed, episode.actions, env=replay_env)):
                     dropped[task].append(seed)
                     logger.info("%s seed %d: dropped (max reward %d)", task, seed, episode.max_reward)
@@ -448,6 +461,7 @@ def record_aloha(cfg: RecordAlohaConfig) -> RecordSummary:
             "episodes_per_task": cfg.episodes_per_task,
             "max_attempts_per_task": cfg.max_attempts_per_task,
             "episode_length": cfg.episode_length,
+            "stop_on_success": cfg.stop_on_success,
             "seeds": kept,
             "dropped_seeds": dropped,
             "episodes": episodes_meta,

@@ -106,10 +106,13 @@ def test_actions_are_joint_targets_that_the_arms_track(env):
 
 def test_scripted_demo_succeeds_and_success_is_the_max_reward(env, demo):
     assert demo.success and demo.max_reward == MAX_REWARD
-    assert 150 < demo.length < 400 and demo.actions.shape == (demo.length, 14)
+    assert demo.length == 400 and demo.actions.shape == (400, 14)  # the whole plan, past the first success
     best, info, steps, rewards = rollout(env, SEED, demo.actions)
     # Terminated at the first step with reward 4; every step before was below it and not a success.
-    assert info["is_success"] and steps == demo.length and rewards[-1] == MAX_REWARD
+    assert info["is_success"] and 150 < steps < 400 and rewards[-1] == MAX_REWARD
+    short = run_scripted_episode(env, SEED, stop_on_success=True)
+    assert short.success and short.length == steps
+    np.testing.assert_array_equal(short.actions, demo.actions[:steps])
     assert max(rewards[:-1]) < MAX_REWARD and "final_info" in info
     assert replay_success("transfer_cube", SEED, demo.actions, env=env)
     # The demo is a real pick and lift: stage 2 (lifted by the right gripper) precedes the transfer.
