@@ -22,6 +22,9 @@ demonstrations used): a chunk is predicted every ``--replan`` steps (default: th
 * ``none``: no history for any chunk;
 * ``state_all``: the joint state as history for every chunk.
 
+``--replan 4`` / ``--replan 20`` reproduce the replanning rows of the closed-loop findings and
+``--decoding sample --temperature 0.5`` the sampled-token row (greedy by default, as trained).
+
 Writes ``diagnose.json`` and ``diagnose.md`` (success k/N with the binomial standard error) to ``--out``.
 """
 
@@ -53,6 +56,9 @@ def parse_args(argv=None):
     p.add_argument("--episode-length", type=int, default=400)
     p.add_argument("--variants", default="executed,state_first,none")
     p.add_argument("--replan", type=int, default=None, help="steps executed per chunk (default n_action_steps)")
+    p.add_argument("--decoding", choices=("greedy", "sample"), default=None,
+                   help="override the policy's token decoding (default: as trained)")
+    p.add_argument("--temperature", type=float, default=None, help="softmax temperature with --decoding sample")
     p.add_argument("--offline-frames", type=int, default=256)
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
@@ -178,9 +184,14 @@ def main(argv=None) -> int:
         print(f"--seed: evaluation seeds {clash[:5]}... were used by the demonstrations; pick others", file=sys.stderr)
         return 2
     policy, pre = load_policy(args.policy_path)
+    if args.decoding is not None:
+        policy.config.decoding = args.decoding
+    if args.temperature is not None:
+        policy.config.temperature = args.temperature
     replan = args.replan or policy.config.n_action_steps
     args.out.mkdir(parents=True, exist_ok=True)
     report = {"date": time.strftime("%Y-%m-%d"), "policy_path": str(args.policy_path), "task": args.task,
+              "decoding": policy.config.decoding, "temperature": getattr(policy.config, "temperature", None),
               "seeds": [seeds[0], seeds[-1]], "episode_length": args.episode_length, "closed_loop": []}
     t0 = time.perf_counter()
     if args.offline_frames:
