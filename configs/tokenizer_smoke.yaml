@@ -1,4 +1,5 @@
-# BAAT tokenizer, smoke preset: proves the plumbing in seconds (not a useful tokenizer).
+# BAAT tokenizer, smoke preset: proves the plumbing in seconds (not a useful tokenizer). Same structure as
+# configs/tokenizer_cpu.yaml (MLP backbone, code-only share, history dropout, residual off), smaller.
 steps: 60
 batch_size: 64
 lr: 0.002
@@ -7,6 +8,7 @@ save_freq: 30
 log_freq: 20
 eval_fraction: 0.1
 tokenizer:
+  backbone: mlp
   d_model: 64
   encoder_layers: 1
   decoder_layers: 1
@@ -14,3 +16,7 @@ tokenizer:
   dropout: 0.0
   num_pairs: 16
   matching_increments: false
+  residual_dims: []
+  code_only_fraction: 0.5
+  history_dropout: 0.1
+  num_inference_steps: 1

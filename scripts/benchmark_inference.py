@@ -62,6 +62,14 @@ def make_policies(args, device: str):
         ACTPolicy(ACTConfig(chunk_size=20, n_action_steps=16, pretrained_backbone_weights=None, **common)),
         16,
     ))
+    out.append((  # the ACT of scripts/compare_metaworld.py
+        "ACT width 128 (2+1 layers), chunk 20, exec 16",
+        ACTPolicy(ACTConfig(
+            chunk_size=20, n_action_steps=16, dim_model=128, n_heads=4, dim_feedforward=512, n_encoder_layers=2,
+            n_decoder_layers=1, n_vae_encoder_layers=2, pretrained_backbone_weights=None, **common,
+        )),
+        16,
+    ))
     try:
         from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
         from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
