@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# Run 1 used --config_path=configs/tokenizer_cpu.yaml (as of commit 59e2482) --steps=800 --save_freq=800 --tokenizer.matching_increments=true,
+# which configs/tokenizer_aloha_cpu.yaml pins. History-dropout variant: run_baat.sh baat_hd02 --tokenizer.history_dropout=0.2
 # usage: run_baat.sh NAME [extra tokenizer flags...]
 set -e
 cd /work/main
@@ -6,9 +8,9 @@ NAME=$1; shift
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false MUJOCO_GL=egl
 D=outputs/aloha/$NAME; mkdir -p $D
 t0=$(date +%s)
-nice -n 19 .venv/bin/lerobot-baat-train-tokenizer --config_path=configs/tokenizer_cpu.yaml \
+nice -n 19 .venv/bin/lerobot-baat-train-tokenizer --config_path=configs/tokenizer_aloha_cpu.yaml \
   --dataset.repo_id=local/aloha_transfer_cube --dataset.root=outputs/aloha/data --output_dir=$D/tokenizer \
-  --seed=1000 --device=cpu --steps=800 --save_freq=800 --tokenizer.matching_increments=true "$@" > $D/tokenizer.log 2>&1
+  --seed=1000 --device=cpu "$@" > $D/tokenizer.log 2>&1
 t1=$(date +%s); echo "tokenizer_s $((t1-t0))" > $D/timings.txt
 nice -n 19 .venv/bin/lerobot-train --config_path=configs/baat_metaworld_cpu.yaml --policy.tokenizer_path=$D/tokenizer/tokenizer \
   --policy.token_cache_dir=$D/token_cache --dataset.repo_id=local/aloha_transfer_cube --dataset.root=outputs/aloha/data \
