@@ -35,6 +35,8 @@ import json
 import logging
 import os
 import shutil
+import signal
+import threading
 import time
 import uuid
 from dataclasses import dataclass
@@ -393,6 +395,10 @@ class RecordSummary:
     seconds: float
 
 
+def _exit_on_sigterm(signum, frame):
+    raise SystemExit(128 + signum)
+
+
 def record_aloha(cfg: RecordAlohaConfig) -> RecordSummary:
     """Record ``cfg.tasks`` into a new LeRobotDataset at ``cfg.root`` (see the module docstring)."""
     from lerobot.datasets import LeRobotDataset
@@ -407,6 +413,10 @@ def record_aloha(cfg: RecordAlohaConfig) -> RecordSummary:
     episodes_meta: list[dict] = []
     frames = 0
     start = time.perf_counter()
+    # SIGTERM (kill, a scheduler's timeout) becomes SystemExit, so the cleanup below also runs then.
+    previous_handler = None
+    if threading.current_thread() is threading.main_thread():
+        previous_handler = signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
         dataset = LeRobotDataset.create(
             repo_id=cfg.repo_id,
@@ -473,6 +483,9 @@ def record_aloha(cfg: RecordAlohaConfig) -> RecordSummary:
     except BaseException:
         shutil.rmtree(tmp_root, ignore_errors=True)
         raise
+    finally:
+        if previous_handler is not None:
+            signal.signal(signal.SIGTERM, previous_handler)
     summary = RecordSummary(root, cfg.repo_id, len(episodes_meta), frames, kept, dropped, time.perf_counter() - start)
     logger.info("Wrote %d episodes (%d frames) to %s in %.1f s", summary.num_episodes, frames, root, summary.seconds)
     return summary
