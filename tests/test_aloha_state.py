@@ -158,6 +158,28 @@ def test_reward_stages_and_success_need_the_cube_off_the_table(env):
     assert reward((cube, left)) == MAX_REWARD and reward((cube, left), (cube, right)) == MAX_REWARD
 
 
+def test_left_gripper_on_a_cube_on_the_table_is_stage_3_not_success(env):
+    """The left fingers around the cube while it rests on the table: reward 3, no success, no termination."""
+    import mujoco
+
+    from lerobot_baat.record_aloha import ArmIK, _axis_quat
+
+    obs, _ = env.reset(seed=0)
+    data = env.data
+    cube = np.array([-0.05, data.qpos[17], 0.02])  # within the left arm's reach, resting on the table
+    data.qpos[16:19] = cube
+    ik = ArmIK()
+    for _ in range(4):
+        joints = ik.solve("left", cube, _axis_quat([0, 1, 0], 60))
+    data.qpos[0:6] = joints
+    data.qpos[6], data.qpos[7] = 0.0224, -0.0224  # fingers nearly closed, on the cube's faces
+    mujoco.mj_forward(env.model, data)
+    action = np.concatenate([joints, [0.1], obs["agent_pos"][7:]]).astype(np.float32)
+    for _ in range(3):
+        _, reward, terminated, truncated, info = env.step(action)
+        assert reward == 3.0 and not info["is_success"] and not terminated and not truncated
+
+
 def test_insertion_task_shapes():
     e = AlohaStateEnv("insertion", render_mode=None)
     obs, _ = e.reset(seed=0)
