@@ -175,8 +175,8 @@ def test_left_gripper_on_a_cube_on_the_table_is_stage_3_not_success(env):
     data.qpos[6], data.qpos[7] = 0.0224, -0.0224  # fingers nearly closed, on the cube's faces
     mujoco.mj_forward(env.model, data)
     action = np.concatenate([joints, [0.1], obs["agent_pos"][7:]]).astype(np.float32)
-    for _ in range(3):
-        _, reward, terminated, truncated, info = env.step(action)
+    steps = [env.step(action)[1:] for _ in range(6)]  # (reward, terminated, truncated, info)
+    for reward, terminated, truncated, info in steps[2:]:  # after two settling steps
         assert reward == 3.0 and not info["is_success"] and not terminated and not truncated
 
 
