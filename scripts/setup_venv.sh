@@ -27,3 +27,5 @@ if [[ ! -x .venv/bin/python ]]; then
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -e ".[${EXTRAS}]"
+# gym_aloha's MuJoCo model files for env.type=aloha_state, without its pins (mujoco<3.9, dm-control): see pyproject.toml.
+.venv/bin/python -m pip install --quiet --no-deps "gym-aloha>=0.1.4,<0.2"
