@@ -135,7 +135,35 @@ class DecoderBlock(nn.Module):
         return x + self.dropout(self.mlp(h))
 
 
-class ChunkDecoderBackbone(nn.Module):
+class GlobalConditioning(nn.Module):
+    """The global vector c that drives FiLM in both backbones: the embedded a_{t-1} where present, the
+    learned "no history" embedding where absent, plus the timestep embedding (diffusion, flow)."""
+
+    def _build_conditioning(self, action_dim: int, d_model: int, use_history: bool, timestep_conditioned: bool):
+        self.time_mlp = (
+            nn.Sequential(nn.Linear(d_model, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
+            if timestep_conditioned
+            else None
+        )
+        self.history_mlp = (
+            nn.Sequential(nn.Linear(action_dim, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
+            if use_history
+            else None
+        )
+        self.no_history = nn.Parameter(torch.randn(d_model) * 0.02)
+
+    def global_condition(self, level: Tensor | None, history: Tensor, history_mask: Tensor, batch: int) -> Tensor:
+        """-> c (B, d) from the noise level (B,) (or None), history (B, D) and its presence mask (B,)."""
+        c = self.no_history.expand(batch, -1)  # (B, d)
+        if self.history_mlp is not None:
+            c = torch.where(history_mask[:, None], self.history_mlp(history), c)
+        if self.time_mlp is not None:
+            # x1000 so that the geometric frequencies resolve levels 1/T apart (DDPM's integer-step scale).
+            c = c + self.time_mlp(sinusoidal_embedding(level * 1000.0, c.shape[-1]))
+        return c
+
+
+class ChunkDecoderBackbone(GlobalConditioning):
     """The network r = f(x_t, level, z_q, a_{t-1}) -> (B, H, D), before the residual anchor.
 
     Args:
@@ -167,17 +195,7 @@ class ChunkDecoderBackbone(nn.Module):
         self.cond_norm = nn.LayerNorm(d_model)
         self.step_pos = nn.Parameter(torch.randn(horizon, d_model) * 0.02)
         self.action_in = nn.Linear(action_dim, d_model) if noisy_input else None
-        self.time_mlp = (
-            nn.Sequential(nn.Linear(d_model, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
-            if timestep_conditioned
-            else None
-        )
-        self.history_mlp = (
-            nn.Sequential(nn.Linear(action_dim, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
-            if use_history
-            else None
-        )
-        self.no_history = nn.Parameter(torch.randn(d_model) * 0.02)
+        self._build_conditioning(action_dim, d_model, use_history, timestep_conditioned)
         self.blocks = nn.ModuleList(
             DecoderBlock(d_model, n_heads, dim_feedforward, dropout) for _ in range(n_layers)
         )
@@ -204,18 +222,13 @@ class ChunkDecoderBackbone(nn.Module):
         x = self.step_pos.expand(z_q.shape[0], -1, -1)  # (B, H, d)
         if self.action_in is not None:
             x = x + self.action_in(x_t)
-        c = self.no_history.expand(z_q.shape[0], -1)  # (B, d)
-        if self.history_mlp is not None:
-            c = torch.where(history_mask[:, None], self.history_mlp(history), c)
-        if self.time_mlp is not None:
-            # x1000 so that the geometric frequencies resolve levels 1/T apart (DDPM's integer-step scale).
-            c = c + self.time_mlp(sinusoidal_embedding(level * 1000.0, c.shape[-1]))
+        c = self.global_condition(level, history, history_mask, z_q.shape[0])  # (B, d)
         for block in self.blocks:
             x = block(x, cond, c)
         return self.head(self.norm_out(x))  # (B, H, D)
 
 
-class MLPDecoderBackbone(nn.Module):
+class MLPDecoderBackbone(GlobalConditioning):
     """The `backbone="mlp"` network r = f(x_t, level, z_q, a_{t-1}): one token per chunk.
 
     The flattened Z_q (plus the flattened noisy chunk) is embedded to d_model, refined by residual MLP
@@ -244,17 +257,7 @@ class MLPDecoderBackbone(nn.Module):
         self.horizon, self.action_dim = horizon, action_dim
         self.cond_proj = nn.Linear(num_slots * code_dim, d_model)
         self.action_in = nn.Linear(horizon * action_dim, d_model) if noisy_input else None
-        self.time_mlp = (
-            nn.Sequential(nn.Linear(d_model, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
-            if timestep_conditioned
-            else None
-        )
-        self.history_mlp = (
-            nn.Sequential(nn.Linear(action_dim, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
-            if use_history
-            else None
-        )
-        self.no_history = nn.Parameter(torch.randn(d_model) * 0.02)
+        self._build_conditioning(action_dim, d_model, use_history, timestep_conditioned)
         self.norms = nn.ModuleList(nn.LayerNorm(d_model, elementwise_affine=False) for _ in range(n_layers))
         self.films = nn.ModuleList(nn.Linear(d_model, 2 * d_model) for _ in range(n_layers))
         for film in self.films:  # x * (1 + 0) + 0 at start, as in DecoderBlock
@@ -276,11 +279,7 @@ class MLPDecoderBackbone(nn.Module):
         x = self.cond_proj(z_q.flatten(1))  # (B, d)
         if self.action_in is not None:
             x = x + self.action_in(x_t.flatten(1))
-        c = self.no_history.expand(z_q.shape[0], -1)  # (B, d)
-        if self.history_mlp is not None:
-            c = torch.where(history_mask[:, None], self.history_mlp(history), c)
-        if self.time_mlp is not None:
-            c = c + self.time_mlp(sinusoidal_embedding(level * 1000.0, c.shape[-1]))
+        c = self.global_condition(level, history, history_mask, z_q.shape[0])  # (B, d)
         for norm, film, mlp in zip(self.norms, self.films, self.mlps, strict=True):
             scale, shift = film(c).chunk(2, dim=-1)  # 2 x (B, d)
             x = x + mlp(norm(x) * (1 + scale) + shift)
