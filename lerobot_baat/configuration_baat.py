@@ -134,11 +134,17 @@ class BAATConfig(PreTrainedConfig):
             raise ValueError(f"BAATConfig.dropout must be in [0, 1), got {self.dropout}")
         if self.n_obs_steps != 1:
             raise ValueError(f"BAATConfig.n_obs_steps must be 1 (single-frame observations), got {self.n_obs_steps}")
-        action_mode = self.normalization_mapping.get("ACTION", NormalizationMode.IDENTITY)
-        if NormalizationMode(action_mode) != NormalizationMode.IDENTITY:
+        self.check_action_normalization()
+
+    def check_action_normalization(self) -> None:
+        """ACTION must be IDENTITY in `normalization_mapping`: the tokenizer alone normalizes actions.
+        Checked at construction, and again by the policy and the processor factory (a mapping edited
+        after construction would otherwise normalize actions twice, silently)."""
+        action_mode = NormalizationMode(self.normalization_mapping.get("ACTION", NormalizationMode.IDENTITY))
+        if action_mode != NormalizationMode.IDENTITY:
             raise ValueError(
                 "BAATConfig.normalization_mapping['ACTION'] must be IDENTITY: the BAAT tokenizer owns action "
-                f"normalization (its own statistics), got {action_mode}"
+                f"normalization (its own statistics), got {action_mode.value}"
             )
 
     def _adopt_saved_tokenizer_config(self) -> None:
@@ -191,6 +197,7 @@ class BAATConfig(PreTrainedConfig):
         )
 
     def validate_features(self) -> None:
+        self.check_action_normalization()
         if self.action_feature is None:
             raise ValueError("BAAT needs an 'action' output feature; none was found in output_features")
         if not (self.robot_state_feature or self.env_state_feature or self.image_features):

@@ -325,6 +325,7 @@ class BAATPolicy(PreTrainedPolicy):
         """Start of an episode: empty the action queue and forget the executed history."""
         self._queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
         self._last_action: Tensor | None = None
+        self._episode_batch: int | None = None  # number of environments of the current episode
 
     @torch.no_grad()
     def predict_labels(self, batch: dict, generator: torch.Generator | None = None) -> Tensor:
@@ -352,17 +353,20 @@ class BAATPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict, **kwargs) -> Tensor:
-        """Execute `n_action_steps` of each chunk, then replan with the last executed action as history."""
+        """Execute `n_action_steps` of each chunk, then replan with the last executed action as history.
+
+        The number of environments is fixed within an episode (the queue and the history are per
+        environment): a batch of another size before `reset()` is an error, at any step."""
+        self._check_observation(batch)
+        b = next(batch[k] for k in self.config.input_features).shape[0]
+        if self._episode_batch is not None and b != self._episode_batch:
+            raise ValueError(
+                f"select_action got a batch of {b} environments inside an episode of {self._episode_batch}; "
+                "call reset() when the number of environments changes"
+            )
         if not self._queue:
-            history = self._last_action
-            self._check_observation(batch)
-            b = next(batch[k] for k in self.config.input_features).shape[0]
-            if history is not None and history.shape[0] != b:
-                raise ValueError(
-                    f"select_action got a batch of {b} environments but holds history for {history.shape[0]}; "
-                    "call reset() when the number of environments changes"
-                )
-            chunk = self.predict_action_chunk(batch, history=history, **kwargs)  # (B, H, A)
+            chunk = self.predict_action_chunk(batch, history=self._last_action, **kwargs)  # (B, H, A)
+            self._episode_batch = b
             self._queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))  # n x (B, A)
         action = self._queue.popleft()  # (B, A)
         self._last_action = action.clone()

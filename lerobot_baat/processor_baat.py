@@ -80,6 +80,7 @@ def make_baat_pre_post_processors(
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
     """The `baat` pipelines (LeRobot resolves this factory by the policy's type name)."""
+    config.check_action_normalization()
     steps = make_default_policy_processor_steps(config, dataset_stats)
     tokenize = BAATActionTokenizerStep(label_key=config.label_key, horizon=config.tokenizer.horizon)
     return make_policy_processor_pipelines(

@@ -1,10 +1,11 @@
 """The `baat` policy inside LeRobot's factories: contracts, stages, history, save/load and bad input."""
 
 import copy
+import re
 
 import pytest
 import torch
-from baat_testing import tiny_tokenizer_config
+from baat_testing import make_dataset, tiny_tokenizer_config
 from policy_testing import batches, build, make_optim, tiny_policy_config, train_steps
 
 import lerobot_baat  # noqa: F401  (registers "baat")
@@ -84,24 +85,56 @@ def test_tokenizer_steps_must_be_below_steps():
 
 
 # ---------------------------------------------------------------- normalization has one owner
-def test_raw_chunk_round_trip_through_processors(tiny_dataset, tmp_path):
-    """raw chunk -> preprocessor -> labels -> decoder -> postprocessor == raw chunk within recon error."""
+@pytest.fixture(scope="module")
+def scaled_dataset(tmp_path_factory):
+    """Actions with mean 5 and std 2-3 per dim: output left in normalized units cannot pass for raw."""
+
+    def scale(ep, frames):
+        frames["action"] = frames["action"] * 3.0 + 5.0
+
+    root = tmp_path_factory.mktemp("datasets") / "baat_scaled"
+    return make_dataset(root, repo_id="local/baat_scaled", corrupt=scale)
+
+
+def test_raw_chunk_round_trip_through_processors(scaled_dataset):
+    """raw chunk -> preprocessor (labels) -> decoder -> postprocessor comes back in raw units."""
     cfg = tiny_policy_config(tokenizer_steps=80)
-    policy, pre, post, ds = build(tiny_dataset, cfg)
-    optimizer, scheduler = make_optim(policy, total_steps=81)
-    train_steps(policy, pre, optimizer, scheduler, batches(ds, 32), 80)
+    policy, pre, post, ds = build(scaled_dataset, cfg)
+    optimizer, scheduler = make_optim(policy, total_steps=82)
+    train_steps(policy, pre, optimizer, scheduler, batches(ds, 32), 81)  # stage 1, then one stage-2 step
+    assert policy.labeler.active
     policy.eval()
-    samples = [ds[i] for i in (5, 30, 70)]
-    raw = torch.stack([s["action"] for s in samples])  # (3, 1 + H, A) raw units
+    idx = [5, 30, 70, 120, 200]
+    samples = [ds[i] for i in idx]
+    raw = torch.stack([s["action"] for s in samples])  # (5, 1 + H, A) raw units
+    obs_keys = ("observation.state", "observation.environment_state")
     batch = pre({
-        "action": raw, "action_is_pad": torch.zeros(3, 9, dtype=torch.bool), "index": torch.tensor([5, 30, 70]),
-        **{k: torch.stack([s[k] for s in samples]) for k in ("observation.state", "observation.environment_state")},
+        "action": raw, "action_is_pad": torch.stack([s["action_is_pad"] for s in samples]),
+        "index": torch.tensor(idx), **{k: torch.stack([s[k] for s in samples]) for k in obs_keys},
     })
     assert torch.equal(batch["action"], raw)  # ACTION stays raw: IDENTITY in the normalizer
-    labels = policy.tokenizer.encode(batch["action"][:, 1:])
+    labels = batch[LABELS_KEY]  # put there by the baat_action_tokenizer step (offline table)
+    assert torch.equal(labels, policy.tokenizer.encode(raw[:, 1:]))
     decoded = post(policy.tokenizer.decode(labels, batch["action"][:, 0]))
-    err = (decoded - raw[:, 1:]).abs().mean() / raw[:, 1:].abs().mean()
-    assert err < 0.5, err
+    chunk = raw[:, 1:]
+    spread, tol = chunk.std(), 0.5
+    # The data is chosen so that a chunk left in normalized units misses by far more than the tolerance.
+    assert (policy.tokenizer.normalize(chunk) - chunk).abs().mean() / spread > 3 * tol
+    err = (decoded - chunk).abs().mean() / spread
+    assert err < tol, err
+    # The run-time path: observation -> preprocessor -> predict_action_chunk -> postprocessor, raw units
+    # too: inside the dataset's action range, where the same chunk in normalized units is not.
+    obs = {k: torch.stack([s[k] for s in samples]) for k in obs_keys} | {"task": [s["task"] for s in samples]}
+    planned = post(policy.predict_action_chunk(pre(obs)))  # (5, H, A)
+    stats = policy._dataset_meta.stats["action"]
+    lo, hi = (torch.as_tensor(stats[k], dtype=torch.float32) for k in ("min", "max"))
+    margin = 0.25 * (hi - lo)
+
+    def in_range(x):
+        return bool(((x >= lo - margin) & (x <= hi + margin)).all())
+
+    assert in_range(planned), (planned.amin(dim=(0, 1)), planned.amax(dim=(0, 1)), lo, hi)
+    assert not in_range(policy.tokenizer.normalize(planned))
 
 
 # ---------------------------------------------------------------- offline tokenization cache
@@ -169,8 +202,6 @@ def test_tokenizer_path_conflicts_and_bad_paths(tiny_dataset, saved_tokenizer, t
     cfg = tiny_policy_config(tokenizer_path=str(tmp_path / "nowhere"))
     with pytest.raises(FileNotFoundError, match="Cannot read a BAAT tokenizer"):
         build(tiny_dataset, cfg)
-    with pytest.raises(ValueError, match="n_action_steps must be in"):
-        tiny_policy_config(n_action_steps=9)
 
 
 def test_tokenizer_action_dim_must_match_dataset(tiny_dataset, tmp_path):
@@ -241,6 +272,73 @@ def test_save_load_identical_actions_and_tokenizer_travels(tiny_dataset, saved_t
     assert again.tokenizer.fingerprint() == policy.tokenizer.fingerprint()
 
 
+@pytest.fixture(scope="module")
+def trained_checkpoints(tiny_dataset, tmp_path_factory):
+    """A policy trained 2 steps (stage 1, tokenizer_steps=3) and saved, then 6 more (3 of stage 2) and saved
+    again; each checkpoint holds the policy and both processors, as lerobot-train writes them."""
+    out = tmp_path_factory.mktemp("trained")
+    policy, pre, post, ds = build(tiny_dataset, tiny_policy_config(tokenizer_steps=3))
+    init = copy.deepcopy(policy.state_dict())
+    optimizer, scheduler = make_optim(policy, total_steps=8)
+    it = batches(ds, 16)
+    paths = {}
+    for name, n in (("stage1", 2), ("stage2", 6)):
+        train_steps(policy, pre, optimizer, scheduler, it, n)
+        for obj in (policy, pre, post):
+            obj.save_pretrained(out / name)
+        paths[name] = out / name
+    return {"policy": policy, "pre": pre, "post": post, "ds": ds, "init": init, "paths": paths, "batch": next(it)}
+
+
+def test_stage_counter_travels_with_the_weights(trained_checkpoints):
+    """train_step is saved in model.safetensors, so a reload resumes into the stage it was saved in."""
+    ck = trained_checkpoints
+    for name, step, stage in (("stage1", 2, 1), ("stage2", 8, 2)):
+        loaded = BAATPolicy.from_pretrained(ck["paths"][name])
+        assert int(loaded.train_step) == step, name
+        assert loaded.in_tokenizer_stage == (stage == 1), name
+        batch = {k: v for k, v in ck["batch"].items() if k != LABELS_KEY}
+        _, out = loaded.forward(ck["pre"](batch))
+        assert out["stage"] == stage, name
+        loaded.update()
+        assert int(loaded.train_step) == step + 1
+
+
+def test_trained_policy_reloaded_with_processors_acts_identically(trained_checkpoints):
+    """A trained policy and its processors, reloaded from disk, give identical select_action outputs
+    over several chunks (so through the executed history too)."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    ck = trained_checkpoints
+    policy, pre, post, ds = ck["policy"], ck["pre"], ck["post"], ck["ds"]
+    for part in ("tokenizer.", "ar.", "obs_encoder."):  # trained, not at init
+        assert any(not torch.equal(v, ck["init"][k]) for k, v in policy.state_dict().items() if k.startswith(part))
+    torch.manual_seed(1234)  # anything the reload fails to restore gets an init unlike the original's
+    loaded = BAATPolicy.from_pretrained(ck["paths"]["stage2"])
+    pre2, post2 = make_pre_post_processors(loaded.config, pretrained_path=str(ck["paths"]["stage2"]))
+    starts = (0, 100)  # two environments, each replaying an episode's raw observations
+    # Greedy decoding (the default), then sampling with the same seeds on both sides: sampled labels
+    # follow every logit, so any difference in weights, statistics or observations shows.
+    for decoding in ("greedy", "sample"):
+        policy.config.decoding = loaded.config.decoding = decoding
+        policy.reset()
+        loaded.reset()
+        emitted = []
+        for t in range(14):  # n_action_steps=6: chunks planned at steps 0, 6 and 12
+            frames = [ds[i + t] for i in starts]
+            obs = {k: torch.stack([f[k] for f in frames]) for k in ("observation.state", "observation.environment_state")}
+            obs["task"] = [f["task"] for f in frames]
+            seen, seen2 = pre(dict(obs)), pre2(dict(obs))  # the observation statistics came back from disk
+            for key in ("observation.state", "observation.environment_state"):
+                assert torch.equal(seen2[key], seen[key]) and not torch.equal(seen[key], obs[key]), key
+            expected = post(policy.select_action(seen, generator=torch.Generator().manual_seed(t)))
+            actual = post2(loaded.select_action(seen2, generator=torch.Generator().manual_seed(t)))
+            assert torch.equal(actual, expected), (decoding, t)
+            emitted.append(expected)
+        assert not torch.equal(emitted[0], emitted[6]) and not torch.equal(emitted[6], emitted[12])
+    policy.config.decoding = "greedy"
+
+
 def test_checkpoint_with_a_different_tokenizer_than_named(tiny_dataset, saved_tokenizer, tmp_path):
     from lerobot_baat.configuration_baat import BAATConfig
 
@@ -301,3 +399,142 @@ def test_cameras_and_state_only_batches():
                                "input_features": {"observation.state": PolicyFeature(FeatureType.STATE, (4,))},
                                "output_features": {"action": PolicyFeature(FeatureType.ACTION, (4,))}})
     assert BAATPolicy(state_only, dataset_stats=stats).select_action({"observation.state": torch.randn(3, 4)}).shape == (3, 4)
+
+
+# ---------------------------------------------------------------- refusals, each with its message
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"n_action_steps": 9}, r"n_action_steps must be in \[1, tokenizer.horizon=8\], got 9"),
+        ({"n_action_steps": 0}, r"n_action_steps must be in \[1, tokenizer.horizon=8\], got 0"),
+        ({"tokenizer_steps": 0}, "tokenizer_steps must be >= 1 when no tokenizer_path is given, got 0"),
+        ({"decoding": "beam"}, r"decoding must be one of \['greedy', 'sample'\], got 'beam'"),
+        ({"temperature": 0.0}, "temperature must be > 0, got 0.0"),
+        ({"top_k": 0}, "top_k must be >= 1 or None, got 0"),
+        ({"decoder_inference_steps": 0}, "decoder_inference_steps must be >= 1 or None, got 0"),
+        ({"n_heads": 3}, "n_heads must divide dim_model, got dim_model=32 n_heads=3"),
+        ({"n_layers": 0}, "n_layers must be >= 1, got 0"),
+        ({"dim_feedforward": 0}, "dim_feedforward must be >= 1, got 0"),
+        ({"dropout": 1.0}, r"dropout must be in \[0, 1\), got 1.0"),
+        ({"n_obs_steps": 2}, "n_obs_steps must be 1"),
+    ],
+)
+def test_config_validation_errors(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        tiny_policy_config(**overrides)
+
+
+def state_config(**overrides):
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    return tiny_policy_config(
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (4,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))},
+        use_task=False,
+        **overrides,
+    )
+
+
+ACTION_STATS = {"action": {"mean": torch.zeros(4), "std": torch.ones(4), "min": -torch.ones(4), "max": torch.ones(4)}}
+
+
+@pytest.mark.parametrize("mode", ["MEAN_STD", "MIN_MAX", "QUANTILES"])
+def test_action_normalization_must_stay_identity(mode, tmp_path):
+    """The tokenizer owns action normalization: any other ACTION mode is refused at construction, in a
+    config.json, and when the mapping is edited after construction (policy and processor factory)."""
+    import json
+
+    from lerobot.configs import NormalizationMode, PreTrainedConfig
+    from lerobot.policies.factory import make_pre_post_processors
+
+    message = rf"normalization_mapping\['ACTION'\] must be IDENTITY.*got {mode}"
+    mapping = {**state_config().normalization_mapping, "ACTION": NormalizationMode(mode)}
+    with pytest.raises(ValueError, match=message):
+        state_config(normalization_mapping=mapping)
+    with pytest.raises(ValueError, match=message):
+        state_config(normalization_mapping={k: v.value for k, v in mapping.items()})  # strings, as in JSON
+    cfg = state_config()
+    cfg.save_pretrained(tmp_path)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    saved["normalization_mapping"]["ACTION"] = mode
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    with pytest.raises(Exception) as info:  # draccus wraps the ValueError in its ParsingError
+        PreTrainedConfig.from_pretrained(tmp_path)
+    chain, err = [], info.value
+    while err is not None:
+        chain.append(err)
+        err = err.__cause__ or err.__context__
+    assert any(isinstance(e, ValueError) and re.search(message, str(e)) for e in chain), chain
+    cfg.normalization_mapping["ACTION"] = NormalizationMode(mode)  # edited after construction
+    with pytest.raises(ValueError, match=message):
+        make_pre_post_processors(cfg, dataset_stats=ACTION_STATS)
+    with pytest.raises(ValueError, match=message):
+        BAATPolicy(cfg, dataset_stats=ACTION_STATS)
+
+
+def test_config_needs_an_observation_and_an_action():
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    cfg = tiny_policy_config(
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (4,))}, output_features={}
+    )
+    with pytest.raises(ValueError, match="BAAT needs an 'action' output feature"):
+        BAATPolicy(cfg, dataset_stats=ACTION_STATS)
+    cfg = tiny_policy_config(input_features={}, output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))})
+    with pytest.raises(ValueError, match="BAAT needs at least one observation input"):
+        BAATPolicy(cfg, dataset_stats=ACTION_STATS)
+
+
+def window_batch(shape, b=4):
+    return {"observation.state": torch.randn(b, 4), "action": torch.randn(b, *shape)}
+
+
+@pytest.mark.parametrize("stage", [1, 2])
+def test_bad_action_windows_are_refused(stage, tiny_dataset):
+    """forward needs the (B, 1 + H, A) window of action_delta_indices (-1..H-1), in both stages."""
+    from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+
+    policy = BAATPolicy(state_config(), dataset_stats=ACTION_STATS)
+    if stage == 2:
+        policy.train_step.fill_(policy.config.tokenizer_steps)
+    assert policy.config.action_delta_indices == list(range(-1, 8))
+    window = r"must have shape \(B, 1 \+ H=9, A=4\)"
+    for shape, message in (
+        ((8, 4), window + r".*got \(4, 8, 4\)"),  # the chunk without its history step
+        ((10, 4), window + r".*got \(4, 10, 4\)"),
+        ((9, 3), window + r".*got \(4, 9, 3\)"),
+        ((4,), window + r".*got \(4, 4\)"),  # a single action, as action_delta_indices=None gives
+    ):
+        with pytest.raises(ValueError, match=message):
+            policy.forward(window_batch(shape))
+    bad = window_batch((9, 4))
+    bad["action"][1, 3, 2] = float("nan")
+    with pytest.raises(ValueError, match=r"batch\['action'\] contains NaN or inf"):
+        policy.forward(bad)
+    # A dataset loaded with other delta indices (the chunk only) is refused through LeRobot's path too.
+    repo_id, root = tiny_dataset
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    ds = LeRobotDataset(repo_id, root=root, delta_timestamps={"action": [i / meta.fps for i in range(8)]})
+    batch = next(iter(torch.utils.data.DataLoader(ds, batch_size=4)))
+    with pytest.raises(ValueError, match=window + r".*got \(4, 8, 4\)"):
+        policy.forward(batch)
+
+
+def test_batch_size_cannot_change_inside_an_episode(tiny_dataset, saved_tokenizer):
+    from lerobot_baat.configuration_baat import BAATConfig
+
+    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, n_action_steps=3)
+    policy, *_ = build(tiny_dataset, cfg)
+    message = "select_action got a batch of 3 environments inside an episode of 2; call reset()"
+    assert policy.select_action(obs_batch(2)).shape == (2, 4)
+    with pytest.raises(ValueError, match=message):  # mid-chunk: the queue holds actions for 2
+        policy.select_action(obs_batch(3))
+    policy.select_action(obs_batch(2))
+    policy.select_action(obs_batch(2))
+    assert not policy._queue
+    with pytest.raises(ValueError, match=message):  # at the replanning step: the history is for 2
+        policy.select_action(obs_batch(3))
+    policy.reset()
+    assert policy.select_action(obs_batch(3)).shape == (3, 4)
+    with pytest.raises(ValueError, match="a batch of 1 environments inside an episode of 3"):
+        policy.select_action(obs_batch(1))
