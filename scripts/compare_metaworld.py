@@ -19,6 +19,8 @@ script runs LeRobot's own command-line tools as subprocesses (each with ``OMP_NU
   (~2.6M parameters; LeRobot's default is 252M), 2 observation steps, horizon 16, 8 executed steps,
   DDIM with 10 inference steps.
 * ``mlp_bc``: ``lerobot-train --policy.type=mlp_bc`` (3 x 256 GELU MLP, single step; ~0.14M parameters).
+* ``baat_exec8`` / ``act_exec8``: ``baat`` / ``act`` with ``--policy.n_action_steps=8`` (replanning twice as
+  often); ``baat_exec8`` reuses ``--baat-tokenizer`` when it is given.
 
 BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``
