@@ -36,6 +36,8 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
 
+from lerobot_baat.layers import feed_forward
+
 logger = logging.getLogger(__name__)
 
 DECODER_KINDS = ("diffusion", "flow", "transformer")
@@ -112,12 +114,7 @@ class DecoderBlock(nn.Module):
         self.norm_ca = nn.LayerNorm(d_model)
         self.cross_attn = nn.MultiheadAttention(d_model, n_heads, dropout=dropout, batch_first=True)
         self.norm_mlp = nn.LayerNorm(d_model, elementwise_affine=False)
-        self.mlp = nn.Sequential(
-            nn.Linear(d_model, dim_feedforward),
-            nn.GELU(),
-            nn.Dropout(dropout),
-            nn.Linear(dim_feedforward, d_model),
-        )
+        self.mlp = feed_forward(d_model, dim_feedforward, dropout)
         self.dropout = nn.Dropout(dropout)
         # FiLM: c -> (scale_sa, shift_sa, scale_mlp, shift_mlp); zero-init so x * (1 + 0) + 0 at start.
         self.film = nn.Linear(d_model, 4 * d_model)
@@ -263,12 +260,7 @@ class MLPDecoderBackbone(GlobalConditioning):
         for film in self.films:  # x * (1 + 0) + 0 at start, as in DecoderBlock
             nn.init.zeros_(film.weight)
             nn.init.zeros_(film.bias)
-        self.mlps = nn.ModuleList(
-            nn.Sequential(
-                nn.Linear(d_model, dim_feedforward), nn.GELU(), nn.Dropout(dropout), nn.Linear(dim_feedforward, d_model)
-            )
-            for _ in range(n_layers)
-        )
+        self.mlps = nn.ModuleList(feed_forward(d_model, dim_feedforward, dropout) for _ in range(n_layers))
         self.norm_out = nn.LayerNorm(d_model)
         self.head = nn.Linear(d_model, horizon * action_dim)
         nn.init.zeros_(self.head.weight)

@@ -16,6 +16,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from lerobot_baat.layers import feed_forward
+
 
 class ChunkEncoder(nn.Module):
     """(B, H, D) normalized action chunk -> (B, L, M) pre-quantization scalars."""
@@ -59,14 +61,12 @@ class ChunkEncoder(nn.Module):
 
 
 class ResidualMLPBlock(nn.Module):
-    """x + W2 GELU(W1 LN(x)): the block of the MLP encoder (the MLP decoder adds FiLM to it)."""
+    """x + W2 GELU(W1 LN(x)): the block of the MLP encoder (`MLPDecoderBackbone` FiLM-modulates the norm instead)."""
 
     def __init__(self, d_model: int, dim_feedforward: int, dropout: float):
         super().__init__()
         self.norm = nn.LayerNorm(d_model)
-        self.mlp = nn.Sequential(
-            nn.Linear(d_model, dim_feedforward), nn.GELU(), nn.Dropout(dropout), nn.Linear(dim_feedforward, d_model)
-        )
+        self.mlp = feed_forward(d_model, dim_feedforward, dropout)
 
     def forward(self, x: Tensor) -> Tensor:
         return x + self.mlp(self.norm(x))

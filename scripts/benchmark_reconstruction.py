@@ -192,7 +192,6 @@ def reference_rows(args, preset: Path, tokenizer_dir: Path | None) -> list[dict]
 
 def _replay_columns(args, eval_eps, code, normalize, unnormalize) -> dict:
     """Replay SR of a reference code (None = the demonstration itself) on held-out and training demos."""
-    from lerobot_baat.replay_sr import replay_success_rate
 
     def reconstruct(actions):
         if code is None:
@@ -200,15 +199,23 @@ def _replay_columns(args, eval_eps, code, normalize, unnormalize) -> dict:
         recon_norm, mse = window_reconstruction(code, normalize, 20, args.n_action_steps)(actions)
         return unnormalize(recon_norm).astype(np.float32), mse
 
+    return replay_columns(args, eval_eps, reconstruct=reconstruct)
+
+
+def replay_columns(args, eval_eps, tokenizer=None, reconstruct=None) -> dict:
+    """Replay SR, its episode count and replay MSE on the held-out demos and on up to
+    `--replay-train-per-task` training demos per task, as `replay_<split>[_n|_mse]` columns."""
+    from lerobot_baat.replay_sr import replay_success_rate
+
     out = {}
     for split, eps, per_task in (("held_out", eval_eps, None), ("train", None, args.replay_train_per_task)):
         if per_task == 0:
             continue
         r = replay_success_rate(
-            None, args.repo_id, str(args.dataset_root), args.n_action_steps, per_task, eps, reconstruct
+            tokenizer, args.repo_id, str(args.dataset_root), args.n_action_steps, per_task, eps, reconstruct
         )
-        out[f"replay_{split}"] = r["replay_success_rate"]
-        out[f"replay_{split}_n"] = r["n_episodes"]
+        out[f"replay_{split}"], out[f"replay_{split}_n"] = r["replay_success_rate"], r["n_episodes"]
+        out[f"replay_{split}_mse"] = r["recon_mse_normalized"]
     return out
 
 
@@ -249,7 +256,6 @@ def evaluate_variant(args, preset: Path, name: str, steps: int, train_seconds: f
     """Held-out MSE, boundary jumps, MAE and replay rates of one trained variant at `steps` decoder steps."""
     torch.set_num_threads(args.threads)
     from lerobot_baat.metrics import evaluate_tokenizer
-    from lerobot_baat.replay_sr import replay_success_rate
     from lerobot_baat.tokenizer import BAATTokenizer
 
     tok = BAATTokenizer.from_pretrained(args.out / f"tok_{name}" / "tokenizer")
@@ -262,13 +268,7 @@ def evaluate_variant(args, preset: Path, name: str, steps: int, train_seconds: f
         "variant": name, "decoder": tok.config.decoder, "inference_steps": steps, "note": VARIANTS[name].note,
         "mse": m["recon_mse_normalized"], "train_seconds": train_seconds, **m["boundary"],
     }
-    for split, eps, per_task in (("held_out", eval_eps, None), ("train", None, args.replay_train_per_task)):
-        if per_task == 0:
-            continue
-        r = replay_success_rate(tok, args.repo_id, str(args.dataset_root), args.n_action_steps, per_task, eps)
-        row[f"replay_{split}"], row[f"replay_{split}_n"] = r["replay_success_rate"], r["n_episodes"]
-        row[f"replay_{split}_mse"] = r["recon_mse_normalized"]
-    return row
+    return {**row, **replay_columns(args, eval_eps, tokenizer=tok)}
 
 
 def _fmt(row: dict, key: str, pct: bool = False, digits: int = 4) -> str:
