@@ -9,7 +9,10 @@ insertion each arm grasps one object and the two meet). ``gym_aloha`` executes s
 mocap bodies in a separate end-effector model; here each waypoint pose, linearly interpolated per
 step (normalized-lerp for orientations), is turned into absolute joint targets by damped
 least-squares inverse kinematics with MuJoCo's Jacobian on a private copy of the model (warm
-started from the previous step's solution, so the plan is a smooth joint trajectory). The end
+started from the previous step's solution, so the plan is a smooth joint trajectory; the right
+gripper's grasp orientation faces the cube from the arm's shoulder and a soft ``wrist_rotate = 0`` row
+keeps the right wrist off its +-pi branch, so every demonstration resolves the wrist's redundancy the
+same way: see ``ArmIK`` and ``facing``). The end
 effector point is the one ``gym_aloha``'s mocap weld holds (0.1347 m ahead of ``gripper_link``,
 between the fingertips). The joint targets are then executed in ``aloha_state`` (the env
 ``lerobot-eval`` uses) and the episode is kept only if it reaches ``gym_aloha``'s max reward and a
@@ -112,9 +115,23 @@ class ArmIK:
 
     ``solve(side, pos, quat)`` moves that arm's 6 joints (from the last solution) until the tool point
     reaches ``pos`` and the mocap-frame orientation reaches ``quat`` (wxyz), and returns the joints.
+
+    ``wrist_rotate_weight`` (per arm) adds a soft target ``wrist_rotate = 0`` (a weighted row in the
+    least squares) that resolves the ViperX wrist's redundancy the same way in every episode: near a
+    straight wrist, forearm roll and wrist rotate turn about nearly one axis, and without the row (0) the
+    solution can leave that singularity on either branch (roll ~0 or roll ~+-pi with wrist rotate ~-+pi),
+    which made the recorded demonstrations multimodal in those two joints. It is on for the right arm,
+    whose grasp depends on the cube's pose; the left arm's plan is the same in every episode and its
+    rolled meeting pose needs the wrist rotate (the row there costs the handover: measured 0/6 kept).
     """
 
-    def __init__(self, task: str = "transfer_cube", damping: float = 1e-2, iterations: int = 30):
+    def __init__(
+        self,
+        task: str = "transfer_cube",
+        damping: float = 1e-2,
+        iterations: int = 30,
+        wrist_rotate_weight: dict[str, float] | None = None,
+    ):
         import mujoco
 
         self.model = load_model(task)
@@ -122,6 +139,7 @@ class ArmIK:
         self.data.qpos[: len(START_ARM_POSE)] = START_ARM_POSE
         self.damping = float(damping)
         self.iterations = int(iterations)
+        self.wrist_rotate_weight = {"left": 0.0, "right": 0.3, **(wrist_rotate_weight or {})}
         self._body = {s: self.model.body(f"vx300s_{s}/gripper_link").id for s in ("left", "right")}
         self._low = self.model.jnt_range[:, 0].copy()
         self._high = self.model.jnt_range[:, 1].copy()
@@ -129,6 +147,13 @@ class ArmIK:
         self._jacr = np.zeros((3, self.model.nv))
         self.max_pos_error = 0.0
         self.max_rot_error = 0.0
+
+    def shoulder_xy(self, side: str) -> np.ndarray:
+        """The arm's shoulder (waist axis) position on the table plane (2,)."""
+        import mujoco
+
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.body(f"vx300s_{side}/shoulder_link").xpos[:2].copy()
 
     def tool_pose(self, side: str) -> tuple[np.ndarray, np.ndarray]:
         """Tool point (3,) and mocap-frame orientation (4,) at the current joints."""
@@ -159,8 +184,12 @@ class ArmIK:
             if err_p < 1e-5 and err_r < 1e-4:
                 break
             mujoco.mj_jac(m, d, self._jacp, self._jacr, tool, self._body[side])
-            jac = np.vstack([self._jacp[:, idx], self._jacr[:, idx]])  # (6, 6)
-            rhs = np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(6), np.concatenate([e_pos, e_rot]))
+            weight = self.wrist_rotate_weight[side]
+            rotate = np.zeros(len(idx))
+            rotate[-1] = weight  # the soft row: wrist rotate (the arm's last joint) -> 0
+            jac = np.vstack([self._jacp[:, idx], self._jacr[:, idx], rotate])  # (7, 6)
+            err = np.concatenate([e_pos, e_rot, [-weight * d.qpos[idx[-1]]]])
+            rhs = np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(len(err)), err)
             d.qpos[idx] = np.clip(d.qpos[idx] + jac.T @ rhs, self._low[idx], self._high[idx])
         self.max_pos_error = max(self.max_pos_error, err_p)
         self.max_rot_error = max(self.max_rot_error, err_r)
@@ -174,6 +203,21 @@ class ArmIK:
 Waypoint = tuple[int, np.ndarray, np.ndarray, float]  # (step, tool xyz, mocap quat wxyz, gripper 0..1)
 
 
+def facing(ik: ArmIK, side: str, target: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """``quat`` turned about the world z axis so the gripper points from the arm's shoulder at ``target``.
+
+    A grasp pitched down in the arm's own vertical plane needs no forearm roll: the waist alone turns
+    the arm. Without it, a target off the arm's straight-ahead line is reached through the wrist's
+    singularity (forearm roll and wrist rotate aligned) and the IK can come out of it on either branch
+    (roll ~0 or ~+-pi), which made the recorded demonstrations multimodal in those two joints.
+    """
+    shoulder = ik.shoulder_xy(side)
+    ahead = np.arctan2(0.0, -1.0 if side == "right" else 1.0)  # the arm faces the table's centre (-x / +x)
+    offset = np.asarray(target, float)[:2] - shoulder
+    yaw = (np.degrees(np.arctan2(offset[1], offset[0]) - ahead) + 180.0) % 360.0 - 180.0
+    return _qmul(_axis_quat([0, 0, 1], yaw), quat)
+
+
 def scripted_waypoints(task: str, env_state: np.ndarray, ik: ArmIK) -> dict[str, list[Waypoint]]:
     """End-effector waypoints of both arms planned from the initial object pose(s)."""
     level = np.array([1.0, 0.0, 0.0, 0.0])
@@ -181,6 +225,7 @@ def scripted_waypoints(task: str, env_state: np.ndarray, ik: ArmIK) -> dict[str,
     right_down = _qmul(level, _axis_quat([0, 1, 0], -60))  # right gripper pitched down onto the object
     if task == "transfer_cube":
         cube = np.asarray(env_state[:3], float)
+        right_grasp = facing(ik, "right", cube, right_down)
         meet = np.array([0.0, 0.5, 0.25])
         left_meet = _axis_quat([1, 0, 0], 90)  # left gripper rolled to face the held cube
         left = [
@@ -193,9 +238,9 @@ def scripted_waypoints(task: str, env_state: np.ndarray, ik: ArmIK) -> dict[str,
         ]
         right = [
             (0, *start["right"], 0.0),
-            (90, cube + [0, 0, 0.08], right_down, 1.0),  # above the cube, open
-            (130, cube + [0, 0, -0.015], right_down, 1.0),  # down around it
-            (170, cube + [0, 0, -0.015], right_down, 0.0),  # close
+            (90, cube + [0, 0, 0.08], right_grasp, 1.0),  # above the cube, open
+            (130, cube + [0, 0, -0.015], right_grasp, 1.0),  # down around it
+            (170, cube + [0, 0, -0.015], right_grasp, 0.0),  # close
             (200, meet + [0.05, 0, 0], right_down, 0.0),  # lift towards the meeting point
             (220, meet, right_down, 0.0),
             (310, meet, right_down, 1.0),  # release once the left arm holds it

@@ -119,6 +119,20 @@ def test_scripted_demo_succeeds_and_success_is_the_max_reward(env, demo):
     assert 2 in rewards[:-1]
 
 
+def test_scripted_plans_are_unimodal_in_the_redundant_wrist_joints(env):
+    """Across cube poses the right arm's forearm roll and wrist rotate stay near 0 (no +-pi branch).
+
+    Without the IK's soft wrist-rotate row these two joints end at +-pi, with a sign set by the cube's
+    pose, in 6 of these 8 plans (measured): a multimodal target no chunk predictor can average.
+    """
+    rolls = []
+    for seed in range(SEED, SEED + 8):
+        plan = scripted_joint_targets("transfer_cube", env.reset(seed=seed)[0]["environment_state"])
+        rolls.append(np.abs(plan[:, [10, 12]]).max())
+        assert np.abs(np.diff(plan[:, :13], axis=0)).max() < 0.2  # a smooth joint trajectory
+    assert max(rolls) < 0.2, rolls
+
+
 def test_do_nothing_and_partial_demos_are_not_successes(env, demo):
     best, info, steps, _ = rollout(env, SEED, [START_ACTION] * 400)
     assert steps == 400 and not info["is_success"] and best == 0 and info["final_info"]["max_reward"] == 0

@@ -8,6 +8,7 @@ Sizes are tiny; each command runs in seconds to tens of seconds.
 import json
 import os
 import pickle
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -41,6 +42,13 @@ def run(cmd: list[str], cwd: Path) -> str:
         lines = [ln for ln in out.splitlines() if not any(n in ln for n in NOISE)]
         raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n" + "\n".join(lines[-80:]))
     return out
+
+
+def saved_train_step(model_dir: Path) -> int:
+    """The policy's optimizer-step counter as saved in a checkpoint's weights."""
+    from safetensors.torch import load_file
+
+    return int(load_file(str(model_dir / "model.safetensors"))["train_step"])
 
 
 @pytest.fixture(scope="module")
@@ -80,13 +88,20 @@ def test_two_stage_train_with_periodic_eval_then_resume_across_switch(two_stage,
     model = ckpts / "000012" / "pretrained_model"
     assert (model / "tokenizer" / "model.safetensors").is_file()  # standalone tokenizer artifact
     assert json.loads((model / "tokenizer" / "metrics.json").read_text())["frozen"] is True
-    assert (out / "eval").exists() or "eval" in log.lower()
-    # Resume from the stage-1 checkpoint (step 4): it must cross the switch again at step 6.
+    # Periodic evaluation ran inside lerobot-train, at step 12, on the env, and logged its aggregate.
+    assert "Eval policy at step 12" in log and re.search(r"Suite \S+ aggregated: \{.*'pc_success'", log)
+    # The stage counter travels with the weights.
+    assert [saved_train_step(ckpts / s / "pretrained_model") for s in ("000004", "000012")] == [4, 12]
+    # Resume from the stage-1 checkpoint (step 4): it continues there (first logged step 6, not 2),
+    # crosses the switch again at step 6 and ends at step 12.
     (ckpts / "last").unlink()
     (ckpts / "last").symlink_to("000004")
     log = run([str(BIN / "lerobot-train"), f"--config_path={ckpts / 'last' / 'pretrained_model' / 'train_config.json'}",
                "--resume=true"], work)
     assert "BAAT tokenizer frozen at step 6" in log
+    logged = [int(s) for s in re.findall(r"step:(\d+) ", log)]
+    assert logged and logged[0] == 6 and logged[-1] == 12, logged
+    assert saved_train_step(ckpts / "last" / "pretrained_model") == 12
     # lerobot-eval on the final checkpoint.
     eval_out = work / "eval_out"
     log = run([str(BIN / "lerobot-eval"), f"--policy.path={model}", *EVAL, f"--output_dir={eval_out}"], work)

@@ -7,8 +7,8 @@ nice -n 19 .venv/bin/lerobot-train --policy.type=act --policy.dim_model=128 --po
   --policy.n_encoder_layers=2 --policy.n_decoder_layers=1 --policy.use_vae=true --policy.latent_dim=32 --policy.n_vae_encoder_layers=2 \
   --policy.chunk_size=20 --policy.n_action_steps=16 --policy.dropout=0.0 --policy.pretrained_backbone_weights=null \
   '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}' \
-  --dataset.repo_id=local/aloha_transfer_cube --dataset.root=outputs/aloha/data \
-  --output_dir=outputs/aloha/act/train --job_name=act_aloha --seed=1000 --steps=2000 --batch_size=64 --num_workers=1 \
+  --dataset.repo_id=local/aloha_transfer_cube --dataset.root=${ALOHA_OUT:-outputs/aloha}/data \
+  --output_dir=${ALOHA_OUT:-outputs/aloha}/act/train --job_name=act_aloha --seed=1000 --steps=2000 --batch_size=64 --num_workers=1 \
   --log_freq=100 --save_freq=2000 --env_eval_freq=0 --wandb.enable=false --policy.device=cpu --policy.push_to_hub=false \
-  --policy.optimizer_lr=3e-4 > outputs/aloha/act/train.log 2>&1
-echo "train_s $(( $(date +%s) - start ))" > outputs/aloha/act/timings.txt
+  --policy.optimizer_lr=3e-4 > ${ALOHA_OUT:-outputs/aloha}/act/train.log 2>&1
+echo "train_s $(( $(date +%s) - start ))" > ${ALOHA_OUT:-outputs/aloha}/act/timings.txt
