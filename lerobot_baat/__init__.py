@@ -6,6 +6,7 @@ Importing this package registers, in LeRobot's registries:
 - the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
 - the environment types `metaworld_state` and `aloha_state`,
 - the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
+The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`) register under `ActionTokenizer` when imported here.
 LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
 """
 
@@ -14,6 +15,7 @@ try:
 except ImportError as err:  # pragma: no cover - a packaging error, not a runtime path
     raise ImportError("lerobot_baat needs LeRobot: pip install 'lerobot[training]>=0.6.1,<0.7'") from err
 
+from lerobot_baat.bin_tokenizer import BinTokenizer
 from lerobot_baat.configuration_baat import BAATConfig
 from lerobot_baat.envs.aloha_state import AlohaStateEnvConfig
 from lerobot_baat.envs.metaworld_state import MetaworldStateEnvConfig
@@ -22,6 +24,7 @@ from lerobot_baat.mlp_bc.configuration_mlp_bc import MLPBCConfig
 from lerobot_baat.processor_baat import BAATActionTokenizerStep, make_baat_pre_post_processors
 from lerobot_baat.schedulers import BAATTwoStageSchedulerConfig
 from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer_base import ActionTokenizer
 from lerobot_baat.tokenizer_config import BAATTokenizerConfig
 
 
@@ -35,6 +38,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "ActionTokenizer",
     "AlohaStateEnvConfig",
     "BAATActionTokenizerStep",
     "BAATConfig",
@@ -42,6 +46,7 @@ __all__ = [
     "BAATTokenizer",
     "BAATTokenizerConfig",
     "BAATTwoStageSchedulerConfig",
+    "BinTokenizer",
     "FSQ",
     "MLPBCConfig",
     "MetaworldStateEnvConfig",

@@ -7,7 +7,9 @@ Two ways to the frozen tokenizer, both through `lerobot-train`:
 - `--policy.tokenizer_path=DIR_OR_HUB_ID`: a tokenizer trained by `lerobot-baat-train-tokenizer`; its
   config replaces the nested one (explicitly set conflicting fields are an error).
 - none: the first `--policy.tokenizer_steps` steps train the tokenizer (stage 1, eq. 6), then it is
-  frozen and the autoregressive policy trains for the remaining steps (stage 2, eq. 8).
+  frozen and the autoregressive policy trains for the remaining steps (stage 2, eq. 8). With
+  `--policy.tokenizer.kind=bin` nothing is trained: the bins are fitted from the dataset's action
+  statistics and every step trains the policy (tokenizer_steps is unused).
 
 Normalization: the tokenizer owns action normalization (it is a self-contained artifact with its own
 statistics), so ACTION must stay IDENTITY in `normalization_mapping`; LeRobot's normalizer handles the
@@ -39,7 +41,7 @@ class BAATConfig(PreTrainedConfig):
     # A tokenizer directory or hub id written by `lerobot-baat-train-tokenizer`. None = train it in stage 1.
     tokenizer_path: str | None = None
     # Stage-1 steps (tokenizer training inside lerobot-train) when no tokenizer_path is given. Must be
-    # below lerobot-train's --steps; the remaining steps train the policy.
+    # below lerobot-train's --steps; the remaining steps train the policy. Unused by kind "bin".
     tokenizer_steps: int = 20_000
     # Directory of the offline label cache (labels of every chunk of a dataset, per tokenizer).
     # None = $HF_LEROBOT_HOME/baat_token_cache.
@@ -109,7 +111,7 @@ class BAATConfig(PreTrainedConfig):
                 f"BAATConfig.n_action_steps must be in [1, tokenizer.horizon={self.tokenizer.horizon}], "
                 f"got {self.n_action_steps}"
             )
-        if self.tokenizer_path is None and self.tokenizer_steps < 1:
+        if self.trains_tokenizer and self.tokenizer_steps < 1:
             raise ValueError(
                 f"BAATConfig.tokenizer_steps must be >= 1 when no tokenizer_path is given, got {self.tokenizer_steps}"
             )
@@ -153,7 +155,7 @@ class BAATConfig(PreTrainedConfig):
         An unreadable path is left to the policy, which raises a clear error when it needs the weights
         (a checkpoint reloaded elsewhere carries its tokenizer and no longer needs the path)."""
         from lerobot_baat.modeling_baat import reconcile_tokenizer_config
-        from lerobot_baat.tokenizer import read_tokenizer_config
+        from lerobot_baat.tokenizer_base import read_tokenizer_config
 
         saved = read_tokenizer_config(self.tokenizer_path)
         if saved is not None:
@@ -181,7 +183,8 @@ class BAATConfig(PreTrainedConfig):
 
     @property
     def trains_tokenizer(self) -> bool:
-        return self.tokenizer_path is None
+        """Stage 1 runs: no tokenizer_path, and a kind that is trained ("baat"; "bin" is fitted)."""
+        return self.tokenizer_path is None and self.tokenizer.trainable
 
     def get_optimizer_preset(self) -> AdamWConfig:
         return AdamWConfig(

@@ -1,7 +1,9 @@
 """BAATPolicy: the factorized autoregressive policy over frozen BAAT tokens (paper Section III-D, Fig. 1).
 
 The policy class orchestrates; the math lives in named modules:
-- `BAATTokenizer` (tokenizer.py): encoder + FSQ + history-conditioned decoder, trained in stage 1;
+- the tokenizer of `tokenizer.kind` (tokenizer_base.py `make_tokenizer`): `BAATTokenizer` (tokenizer.py:
+  encoder + FSQ + history-conditioned decoder, trained in stage 1) or `BinTokenizer` (bin_tokenizer.py:
+  per-dim uniform bins, L = H slots x M = D factors, fitted from the dataset's statistics: no stage 1);
 - `ObservationEncoder` (observation_encoder.py): state / environment state / cameras / task -> tokens;
 - `FactorizedARTransformer` (ar_transformer.py): eq. (8), L slots x M parallel factor heads, KV cache.
 
@@ -10,7 +12,8 @@ counts optimizer steps through `update()`. While `train_step < tokenizer_steps` 
 was given), `forward` is the tokenizer objective, eq. (6); after it the tokenizer is frozen (no grads,
 eval mode, its optimizer group at lr 0 and gradient-free so AdamW leaves it bit-identical), the
 dataset's chunks are tokenized once (token_cache.py), and `forward` is eq. (8). A checkpoint on either
-side resumes into the right stage because `train_step` travels with the weights.
+side resumes into the right stage because `train_step` travels with the weights. A tokenizer that is not
+trained (kind "bin", or any tokenizer_path) is frozen from the first step.
 
 Executed history (design note 2). Training: `action_delta_indices` starts at -1, so `batch["action"]`
 is (B, 1 + H, A) and its first step is a_{t-1}, flagged absent by `action_is_pad` at an episode's first
@@ -22,7 +25,8 @@ absent, exactly as at an episode's first frame in training. `reset()` clears it.
 Action statistics. The tokenizer normalizes actions with its own (loc, scale) buffers. A policy built
 without dataset statistics (e.g. `BAATPolicy(config)`, as LeRobot's generic policy tests do) constructs,
 saves and reloads with those buffers at NaN, meaning "not known yet"; stage 1 fills them when it starts
-(from the dataset metadata, else from its first batch). Using such a policy for anything that needs them
+(from the dataset metadata, else from its first batch; a "bin" tokenizer, which has no stage 1, when
+its first batch arrives). Using such a policy for anything that needs them
 (select_action, predict_action_chunk, stage-2 forward) raises a ValueError saying so.
 
 No `from __future__ import annotations` here: LeRobot inspects `BAATPolicy.__init__`'s `config`
@@ -46,7 +50,12 @@ from lerobot_baat.configuration_baat import BAATConfig
 from lerobot_baat.observation_encoder import ObservationEncoder
 from lerobot_baat.processor_baat import LABELS_KEY
 from lerobot_baat.token_cache import TokenLabeler, register_labeler
-from lerobot_baat.tokenizer import BAATTokenizer, normalization_from_actions
+from lerobot_baat.tokenizer_base import (
+    ActionTokenizer,
+    make_tokenizer,
+    normalization_from_actions,
+    normalization_from_stats,
+)
 from lerobot_baat.tokenizer_config import BAATTokenizerConfig
 
 logger = logging.getLogger(__name__)
@@ -56,8 +65,8 @@ _loading = threading.local()
 
 
 def reconcile_tokenizer_config(nested: BAATTokenizerConfig, saved: BAATTokenizerConfig, source: str) -> BAATTokenizerConfig:
-    """The saved tokenizer's config wins; a nested field set away from its default to another value is a conflict."""
-    default = BAATTokenizerConfig()
+    """The saved tokenizer's config wins; a nested field set away from its kind's default to another value is a conflict."""
+    default = BAATTokenizerConfig(kind=nested.kind)
     conflicts = []
     for f in dataclasses.fields(BAATTokenizerConfig):
         mine, theirs = getattr(nested, f.name), getattr(saved, f.name)
@@ -69,15 +78,14 @@ def reconcile_tokenizer_config(nested: BAATTokenizerConfig, saved: BAATTokenizer
 
 
 def action_stats_to_normalization(stats: dict | None, cfg: BAATTokenizerConfig) -> tuple[Tensor, Tensor] | None:
-    """Tokenizer (loc, scale) from LeRobot's dataset stats of `action`."""
+    """Tokenizer (loc, scale) from LeRobot's dataset stats of `action`; None when they lack what it needs."""
     if not stats or ACTION not in stats:
         return None
-    s = {k: torch.as_tensor(v, dtype=torch.float32).reshape(-1) for k, v in stats[ACTION].items()}
-    if cfg.normalization == "mean_std":
-        loc, scale = s["mean"], s["std"]
-    else:
-        loc, scale = (s["max"] + s["min"]) / 2, (s["max"] - s["min"]) / 2
-    return loc, scale.clamp_min(cfg.normalization_eps)
+    try:
+        return normalization_from_stats(stats[ACTION], cfg.normalization, cfg.normalization_eps)
+    except KeyError as missing:
+        logger.warning("The dataset's action stats have no %s for normalization=%r", missing, cfg.normalization)
+        return None
 
 
 def unknown_action_statistics(action_dim: int) -> tuple[Tensor, Tensor]:
@@ -96,14 +104,15 @@ class BAATPolicy(PreTrainedPolicy):
         from_checkpoint = getattr(_loading, "active", False)
         artifact = None
         if config.tokenizer_path is not None and not from_checkpoint:
-            artifact = BAATTokenizer.from_pretrained(config.tokenizer_path)
+            artifact = ActionTokenizer.from_pretrained(config.tokenizer_path)
             config.tokenizer = reconcile_tokenizer_config(config.tokenizer, artifact.config, config.tokenizer_path)
         tcfg = config.tokenizer
         norm = None if artifact is not None else action_stats_to_normalization(dataset_stats, tcfg)
         if artifact is None and norm is None:
-            # No statistics yet (or a checkpoint, whose weights hold them): stage 1 fills them.
+            # No statistics yet (or a checkpoint, whose weights hold them): stage 1 (or, for a tokenizer
+            # that is not trained, the first batch) fills them.
             norm = unknown_action_statistics(tcfg.action_dim)
-        self.tokenizer = BAATTokenizer(tcfg, *(norm or (None, None)))
+        self.tokenizer = make_tokenizer(tcfg, *(norm or (None, None)))
         if artifact is not None:
             self.tokenizer.load_state_dict(artifact.state_dict())
             self.tokenizer.metrics = artifact.metrics
@@ -155,7 +164,7 @@ class BAATPolicy(PreTrainedPolicy):
         path = self.config.tokenizer_path
         if path is None or not Path(path).is_dir():
             return
-        named = BAATTokenizer.from_pretrained(path)
+        named = ActionTokenizer.from_pretrained(path)
         if named.fingerprint() != self.tokenizer.fingerprint():
             raise ValueError(
                 f"The checkpoint's tokenizer (fingerprint {self.tokenizer.fingerprint()}) differs from the one "
@@ -308,6 +317,8 @@ class BAATPolicy(PreTrainedPolicy):
                 chunk, history, history_mask, valid, groups=groups, task_index=batch.get("task_index")
             )
             return loss, {**stats, "stage": 1}
+        if not self.config.tokenizer.trainable:
+            self._ensure_action_statistics(chunk, valid, history, history_mask)  # fitted, never trained
         self.require_action_statistics("train the policy (stage 2)")
         self._ensure_frozen()
         labels = batch.get(LABELS_KEY)

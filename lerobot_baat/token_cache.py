@@ -64,6 +64,11 @@ def padded_chunk_rows(data: EpisodeActions, horizon: int) -> np.ndarray:
     return rows
 
 
+def label_dtype(levels: tuple[int, ...]) -> torch.dtype:
+    """The smallest stored dtype that holds labels in [0, max(levels)): uint8 up to 256 levels."""
+    return torch.uint8 if max(levels) <= 256 else torch.int32
+
+
 def dataset_identity(repo_id: str, data: EpisodeActions) -> str:
     h = hashlib.sha256()
     h.update(repo_id.encode())
@@ -77,7 +82,7 @@ class OfflineTokenCache:
     """Labels (N, L, M) of every frame's chunk of one dataset under one tokenizer."""
 
     def __init__(self, labels: Tensor, global_index: Tensor, key: str):
-        self.labels = labels  # (N, L, M) uint8
+        self.labels = labels  # (N, L, M) uint8 (int32 above 256 levels)
         self.key = key
         size = int(global_index.max()) + 1 if len(global_index) else 0
         self.row_of = torch.full((size,), -1, dtype=torch.long)
@@ -108,12 +113,13 @@ class OfflineTokenCache:
         rows = torch.from_numpy(padded_chunk_rows(data, tokenizer.config.horizon))
         actions = torch.from_numpy(data.actions)
         device = tokenizer.action_loc.device
+        dtype = label_dtype(tokenizer.config.fsq_levels)
         out = []
         t0 = time.perf_counter()
         for s in tqdm(range(0, len(rows), batch_size), desc="offline tokenization", leave=False):
             chunk = actions[rows[s : s + batch_size]].to(device)  # (b, H, D)
-            out.append(tokenizer.encode(chunk).to(torch.uint8).cpu())
-        labels = torch.cat(out) if out else torch.zeros((0, tokenizer.config.num_slots, tokenizer.config.num_factors), dtype=torch.uint8)
+            out.append(tokenizer.encode(chunk).to(dtype).cpu())
+        labels = torch.cat(out) if out else torch.zeros((0, tokenizer.config.num_slots, tokenizer.config.num_factors), dtype=dtype)
         logger.info("Encoded %d chunks in %.1f s", len(labels), time.perf_counter() - t0)
         directory.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")

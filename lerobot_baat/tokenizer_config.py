@@ -1,8 +1,10 @@
-"""Configuration of the BAAT action tokenizer (paper Sections III-A to III-C).
+"""Configuration of the action tokenizer (paper Sections III-A to III-C, and the Bin baseline).
 
 The same dataclass is used by `lerobot-baat-train-tokenizer` (`--tokenizer.*`) and nested in the policy
-config (`--policy.tokenizer.*`). Defaults are the paper's sizes; `configs/tokenizer_cpu.yaml` holds the sizes we
-use on a 2-core CPU (`tokenizer_config_from_yaml` reads a preset file; README for the measured step times).
+config (`--policy.tokenizer.*`). `kind` chooses the tokenizer: "baat" (the paper's, learned) or "bin"
+(per-dimension uniform bins, fitted from the dataset's actions). Defaults are the paper's sizes;
+`configs/tokenizer_cpu.yaml` holds the sizes we use on a 2-core CPU (`tokenizer_config_from_yaml` reads a
+preset file; README for the measured step times).
 """
 
 from __future__ import annotations
@@ -10,13 +12,23 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+TOKENIZER_KINDS = ("baat", "bin")
 DECODER_KINDS = ("diffusion", "flow", "transformer")
 BACKBONES = ("attention", "mlp")
 PAIRINGS = ("soft_dtw", "l2", "none")
 PAIR_COSTS = ("raw", "divergence")
 PAIR_EXCLUSIONS = ("episode", "task", "none")
 MATCHING_NORMALIZATIONS = ("chunk_rms", "none")
-ACTION_NORMALIZATIONS = ("mean_std", "min_max")
+ACTION_NORMALIZATIONS = ("mean_std", "min_max", "q01_q99")
+# Normalizations that map a per-dim range onto [-1, 1]: the bin range of kind "bin".
+RANGE_NORMALIZATIONS = ("q01_q99", "min_max")
+# Fields only kind "bin" reads, and every field it reads. A tokenizer's identity (its fingerprint) covers
+# the fields its kind reads, so a baat tokenizer saved before `kind` existed keeps its fingerprint.
+BIN_ONLY_FIELDS = ("num_bins",)
+BIN_FIELDS = ("kind", "horizon", "action_dim", "num_slots", "fsq_levels", "num_bins", "normalization", "normalization_eps")
+DEFAULT_NUM_SLOTS = 16
+DEFAULT_FSQ_LEVELS = (8, 5, 5, 5)
+DEFAULT_NORMALIZATION = {"baat": "mean_std", "bin": "q01_q99"}
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
@@ -32,6 +44,15 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
 
 @dataclass
 class BAATTokenizerConfig:
+    # ---- kind ----
+    # "baat": the learned tokenizer of the paper (encoder, FSQ, alignment, history-conditioned decoder; every
+    # field below). "bin": per-dim uniform quantization of every action of the chunk (RT-2, the paper's Bin
+    # baseline): L = horizon slots (one per step) x M = action_dim factors (one per dim), `num_bins`
+    # levels each, over the per-dim `normalization` range fitted on the dataset's actions; decoding gives
+    # the bin centres and ignores history. It reads only horizon, action_dim, num_bins, normalization and
+    # normalization_eps; nothing is trained.
+    kind: str = "baat"
+
     # ---- chunking (eq. 1) ----
     # H: number of consecutive actions in one chunk. The paper uses 20 and executes 16 of them.
     horizon: int = 20
@@ -40,8 +61,9 @@ class BAATTokenizerConfig:
     action_dim: int | None = None
 
     # ---- encoder E_phi and projection P_omega ----
-    # L: number of latent slots per chunk (the policy autoregresses over them).
-    num_slots: int = 16
+    # L: number of latent slots per chunk (the policy autoregresses over them). None = the kind's: 16 for
+    # "baat"; for "bin" it is the horizon (one slot per step), and any other value is refused.
+    num_slots: int | None = None
     # D: hidden width of the encoder and decoder transformers.
     d_model: int = 512
     # Transformer layers of the encoder (over H action tokens + L slot tokens).
@@ -56,8 +78,9 @@ class BAATTokenizerConfig:
     backbone: str = "attention"
     # Dropout inside the encoder and decoder transformers.
     dropout: float = 0.1
-    # K_m: FSQ levels of the M factors of each slot. (8,5,5,5) = 1000 codes per slot.
-    fsq_levels: tuple[int, ...] = (8, 5, 5, 5)
+    # K_m: levels of the M factors of each slot. None = the kind's: (8,5,5,5) for "baat" (FSQ, 1000 codes
+    # per slot); for "bin" it is (num_bins,) * action_dim, derived once action_dim is known.
+    fsq_levels: tuple[int, ...] | None = None
 
     # ---- history-conditioned decoder (Section III-C) ----
     # "diffusion" (paper default, x0-prediction, deterministic DDIM at inference), "flow" (flow
@@ -111,8 +134,10 @@ class BAATTokenizerConfig:
     matching_eps: float = 0.05
 
     # ---- action normalization (owned by the tokenizer; see README "Normalization") ----
-    # "mean_std" (z-score per dim) or "min_max" (to [-1, 1] per dim).
-    normalization: str = "mean_std"
+    # "mean_std" (z-score per dim), "min_max" (the per-dim [min, max] to [-1, 1]) or "q01_q99" (the per-dim
+    # [1st, 99th] percentiles to [-1, 1]). None = the kind's: "mean_std" for "baat", "q01_q99" for "bin",
+    # where it is the bin range ("q01_q99" or "min_max" only).
+    normalization: str | None = None
     # Lower bound on the per-dim scale so constant dims do not divide by ~0.
     normalization_eps: float = 1e-3
 
@@ -126,8 +151,22 @@ class BAATTokenizerConfig:
     # Shift between the two chunks of the overlap loss (the number of executed steps, 16 in the paper).
     overlap_shift: int = 16
 
+    # ---- kind "bin" only ----
+    # Uniform bins per action dim over the normalization range; values outside it fall into the end bins.
+    # 256 = RT-2 (the token cache stores labels as uint8 up to 256 bins, int32 above).
+    num_bins: int = 256
+
     def __post_init__(self) -> None:
-        self.fsq_levels = tuple(int(k) for k in self.fsq_levels)
+        _check_choice("kind", self.kind, TOKENIZER_KINDS)
+        if self.kind == "bin":
+            self._resolve_bin_fields()
+        else:
+            self.num_slots = DEFAULT_NUM_SLOTS if self.num_slots is None else self.num_slots
+            self.fsq_levels = DEFAULT_FSQ_LEVELS if self.fsq_levels is None else self.fsq_levels
+        if self.normalization is None:
+            self.normalization = DEFAULT_NORMALIZATION[self.kind]
+        if self.fsq_levels is not None:
+            self.fsq_levels = tuple(int(k) for k in self.fsq_levels)
         for name in ("horizon", "num_slots", "d_model", "encoder_layers", "decoder_layers", "n_heads",
                      "num_train_timesteps", "num_inference_steps", "num_pairs", "overlap_shift"):
             value = getattr(self, name)
@@ -149,7 +188,7 @@ class BAATTokenizerConfig:
         for name in ("code_only_fraction", "history_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"BAATTokenizerConfig.{name} must be in [0, 1], got {getattr(self, name)}")
-        if len(self.fsq_levels) == 0 or any(k < 2 for k in self.fsq_levels):
+        if self.fsq_levels is not None and (len(self.fsq_levels) == 0 or any(k < 2 for k in self.fsq_levels)):
             raise ValueError(f"BAATTokenizerConfig.fsq_levels must be integers >= 2, got {self.fsq_levels}")
         _check_choice("decoder", self.decoder, DECODER_KINDS)
         _check_choice("backbone", self.backbone, BACKBONES)
@@ -171,6 +210,30 @@ class BAATTokenizerConfig:
             self.resolved_residual_dims()
             self.resolved_matching_dims()
 
+    def _resolve_bin_fields(self) -> None:
+        """kind "bin": L = horizon, levels = (num_bins,) * action_dim, a range normalization."""
+        if not isinstance(self.num_bins, int) or self.num_bins < 2:
+            raise ValueError(f"BAATTokenizerConfig.num_bins must be an integer >= 2 for kind='bin', got {self.num_bins!r}")
+        if self.num_slots is None:
+            self.num_slots = self.horizon
+        if self.num_slots != self.horizon:
+            raise ValueError(
+                f"BAATTokenizerConfig.num_slots must equal horizon={self.horizon} for kind='bin' (one slot per "
+                f"step; leave it unset), got {self.num_slots}"
+            )
+        levels = None if self.action_dim is None else (self.num_bins,) * self.action_dim
+        if self.fsq_levels is not None and tuple(int(k) for k in self.fsq_levels) != levels:
+            raise ValueError(
+                f"BAATTokenizerConfig.fsq_levels is derived for kind='bin' as (num_bins,) * action_dim = {levels} "
+                f"(set num_bins instead), got {tuple(self.fsq_levels)}"
+            )
+        self.fsq_levels = levels
+        if self.normalization is not None and self.normalization not in RANGE_NORMALIZATIONS:
+            raise ValueError(
+                f"BAATTokenizerConfig.normalization is the bin range for kind='bin' and must be one of "
+                f"{list(RANGE_NORMALIZATIONS)}, got {self.normalization!r}"
+            )
+
     # ---- derived values ----
     @property
     def ffn_dim(self) -> int:
@@ -178,12 +241,19 @@ class BAATTokenizerConfig:
 
     @property
     def num_factors(self) -> int:
-        """M, the FSQ factors per slot."""
+        """M, the factors per slot (FSQ factors for "baat", action dims for "bin")."""
+        if self.fsq_levels is None:
+            raise ValueError("BAATTokenizerConfig.fsq_levels of kind='bin' is derived from action_dim, which is not set yet")
         return len(self.fsq_levels)
 
     @property
+    def trainable(self) -> bool:
+        """Whether the kind is trained by gradient steps ("baat"), not fitted from action statistics ("bin")."""
+        return self.kind == "baat"
+
+    @property
     def alignment_enabled(self) -> bool:
-        return self.pairing != "none" and self.align_weight > 0
+        return self.trainable and self.pairing != "none" and self.align_weight > 0
 
     def _resolve_dims(self, name: str, dims: list[int] | None) -> list[int]:
         if self.action_dim is None:
@@ -209,6 +279,14 @@ class BAATTokenizerConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    def identity_dict(self) -> dict:
+        """The fields this kind reads (what a fingerprint hashes): "baat" all but `kind` and the bin-only
+        fields (as before `kind` existed), "bin" `BIN_FIELDS`."""
+        d = self.to_dict()
+        if self.kind == "bin":
+            return {k: d[k] for k in BIN_FIELDS}
+        return {k: v for k, v in d.items() if k not in ("kind", *BIN_ONLY_FIELDS)}
 
     @classmethod
     def from_dict(cls, data: dict) -> BAATTokenizerConfig:

@@ -2,6 +2,11 @@
 
     lerobot-baat-train-tokenizer --dataset.repo_id=ID [--dataset.root=DIR] --output_dir=DIR \
         [--config_path=configs/tokenizer_cpu.yaml] [--tokenizer.align_weight=0.1] [--steps=N] [--resume=true]
+    lerobot-baat-train-tokenizer --tokenizer.kind=bin [--tokenizer.num_bins=256] ...
+
+`--tokenizer.kind=bin` takes no gradient step: it fits the bin range on the training episodes' actions,
+then writes `tokenizer/` with the same held-out metrics (no checkpoints; --steps, --resume and the
+optimizer flags are unused).
 
 Output directory:
     train_config.json                 the full run configuration
@@ -28,7 +33,8 @@ from tqdm import tqdm
 
 from lerobot_baat.chunks import ChunkSampler, load_episode_actions, split_episodes
 from lerobot_baat.metrics import evaluate_tokenizer
-from lerobot_baat.tokenizer import BAATTokenizer, normalization_from_actions
+from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer_base import ActionTokenizer, make_tokenizer, normalization_from_actions
 from lerobot_baat.tokenizer_config import BAATTokenizerConfig
 
 logger = logging.getLogger(__name__)
@@ -97,6 +103,8 @@ class TrainTokenizerConfig:
             raise ValueError(f"--min_lr_ratio must be in [0, 1], got {self.min_lr_ratio}")
         if not 0.0 <= self.eval_fraction < 1.0:
             raise ValueError(f"--eval_fraction must be in [0, 1), got {self.eval_fraction}")
+        if self.resume and not self.tokenizer.trainable:
+            raise ValueError(f"--resume=true: a tokenizer of kind {self.tokenizer.kind!r} is fitted in one pass, not resumed")
         if self.push_to_hub and not self.hub_repo_id:
             raise ValueError("--push_to_hub=true needs --hub_repo_id=<user/name>")
 
@@ -188,17 +196,18 @@ def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator) -> in
     return json.loads((state_dir / "training_step.json").read_text())["step"]
 
 
-def build_tokenizer(cfg: BAATTokenizerConfig, actions) -> BAATTokenizer:
-    """A fresh tokenizer for data of this action dim, normalized with these actions' statistics."""
+def build_tokenizer(cfg: BAATTokenizerConfig, actions) -> ActionTokenizer:
+    """A fresh tokenizer of `cfg.kind` for data of this action dim, normalized with these actions'
+    statistics (for kind "bin", that is the whole fit: the bin range)."""
     d = actions.shape[1]
     if cfg.action_dim is not None and cfg.action_dim != d:
         raise ValueError(f"tokenizer.action_dim={cfg.action_dim} does not match the dataset's action dim {d}")
     cfg = dataclasses.replace(cfg, action_dim=d)
     loc, scale = normalization_from_actions(actions, cfg.normalization, cfg.normalization_eps)
-    return BAATTokenizer(cfg, loc, scale)
+    return make_tokenizer(cfg, loc, scale)
 
 
-def train_tokenizer(cfg: TrainTokenizerConfig) -> BAATTokenizer:
+def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
     """Run (or resume) a tokenizer training; returns the final tokenizer, also saved under output_dir."""
     out = check_output_dir(cfg)
     from lerobot.utils.random_utils import set_seed
@@ -216,6 +225,11 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> BAATTokenizer:
         "Tokenizer: %d params; %d train chunks from %d episodes, %d held-out episodes; device %s",
         sum(p.numel() for p in tokenizer.parameters()), len(sampler), len(sampler.episodes), len(eval_eps), device,
     )
+    if not cfg.resume:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / TRAIN_CONFIG_NAME).write_text(json.dumps(cfg.comparable(), indent=2, default=str))
+    if not cfg.tokenizer.trainable:  # fitted by build_tokenizer: no gradient step
+        return finish(cfg, tokenizer.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=0)
     optimizer = torch.optim.AdamW(tokenizer.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_lambda(s, cfg.warmup_steps, cfg.steps, cfg.min_lr_ratio))
     generator = torch.Generator().manual_seed(cfg.seed)
@@ -223,9 +237,6 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> BAATTokenizer:
     if cfg.resume:
         start = load_checkpoint(out, tokenizer, optimizer, scheduler, generator)
         logger.info("Resumed from step %d", start)
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / TRAIN_CONFIG_NAME).write_text(json.dumps(cfg.comparable(), indent=2, default=str))
 
     tokenizer.train()
     bar = tqdm(range(start, cfg.steps), desc="tokenizer", initial=start, total=cfg.steps, dynamic_ncols=True)
@@ -251,10 +262,15 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> BAATTokenizer:
         if (cfg.save_freq > 0 and done % cfg.save_freq == 0) or done == cfg.steps:
             save_checkpoint(out, done, cfg.steps, tokenizer, optimizer, scheduler, generator)
 
-    tokenizer.eval()
-    metrics = evaluate_tokenizer(tokenizer, data, eval_eps or sampler.episodes)
-    metrics["evaluated_on"] = "held-out episodes" if eval_eps else "training episodes (no episode held out)"
-    metrics["train_steps"] = cfg.steps
+    return finish(cfg, tokenizer.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=cfg.steps)
+
+
+def finish(cfg: TrainTokenizerConfig, tokenizer: ActionTokenizer, data, eval_eps: list[int], held_out: bool, out: Path,
+           train_steps: int) -> ActionTokenizer:
+    """Held-out metrics, the final `tokenizer/` artifact, and the optional hub upload."""
+    metrics = evaluate_tokenizer(tokenizer, data, eval_eps)
+    metrics["evaluated_on"] = "held-out episodes" if held_out else "training episodes (no episode held out)"
+    metrics["train_steps"] = train_steps
     tokenizer.save_pretrained(out / "tokenizer", metrics=metrics)
     logger.info("Held-out metrics: %s", json.dumps(metrics))
     if cfg.push_to_hub:

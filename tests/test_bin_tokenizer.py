@@ -1,0 +1,324 @@
+"""The `bin` tokenizer kind: per-dim uniform bins (RT-2 / the paper's Bin baseline) under the same AR policy.
+
+Exact claims: an in-range action decodes within half a bin ((hi - lo) / (2 K), raw units), out-of-range
+values clip to the end bins, the range is the dataset's 1st..99th percentiles (or min..max), the artifact
+records its kind and reloads with the same labels and fingerprint (which covers the range), a baat
+artifact saved before `kind` existed still loads as baat with its fingerprint, bad inputs are refused
+naming the field, and `lerobot-train --policy.type=baat` trains on bin tokens, saves, reloads and acts.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import draccus
+import numpy as np
+import pytest
+import torch
+from baat_testing import tiny_tokenizer_config
+from policy_testing import batches, build, make_optim, tiny_policy_config, train_steps
+
+import lerobot_baat  # noqa: F401  (registers the tokenizer kinds and the policy)
+from lerobot_baat.bin_tokenizer import BinTokenizer
+from lerobot_baat.chunks import load_episode_actions, split_episodes
+from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer_base import ActionTokenizer, make_tokenizer
+from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+from lerobot_baat.train_tokenizer import TokenizerDatasetConfig, TrainTokenizerConfig, build_tokenizer, train_tokenizer
+
+H, D = 8, 4
+LOW = torch.tensor([-2.0, 0.0, 10.0, -0.5])
+HIGH = torch.tensor([3.0, 0.1, 30.0, 0.5])
+
+
+def bin_config(**overrides) -> BAATTokenizerConfig:
+    return BAATTokenizerConfig(**{"kind": "bin", "horizon": H, "action_dim": D, **overrides})
+
+
+def ranged_tokenizer(num_bins=256) -> BinTokenizer:
+    """Bins over exactly [LOW, HIGH] per dim."""
+    return make_tokenizer(bin_config(num_bins=num_bins), (HIGH + LOW) / 2, (HIGH - LOW) / 2)
+
+
+def uniform_chunks(n, low=LOW, high=HIGH, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return low + (high - low) * torch.rand(n, H, D, generator=g)
+
+
+# ---------------------------------------------------------------- the quantizer
+@pytest.mark.parametrize("num_bins", [2, 7, 256])
+def test_round_trip_within_half_a_bin_on_in_range_data(num_bins):
+    tok = ranged_tokenizer(num_bins)
+    a = torch.cat([uniform_chunks(256), LOW.expand(1, H, D), HIGH.expand(1, H, D)])  # the range's ends too
+    labels = tok.encode(a)
+    assert labels.shape == (len(a), H, D) and labels.dtype == torch.int64
+    err = (tok.decode(labels) - a).abs()  # (N, H, D) raw units
+    half_bin = (HIGH - LOW) / (2 * num_bins)  # (D,)
+    assert (err <= half_bin * (1 + 1e-5) + 1e-6).all()  # float32 rounding only
+    assert (err.amax(dim=(0, 1)) >= 0.9 * half_bin).all()  # and the bound is tight: this is the bin width
+    # Every bin's centre encodes back to its bin (no off-by-one between edges and centres).
+    every = torch.arange(num_bins).repeat_interleave(D).reshape(-1, 1, D)[: num_bins].expand(-1, H, D)
+    assert torch.equal(tok.encode(tok.decode(every)), every)
+    # Bin k's centre is lo + (k + 1/2) (hi - lo) / K.
+    centres = tok.decode(every)[:, 0]  # (K, D)
+    expected = LOW + (torch.arange(num_bins)[:, None] + 0.5) * (HIGH - LOW) / num_bins
+    torch.testing.assert_close(centres, expected, rtol=0, atol=1e-5)
+
+
+def test_out_of_range_values_clip_to_the_end_bins():
+    tok = ranged_tokenizer(16)
+    below = LOW - torch.tensor([1.0, 5.0, 100.0, 1e-3])
+    above = HIGH + torch.tensor([1e-3, 5.0, 100.0, 1.0])
+    a = torch.stack([below.expand(H, D), above.expand(H, D)])  # (2, H, D)
+    labels = tok.encode(a)
+    assert (labels[0] == 0).all() and (labels[1] == 15).all()
+    half_bin = (HIGH - LOW) / 32
+    recon = tok.decode(labels)
+    torch.testing.assert_close(recon[0], (LOW + half_bin).expand(H, D), rtol=0, atol=1e-5)
+    torch.testing.assert_close(recon[1], (HIGH - half_bin).expand(H, D), rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize(("mode", "q"), [("q01_q99", (0.01, 0.99)), ("min_max", (0.0, 1.0))])
+def test_range_is_fitted_on_the_actions(mode, q, tmp_path):
+    rng = np.random.default_rng(0)
+    actions = (rng.standard_normal((5000, D)) * [1.0, 0.1, 5.0, 2.0] + [0.0, 1.0, -3.0, 7.0]).astype(np.float32)
+    tok = build_tokenizer(BAATTokenizerConfig(kind="bin", horizon=H, normalization=mode), actions)
+    assert isinstance(tok, BinTokenizer) and tok.config.action_dim == D and tok.config.fsq_levels == (256,) * D
+    lo, hi = np.quantile(actions.astype(np.float64), q, axis=0)
+    np.testing.assert_allclose(tok.action_loc.numpy() - tok.action_scale.numpy(), lo, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(tok.action_loc.numpy() + tok.action_scale.numpy(), hi, rtol=0, atol=1e-5)
+    tok.save_pretrained(tmp_path / "t")
+    norm = json.loads((tmp_path / "t" / "normalization.json").read_text())
+    assert norm["mode"] == mode
+    np.testing.assert_allclose(norm["low"], lo, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(norm["high"], hi, rtol=0, atol=1e-5)
+
+
+# ---------------------------------------------------------------- the artifact
+def test_save_load_preserves_labels_fingerprint_and_records_kind(tmp_path):
+    tok = ranged_tokenizer(32)
+    tok.metrics = {"recon_mse_normalized": 0.5}
+    tok.save_pretrained(tmp_path / "t")
+    meta = json.loads((tmp_path / "t" / "config.json").read_text())
+    assert meta["type"] == "baat_tokenizer"
+    assert meta["config"]["kind"] == "bin" and meta["config"]["num_bins"] == 32
+    assert meta["config"]["num_slots"] == H and meta["config"]["fsq_levels"] == [32] * D
+    again = ActionTokenizer.from_pretrained(tmp_path / "t")
+    assert isinstance(again, BinTokenizer) and again.metrics == tok.metrics
+    a = uniform_chunks(32, low=LOW - 1, high=HIGH + 1, seed=3)
+    assert torch.equal(again.encode(a), tok.encode(a))
+    assert torch.equal(again.decode(tok.encode(a)), tok.decode(tok.encode(a)))
+    assert again.fingerprint() == tok.fingerprint()
+    assert f"fingerprint `{tok.fingerprint()}`" in (tmp_path / "t" / "README.md").read_text()
+    # The kind's own class loads it too; the other kind's refuses, naming both kinds.
+    assert isinstance(BinTokenizer.from_pretrained(tmp_path / "t"), BinTokenizer)
+    with pytest.raises(ValueError, match="kind 'bin', not one BAATTokenizer loads \\('baat'\\)"):
+        BAATTokenizer.from_pretrained(tmp_path / "t")
+
+
+def test_fingerprint_covers_the_range_and_the_bins():
+    tok = ranged_tokenizer(32)
+    moved = ranged_tokenizer(32)
+    moved.set_normalization(moved.action_loc, moved.action_scale * 1.01)
+    assert moved.fingerprint() != tok.fingerprint()
+    assert ranged_tokenizer(64).fingerprint() != tok.fingerprint()
+    other_range = make_tokenizer(bin_config(num_bins=32, normalization="min_max"), tok.action_loc, tok.action_scale)
+    assert other_range.fingerprint() != tok.fingerprint()
+    # Fields the bin kind does not read do not change its identity.
+    unused = make_tokenizer(bin_config(num_bins=32, d_model=64, align_weight=0.3), tok.action_loc, tok.action_scale)
+    assert unused.fingerprint() == tok.fingerprint()
+
+
+def test_baat_artifact_saved_before_kind_existed_loads_as_baat(tmp_path):
+    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=D))
+    tok.save_pretrained(tmp_path / "t")
+    path = tmp_path / "t" / "config.json"
+    meta = json.loads(path.read_text())
+    assert meta["config"]["kind"] == "baat"
+    for field in ("kind", "num_bins"):  # a config.json written before the bin kind existed
+        del meta["config"][field]
+    path.write_text(json.dumps(meta))
+    again = ActionTokenizer.from_pretrained(tmp_path / "t")
+    assert isinstance(again, BAATTokenizer) and again.fingerprint() == tok.fingerprint()
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"num_bins": 1}, r"num_bins must be an integer >= 2 for kind='bin', got 1"),
+        ({"num_slots": 5}, r"num_slots must equal horizon=8 for kind='bin' .*got 5"),
+        ({"fsq_levels": (8, 5, 5, 5)}, r"fsq_levels is derived for kind='bin' as .* = \(256, 256, 256, 256\) .*got \(8, 5, 5, 5\)"),
+        ({"normalization": "mean_std"}, r"normalization is the bin range .*\['q01_q99', 'min_max'\], got 'mean_std'"),
+        ({"kind": "fast"}, r"kind must be one of \['baat', 'bin'\], got 'fast'"),
+    ],
+)
+def test_bad_config_is_refused_naming_the_field(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        bin_config(**overrides)
+
+
+def test_bad_tensors_are_refused_naming_the_field():
+    tok = ranged_tokenizer(16)
+    with pytest.raises(ValueError, match=r"actions must have shape \(B, H=8, D=4\) .*got \(2, 8, 3\)"):
+        tok.encode(torch.zeros(2, H, 3))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        tok.encode(torch.full((1, H, D), float("inf")))
+    labels = tok.encode(torch.zeros(2, H, D))
+    labels[1, 3, 2] = 16
+    with pytest.raises(ValueError, match=r"action dim 2: expected values in \[0, num_bins=16\), got min=\d+ max=16"):
+        tok.decode(labels)
+    labels[1, 3, 2] = -1
+    with pytest.raises(ValueError, match=r"action dim 2: expected values in \[0, num_bins=16\), got min=-1"):
+        tok.decode(labels)
+    with pytest.raises(ValueError, match="integer tensor"):
+        tok.decode(labels.float().clamp(min=0))
+    with pytest.raises(ValueError, match=r"labels must have shape \(B, L, M\)=\(B, 8, 4\), got \(2, 4, 4\)"):
+        tok.decode(labels[:, :4].clamp(min=0))
+    with pytest.raises(ValueError, match=r"history must have shape \(B=2, D=4\), got \(2, 3\)"):
+        tok.decode(labels.clamp(min=0), torch.zeros(2, 3))
+    with pytest.raises(ValueError, match="needs config.action_dim"):
+        BinTokenizer(BAATTokenizerConfig(kind="bin", horizon=H))
+    with pytest.raises(ValueError, match="BinTokenizer is kind 'bin', got a config of kind 'baat'"):
+        BinTokenizer(tiny_tokenizer_config(action_dim=D))
+
+
+def test_history_is_accepted_and_unused():
+    tok = ranged_tokenizer(16)
+    labels = tok.encode(uniform_chunks(3))
+    out = tok.decode(labels)
+    assert torch.equal(tok.decode(labels, torch.randn(3, D), history_mask=torch.tensor([True, False, True])), out)
+    assert torch.equal(tok.decode_coords(tok.labels_to_coords(labels), torch.randn(3, D), num_steps=7), out)
+
+
+# ---------------------------------------------------------------- lerobot-baat-train-tokenizer
+@pytest.fixture(scope="module")
+def fitted(tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bin") / "fit"
+    repo_id, root = tiny_dataset
+    cfg = draccus.parse(TrainTokenizerConfig, args=[
+        f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--output_dir={out}", "--tokenizer.kind=bin",
+        f"--tokenizer.horizon={H}", "--tokenizer.num_bins=64", "--eval_fraction=0.2", "--device=cpu", "--seed=0",
+    ])
+    return train_tokenizer(cfg), out
+
+
+def test_train_tokenizer_fits_bins_without_steps_and_reports_metrics(tiny_dataset, fitted):
+    tok, out = fitted
+    assert isinstance(tok, BinTokenizer) and list(tok.parameters()) == []
+    assert not (out / "checkpoints").exists()  # nothing to checkpoint: no gradient step
+    metrics = json.loads((out / "tokenizer" / "metrics.json").read_text())
+    assert metrics["train_steps"] == 0 and metrics["evaluated_on"] == "held-out episodes"
+    assert 0 < metrics["recon_mse_normalized"] < 1e-3  # 64 bins over ~[-1, 1]: (2/64)^2/12 = 8e-5 in range
+    assert len(metrics["code_usage"]["usage"]) == D and "boundary_jump_p95" in metrics["boundary"]
+    saved = ActionTokenizer.from_pretrained(out / "tokenizer")
+    assert saved.fingerprint() == tok.fingerprint()
+    assert json.loads((out / "train_config.json").read_text())["tokenizer"]["kind"] == "bin"
+    # The range is the 1st..99th percentiles of the training episodes' actions.
+    data = load_episode_actions(*tiny_dataset)
+    train_eps, _ = split_episodes(sorted(set(data.episode_index.tolist())), 0.2, 0)
+    lo, hi = np.quantile(data.actions[np.isin(data.episode_index, train_eps)].astype(np.float64), [0.01, 0.99], axis=0)
+    np.testing.assert_allclose((tok.action_loc - tok.action_scale).numpy(), lo, rtol=0, atol=1e-5)
+    np.testing.assert_allclose((tok.action_loc + tok.action_scale).numpy(), hi, rtol=0, atol=1e-5)
+
+
+def test_train_tokenizer_refuses_to_resume_a_bin_fit(tmp_path):
+    with pytest.raises(ValueError, match="--resume=true: a tokenizer of kind 'bin' is fitted in one pass"):
+        TrainTokenizerConfig(dataset=TokenizerDatasetConfig(repo_id="x"), output_dir=str(tmp_path),
+                             tokenizer=BAATTokenizerConfig(kind="bin"), resume=True)
+
+
+# ---------------------------------------------------------------- the AR policy on bin tokens
+def test_policy_fits_bins_from_dataset_stats_and_trains_from_the_first_step(tiny_dataset):
+    """No tokenizer_path: a bin policy takes its range from the dataset's q01/q99 stats, has no stage 1,
+    labels its batches from the offline table and acts."""
+    from lerobot.configs.train import TrainPipelineConfig
+    from lerobot.datasets import LeRobotDatasetMetadata
+
+    parsed = draccus.parse(TrainPipelineConfig, args=["--dataset.repo_id=x", "--policy.type=baat",
+                                                      "--policy.tokenizer.kind=bin", "--policy.tokenizer.horizon=24"])
+    assert parsed.policy.tokenizer.kind == "bin" and parsed.policy.tokenizer.num_slots == 24
+    assert not parsed.policy.trains_tokenizer
+    cfg = tiny_policy_config(tokenizer=BAATTokenizerConfig(kind="bin", horizon=H, num_bins=32), tokenizer_steps=0)
+    assert not cfg.trains_tokenizer and cfg.get_scheduler_preset().tokenizer_steps == 0
+    policy, pre, post, ds = build(tiny_dataset, cfg)
+    assert isinstance(policy.tokenizer, BinTokenizer)
+    assert policy.ar.levels == (32,) * D and policy.ar.num_slots == H
+    stats = LeRobotDatasetMetadata(tiny_dataset[0], root=tiny_dataset[1]).stats["action"]
+    lo, hi = (torch.as_tensor(stats[k], dtype=torch.float32) for k in ("q01", "q99"))
+    torch.testing.assert_close(policy.tokenizer.action_loc - policy.tokenizer.action_scale, lo, rtol=0, atol=1e-5)
+    torch.testing.assert_close(policy.tokenizer.action_loc + policy.tokenizer.action_scale, hi, rtol=0, atol=1e-5)
+    optimizer, scheduler = make_optim(policy, 6)
+    it = batches(ds, 16)
+    out = train_steps(policy, pre, optimizer, scheduler, it, 6)
+    assert out["stage"] == 2 and np.isfinite(out["ar_loss"])
+    assert policy.labeler.num_lookups >= 5 and policy.labeler.num_encoded <= 1  # the table after the first step
+    batch = pre(next(it))
+    assert torch.equal(batch["action.baat_labels"], policy.tokenizer.encode(batch["action"][:, 1:]))
+    policy.eval()
+    policy.reset()
+    obs = {"observation.state": torch.randn(2, 4), "observation.environment_state": torch.randn(2, 6), "task": ["a", "b"]}
+    assert policy.select_action(pre(obs)).shape == (2, D)
+    chunk = policy.predict_action_chunk(pre(obs))
+    assert chunk.shape == (2, H, D) and (chunk >= lo - 1e-5).all() and (chunk <= hi + 1e-5).all()
+
+
+def test_bin_policy_without_statistics_takes_them_from_the_first_batch():
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from lerobot_baat.modeling_baat import BAATPolicy
+
+    cfg = tiny_policy_config(
+        tokenizer=BAATTokenizerConfig(kind="bin", horizon=H, num_bins=32, normalization="min_max"), use_task=False,
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (4,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (D,))},
+    )
+    policy = BAATPolicy(cfg)
+    assert not policy.has_action_statistics
+    g = torch.Generator().manual_seed(0)
+    batch = {"observation.state": torch.randn(16, 4, generator=g), "action": 5 + 3 * torch.randn(16, 1 + H, D, generator=g)}
+    loss, out = policy.forward(batch)
+    assert out["stage"] == 2 and torch.isfinite(loss)
+    a = batch["action"].reshape(-1, D)
+    torch.testing.assert_close(policy.tokenizer.action_loc - policy.tokenizer.action_scale, a.min(0).values, rtol=0, atol=1e-5)
+    torch.testing.assert_close(policy.tokenizer.action_loc + policy.tokenizer.action_scale, a.max(0).values, rtol=0, atol=1e-5)
+
+
+BIN = Path(sys.executable).parent
+POLICY = ["--policy.n_action_steps=6", "--policy.dim_model=32", "--policy.n_layers=1", "--policy.n_heads=2",
+          "--policy.dim_feedforward=64", "--policy.device=cpu", "--policy.push_to_hub=false",
+          "--policy.scheduler_warmup_steps=2"]
+
+
+def test_lerobot_train_on_bin_tokens_saves_reloads_and_predicts(tiny_dataset, fitted, tmp_path):
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_baat.modeling_baat import BAATPolicy
+
+    tok, fit_out = fitted
+    repo_id, root = tiny_dataset
+    out = tmp_path / "train"
+    cmd = [str(BIN / "lerobot-train"), "--policy.type=baat", *POLICY, f"--policy.tokenizer_path={fit_out / 'tokenizer'}",
+           f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", "--batch_size=16", "--num_workers=0",
+           "--steps=4", "--save_freq=4", "--log_freq=2", f"--output_dir={out}"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
+    assert "ar_loss" in proc.stdout + proc.stderr
+    model = out / "checkpoints" / "000004" / "pretrained_model"
+    assert json.loads((model / "config.json").read_text())["tokenizer"]["kind"] == "bin"
+    assert json.loads((model / "tokenizer" / "config.json").read_text())["config"]["kind"] == "bin"
+    policy = BAATPolicy.from_pretrained(model)
+    assert isinstance(policy.tokenizer, BinTokenizer) and policy.tokenizer.fingerprint() == tok.fingerprint()
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model))
+    obs = {"observation.state": torch.randn(4), "observation.environment_state": torch.randn(6), "task": "reach"}
+    chunk = policy.predict_action_chunk(pre(obs))  # what LeRobot's async server calls
+    assert chunk.shape == (1, H, D) and torch.isfinite(chunk).all()
+    lo, hi = tok.action_loc - tok.action_scale, tok.action_loc + tok.action_scale
+    assert (chunk >= lo - 1e-5).all() and (chunk <= hi + 1e-5).all()  # bin centres lie inside the range
+    policy.reset()
+    actions = [post(policy.select_action(pre(obs))) for _ in range(7)]  # replans after n_action_steps=6
+    assert all(a.shape == (1, D) for a in actions)
+    assert torch.equal(torch.cat(actions[:6]), chunk[0, :6])  # greedy: the same chunk, executed in order
