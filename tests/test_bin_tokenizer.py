@@ -7,6 +7,7 @@ artifact saved before `kind` existed still loads as baat with its fingerprint, b
 naming the field, and `lerobot-train --policy.type=baat` trains on bin tokens, saves, reloads and acts.
 """
 
+import hashlib
 import json
 import os
 import subprocess
@@ -142,6 +143,12 @@ def test_baat_artifact_saved_before_kind_existed_loads_as_baat(tmp_path):
     path.write_text(json.dumps(meta))
     again = ActionTokenizer.from_pretrained(tmp_path / "t")
     assert isinstance(again, BAATTokenizer) and again.fingerprint() == tok.fingerprint()
+    # ... and the fingerprint is the one computed before `kind` existed (offline label caches stay valid).
+    h = hashlib.sha256(json.dumps(meta["config"], sort_keys=True, default=list).encode())
+    for name, tensor in sorted(tok.state_dict().items()):
+        h.update(name.encode())
+        h.update(tensor.contiguous().numpy().tobytes())
+    assert again.fingerprint() == h.hexdigest()[:16]
 
 
 # ---------------------------------------------------------------- bad input
