@@ -53,14 +53,8 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
         return (2 * labels.float() + 1) / k - 1
 
     @torch.no_grad()
-    def decode_coords(
-        self,
-        z_q: Tensor,
-        history: Tensor | None = None,
-        history_mask: Tensor | None = None,
-        num_steps: int | None = None,
-        generator: torch.Generator | None = None,
-    ) -> Tensor:
+    def decode_coords(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
+                      num_steps: int | None = None, generator: torch.Generator | None = None) -> Tensor:
         """Bin centres (B, H, D) -> raw chunk (B, H, D). History, num_steps and generator are unused."""
         self.check_history(history, z_q.shape[0])
         return self.unnormalize(z_q.float())

@@ -168,14 +168,8 @@ class ActionTokenizer(nn.Module):
         """Labels (B, L, M) of the right shape -> coordinates (B, L, M); out-of-range labels raise."""
         raise NotImplementedError
 
-    def decode_coords(
-        self,
-        z_q: Tensor,
-        history: Tensor | None = None,
-        history_mask: Tensor | None = None,
-        num_steps: int | None = None,
-        generator: torch.Generator | None = None,
-    ) -> Tensor:
+    def decode_coords(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
+                      num_steps: int | None = None, generator: torch.Generator | None = None) -> Tensor:
         """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D)."""
         raise NotImplementedError
 
@@ -198,14 +192,8 @@ class ActionTokenizer(nn.Module):
             raise ValueError(f"labels must have shape (B, L, M)=(B, {expected[0]}, {expected[1]}), got {tuple(labels.shape)}")
         return self.coords_from_labels(labels)
 
-    def decode(
-        self,
-        labels: Tensor,
-        history: Tensor | None = None,
-        history_mask: Tensor | None = None,
-        num_steps: int | None = None,
-        generator: torch.Generator | None = None,
-    ) -> Tensor:
+    def decode(self, labels: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
+               num_steps: int | None = None, generator: torch.Generator | None = None) -> Tensor:
         """Labels (B, L, M) and the raw action executed before the chunk (B, D), or None when there is
         none (an episode's first chunk) -> raw chunk (B, H, D). `history_mask` (B,) marks per-row absence."""
         return self.decode_coords(self.labels_to_coords(labels), history, history_mask, num_steps, generator)
