@@ -21,6 +21,9 @@ script runs LeRobot's own command-line tools as subprocesses (each with ``OMP_NU
 * ``mlp_bc``: ``lerobot-train --policy.type=mlp_bc`` (3 x 256 GELU MLP, single step; ~0.14M parameters).
 * ``baat_exec8`` / ``act_exec8``: ``baat`` / ``act`` with ``--policy.n_action_steps=8`` (replanning twice as
   often); ``baat_exec8`` reuses ``--baat-tokenizer`` when it is given.
+* ``baat_bin`` (issue 9, opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
+  tokenizer (``lerobot-baat-train-tokenizer --tokenizer.kind=bin``: 256 uniform bins per dim over the
+  dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).
 
 BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``
@@ -84,10 +87,16 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 logger = logging.getLogger("compare_metaworld")
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8")
+METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin")
+# What `--methods` runs when not given (baat_bin is opt-in).
+DEFAULT_METHODS = tuple(m for m in METHODS if m != "baat_bin")
 # Longest first, so that `--jobs 2` packs the pipelines well.
-RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "act", "act_exec8", "mlp_bc")
+RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "baat_bin", "act", "act_exec8", "mlp_bc")
 ALIGN_WEIGHT = {"baat": 0.1, "baat_noalign": 0.0, "baat_exec8": 0.1}
+# BAAT's AR policy on another tokenizer kind: the tokenizer is fitted by that kind (no preset, no steps).
+TOKENIZER_KIND = {"baat_bin": "bin"}
+# Every method that is BAAT's AR policy on a tokenizer of its own (a tokenizer stage, baat's recipe).
+AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND)
 # Our replanning rows: the same policy executing 8 of its 20 steps before replanning (twice as often).
 EXEC_STEPS = {"baat_exec8": 8, "act_exec8": 8}
 DEFAULT_LR = {"baat": 1e-2, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2}  # tuned: see the docstring
@@ -154,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", default="mt50", help="evaluation tasks: names, comma list, mt10/mt50, ...")
     p.add_argument("--out", required=True, type=Path, help="output folder (must not exist)")
     p.add_argument("--preset", default="cpu", help=f"one of {sorted(PRESETS)}: default steps, batch, episodes")
-    p.add_argument("--methods", default=",".join(METHODS), help=f"comma list among {','.join(METHODS)}")
+    p.add_argument("--methods", default=",".join(DEFAULT_METHODS), help=f"comma list among {','.join(METHODS)}")
     p.add_argument("--seeds", default="1000", help="training seeds, comma list (one full run per seed)")
     p.add_argument("--steps", type=int, help="policy training steps for every method (default: preset)")
     p.add_argument("--batch-size", type=int, help="batch size for every policy (default: preset)")
@@ -169,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--lr-{method.replace('_', '-')}", type=float, default=lr,
                        help=f"{method} peak learning rate (default {lr:g}, tuned: see the docstring)")
     p.add_argument("--lr-tokenizer", type=float, help="BAAT tokenizer learning rate (default: tokenizer yaml)")
-    for method in ALIGN_WEIGHT:
+    for method in AR_METHODS:
         p.add_argument(f"--{method.replace('_', '-')}-tokenizer", type=Path,
                        help=f"reuse this trained tokenizer for {method} (skips its tokenizer training and its cost)")
     p.add_argument("--dry-run", action="store_true", help="check inputs and write commands.txt without running")
@@ -248,7 +257,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     if not args.dataset_root.is_dir():
         raise FileNotFoundError(f"--dataset-root: no dataset folder at {str(args.dataset_root)!r}")
     tokenizers = {}
-    for method in ALIGN_WEIGHT:
+    for method in AR_METHODS:
         path = getattr(args, f"{method}_tokenizer")
         if path is not None:
             if not (path / "config.json").is_file():
@@ -323,7 +332,7 @@ def mlp_bc_discovery(prefix: str) -> list[str]:
 
 def recipe(method: str) -> str:
     """The method whose learning rate and warm-up a method uses (every BAAT variant: baat's)."""
-    return "baat" if method in ALIGN_WEIGHT else method.removesuffix("_exec8")
+    return "baat" if method in AR_METHODS else method.removesuffix("_exec8")
 
 
 def warmup(method: str, steps: int) -> int:
@@ -357,9 +366,12 @@ def dataset_flags(s: Settings) -> list[str]:
 
 def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
     cmd = [cli("lerobot-baat-train-tokenizer")]
+    run = dataset_flags(s) + [f"--output_dir={run_dir / 'tokenizer'}", f"--seed={seed}", "--device=cpu"]
+    if method in TOKENIZER_KIND:  # fitted, not trained: the BAAT preset, steps and lr do not apply
+        return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={TOKENIZER_KIND[method]}"],
+                     logs / f"{method}_s{seed}_tokenizer.log")
     cmd += [f"--config_path={s.tokenizer_config}"] if s.tokenizer_config else TOKENIZER_FALLBACK_FLAGS
-    cmd += dataset_flags(s) + [f"--output_dir={run_dir / 'tokenizer'}", f"--seed={seed}", "--device=cpu",
-                               f"--tokenizer.align_weight={ALIGN_WEIGHT[method]}"]
+    cmd += run + [f"--tokenizer.align_weight={ALIGN_WEIGHT[method]}"]
     if s.tokenizer_steps is not None:
         cmd += [f"--steps={s.tokenizer_steps}", f"--save_freq={s.tokenizer_steps}"]
     if s.lr_tokenizer is not None:
@@ -370,7 +382,7 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
 def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
     cmd = [cli("lerobot-train")]
     lr_key = recipe(method)
-    if method in ALIGN_WEIGHT:
+    if method in AR_METHODS:
         cmd += [f"--config_path={s.baat_config}"] if s.baat_config else BAAT_FALLBACK_FLAGS
         cmd.append(f"--policy.tokenizer_path={s.tokenizers.get(method, run_dir / 'tokenizer' / 'tokenizer')}")
         # Its own label cache, so that labelling the dataset with the tokenizer is always in its train time.
@@ -421,7 +433,7 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
         for seed in s.seeds:
             run_dir = s.out / "runs" / method / f"seed{seed}"
             p = Pipeline(method, seed, run_dir)
-            if method in ALIGN_WEIGHT and method not in s.tokenizers:
+            if method in AR_METHODS and method not in s.tokenizers:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
             p.stages += [train_stage(s, method, seed, run_dir, logs), eval_stage(s, method, seed, run_dir, logs)]
             pipelines.append(p)
@@ -516,7 +528,7 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
             "eval_s_per_episode": info.get("eval_ep_s"),
             **parse_train_log(next(st.log for st in p.stages if st.name == "train")),
         }
-        if p.method in ALIGN_WEIGHT:
+        if p.method in AR_METHODS:
             tok_dir = s.tokenizers.get(p.method, p.run_dir / "tokenizer" / "tokenizer")
             metrics = json.loads((tok_dir / "metrics.json").read_text())
             p.result["tokenizer_recon_mse"] = metrics.get("recon_mse_normalized")
@@ -585,6 +597,8 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
         }
         if method in ALIGN_WEIGHT:
             entry["align_weight"] = ALIGN_WEIGHT[method]
+        if method in TOKENIZER_KIND:
+            entry["tokenizer_kind"] = TOKENIZER_KIND[method]
         if ok:
             means = [p.result["mean_success"] for p in ok]
             entry["mean_success"] = sum(means) / len(means)

@@ -329,3 +329,28 @@ def test_lerobot_train_on_bin_tokens_saves_reloads_and_predicts(tiny_dataset, fi
     actions = [post(policy.select_action(pre(obs))) for _ in range(7)]  # replans after n_action_steps=6
     assert all(a.shape == (1, D) for a in actions)
     assert torch.equal(torch.cat(actions[:6]), chunk[0, :6])  # greedy: the same chunk, executed in order
+
+
+# ---------------------------------------------------------------- scripts/compare_metaworld.py: the baat_bin row
+def test_compare_harness_baat_bin_row_is_baat_on_a_fitted_bin_tokenizer(tmp_path):
+    import shlex
+
+    from baat_testing import load_script, record_reach_demos
+
+    compare = load_script("compare_metaworld")
+    assert "baat_bin" not in compare.build_parser().parse_args(["--dataset-root=x", "--repo-id=x", "--out=x"]).methods
+    demos = record_reach_demos(tmp_path / "demos", "local/cmp")
+    out = tmp_path / "dry"
+    assert compare.main(["--dataset-root", str(demos), "--repo-id", "local/cmp", "--tasks", "reach-v3", "--out", str(out),
+                         "--preset", "smoke", "--dry-run", "--methods", "baat,baat_bin", "--tokenizer-steps", "5"]) == 0
+    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+    tok = {m: next(c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer") and f"/runs/{m}/" in " ".join(c))
+           for m in ("baat", "baat_bin")}
+    assert "--tokenizer.kind=bin" in tok["baat_bin"] and "--tokenizer.kind=bin" not in tok["baat"]
+    assert not any(a.startswith(("--config_path", "--steps", "--tokenizer.align_weight")) for a in tok["baat_bin"])
+    train = {m: next(c for c in cmds if c[0].endswith("lerobot-train") and f"--job_name={m}_s1000" in c)
+             for m in ("baat", "baat_bin")}
+    assert f"--policy.tokenizer_path={out}/runs/baat_bin/seed1000/tokenizer/tokenizer" in train["baat_bin"]
+    # Apart from its tokenizer and its own folders, the row is baat's recipe, flag for flag.
+    differ = {a.split("=")[0] for a in set(train["baat"]) ^ set(train["baat_bin"])}
+    assert differ == {"--policy.tokenizer_path", "--policy.token_cache_dir", "--output_dir", "--job_name"}, differ
