@@ -1,13 +1,21 @@
 """Replay success rate (paper Table IV): execute a tokenizer's reconstruction of each demonstration.
 
-For every recorded MetaWorld episode, the demonstration's actions are cut into windows of H steps every
-`n_action_steps` steps (the policy's execution schedule). Each window is encoded and decoded, with the
-previously *reconstructed and executed* action as history (absent for the first window, as at run
-time), and the first `n_action_steps` decoded actions are executed from the episode's initial state
-(same seed). The success rate of these replays sits next to the reconstruction MSE (normalized units).
+For every recorded episode (MetaWorld or ALOHA: the recorder named in the dataset's seeds file picks
+the env), the demonstration's actions are cut into windows of H steps every `n_action_steps` steps (the
+policy's execution schedule). Each window is encoded and decoded with a history given by `history`:
+
+* ``executed`` (default, what a policy does at run time): the previously *reconstructed and executed*
+  action, absent for the first window;
+* ``true``: the demonstration's own action before the window (what training and the offline MSE use);
+* ``none``: no history for any window.
+
+The first `n_action_steps` decoded actions are executed from the episode's initial state (same seed).
+The success rate of these replays sits next to the reconstruction MSE (normalized units). ``true`` vs
+``executed`` shows how much of a replay's failure is decoding errors compounding through the history.
 
     python -m lerobot_baat.replay_sr --tokenizer=OUT/tokenizer/tokenizer --dataset_root=OUT/data \
-        [--repo_id=local/metaworld_cpu] [--n_action_steps=16] [--max_episodes_per_task=5] [--out=replay.json]
+        [--repo_id=local/metaworld_cpu] [--n_action_steps=16] [--max_episodes_per_task=5] \
+        [--history=executed|true|none] [--out=replay.json]
 """
 
 from __future__ import annotations
@@ -23,27 +31,53 @@ import torch
 from tqdm import tqdm
 
 from lerobot_baat.chunks import load_episode_actions
-from lerobot_baat.envs.metaworld_state import MetaworldStateEnv, replay_success
-from lerobot_baat.record_metaworld import load_recorded_episodes
 from lerobot_baat.tokenizer import BAATTokenizer
 
 logger = logging.getLogger(__name__)
 
+HISTORIES = ("executed", "true", "none")
+SEEDS_FILE = "meta/baat_record_seeds.json"  # both recorders write it
+
+
+def recorded_embodiment(root: str | Path) -> tuple[list[dict], type, callable]:
+    """(per-episode records, env class, replay_success) of a dataset written by one of our recorders."""
+    path = Path(root) / SEEDS_FILE
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"dataset_root: expected a dataset written by lerobot-baat-record-metaworld or -aloha with {path}"
+        )
+    doc = json.loads(path.read_text())
+    recorder = doc.get("recorder", "lerobot-baat-record-metaworld")  # the first MetaWorld files had no name
+    if recorder == "lerobot-baat-record-aloha":
+        from lerobot_baat.envs.aloha_state import AlohaStateEnv as env_class
+        from lerobot_baat.envs.aloha_state import replay_success
+    elif recorder == "lerobot-baat-record-metaworld":
+        from lerobot_baat.envs.metaworld_state import MetaworldStateEnv as env_class
+        from lerobot_baat.envs.metaworld_state import replay_success
+    else:
+        raise ValueError(f"{path}: recorder expected lerobot-baat-record-metaworld or -aloha, got {recorder!r}")
+    return doc["episodes"], env_class, replay_success
+
 
 @torch.no_grad()
-def reconstruct_episode(tokenizer: BAATTokenizer, actions: np.ndarray, n_action_steps: int) -> tuple[np.ndarray, float]:
+def reconstruct_episode(
+    tokenizer: BAATTokenizer, actions: np.ndarray, n_action_steps: int, history: str = "executed"
+) -> tuple[np.ndarray, float]:
     """(T, D) demo actions -> (T, D) executed reconstruction and its MSE in normalized units."""
+    if history not in HISTORIES:
+        raise ValueError(f"history: expected one of {list(HISTORIES)}, got {history!r}")
     h = tokenizer.config.horizon
     t_len = len(actions)
     acts = torch.from_numpy(actions).float()
-    out, history = [], None
+    out, previous = [], None
     for start in range(0, t_len, n_action_steps):
         rows = torch.clamp(torch.arange(start, start + h), max=t_len - 1)  # padded as LeRobot pads
         chunk = acts[rows][None]  # (1, H, D)
-        recon = tokenizer.decode(tokenizer.encode(chunk), history)[0]  # (H, D)
+        given = {"executed": previous, "true": acts[start - 1 : start] if start else None, "none": None}[history]
+        recon = tokenizer.decode(tokenizer.encode(chunk), given)[0]  # (H, D)
         executed = recon[: min(n_action_steps, t_len - start)]
         out.append(executed)
-        history = executed[-1:].clone()  # the action executed just before the next window
+        previous = executed[-1:].clone()  # the action executed just before the next window
     recon = torch.cat(out)  # (T, D)
     mse = float((tokenizer.normalize(recon) - tokenizer.normalize(acts)).pow(2).mean())
     return recon.numpy(), mse
@@ -57,32 +91,38 @@ def replay_success_rate(
     max_episodes_per_task: int | None = None,
     episodes: list[int] | None = None,
     reconstruct=None,
+    history: str = "executed",
 ) -> dict:
     """Replay SR over the recorded episodes (all, or those in `episodes`, at most
-    `max_episodes_per_task` per task). `reconstruct(actions (T, D)) -> (recon (T, D), mse)` replaces the
-    tokenizer's round trip (the reference codes of scripts/benchmark_reconstruction.py use it; the
-    tokenizer may then be None)."""
+    `max_episodes_per_task` per task), decoding with `history` (see the module docstring).
+    `reconstruct(actions (T, D)) -> (recon (T, D), mse)` replaces the tokenizer's round trip (the
+    reference codes of scripts/benchmark_reconstruction.py use it; the tokenizer may then be None)."""
     if tokenizer is None and reconstruct is None:
         raise ValueError("replay_success_rate needs a tokenizer or a reconstruct function, got neither")
     if tokenizer is not None and not 1 <= n_action_steps <= tokenizer.config.horizon:
         raise ValueError(f"n_action_steps must be in [1, {tokenizer.config.horizon}], got {n_action_steps}")
+    if history not in HISTORIES:
+        raise ValueError(f"history: expected one of {list(HISTORIES)}, got {history!r}")
+    records, env_class, replay_success = recorded_embodiment(root)
     data = load_episode_actions(repo_id, root)
     bounds = {ep: (s, e) for ep, s, e in data.episode_bounds()}
     per_task: dict[str, list[float]] = defaultdict(list)
     mses, gt_ok = [], []
-    envs: dict[str, MetaworldStateEnv] = {}
+    envs: dict[str, object] = {}
     keep = None if episodes is None else set(episodes)
     if reconstruct is None:
         def reconstruct(actions):
-            return reconstruct_episode(tokenizer, actions, n_action_steps)
-    for rec in tqdm(load_recorded_episodes(root), desc="replay"):
+            return reconstruct_episode(tokenizer, actions, n_action_steps, history)
+    for rec in tqdm(records, desc="replay"):
         task = rec["task"]
         if keep is not None and rec["episode_index"] not in keep:
             continue
         if max_episodes_per_task is not None and len(per_task[task]) >= max_episodes_per_task:
             continue
         s, e = bounds[rec["episode_index"]]
-        env = envs.setdefault(task, MetaworldStateEnv(task, render_mode=None))
+        if task not in envs:
+            envs[task] = env_class(task, render_mode=None)
+        env = envs[task]
         recon, mse = reconstruct(data.actions[s:e])
         per_task[task].append(float(replay_success(task, rec["seed"], recon, env=env)))
         gt_ok.append(float(replay_success(task, rec["seed"], data.actions[s:e], env=env)))
@@ -95,6 +135,7 @@ def replay_success_rate(
         "recon_mse_normalized": float(np.mean(mses)),
         "n_episodes": len(mses),
         "n_action_steps": n_action_steps,
+        "history": history,
         "per_task": {t: float(np.mean(v)) for t, v in sorted(per_task.items())},
     }
 
@@ -103,16 +144,18 @@ def main() -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s", force=True)
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tokenizer", required=True, help="tokenizer directory or hub id")
-    p.add_argument("--dataset_root", required=True, help="a dataset written by lerobot-baat-record-metaworld")
+    p.add_argument("--dataset_root", required=True, help="a dataset written by lerobot-baat-record-metaworld or -aloha")
     p.add_argument("--repo_id", default=None, help="its repo id (default: read from the recording metadata)")
     p.add_argument("--n_action_steps", type=int, default=16)
     p.add_argument("--max_episodes_per_task", type=int, default=None)
+    p.add_argument("--history", choices=HISTORIES, default="executed", help="history each window is decoded with")
     p.add_argument("--out", type=Path, default=None, help="write the result JSON here")
     args = p.parse_args()
     meta = json.loads((Path(args.dataset_root) / "meta" / "baat_record_seeds.json").read_text())
     tokenizer = BAATTokenizer.from_pretrained(args.tokenizer)
     result = replay_success_rate(
-        tokenizer, args.repo_id or meta["repo_id"], args.dataset_root, args.n_action_steps, args.max_episodes_per_task
+        tokenizer, args.repo_id or meta["repo_id"], args.dataset_root, args.n_action_steps, args.max_episodes_per_task,
+        history=args.history,
     )
     logger.info("Replay SR %.3f (ground truth %.3f), recon MSE %.5f over %d episodes",
                 result["replay_success_rate"], result["ground_truth_replay_success_rate"],

@@ -251,6 +251,17 @@ def test_recorder_writes_a_loadable_dataset_with_seeds(recorded, env):
     assert ds[0]["task"].startswith("Pick up the cube")
 
 
+def test_replay_sr_runs_on_aloha_demos(recorded):
+    """replay_sr reads the recorder from the seeds file and replays in aloha_state: the demos replay, a
+    reconstruction that holds the start pose does not."""
+    from lerobot_baat.replay_sr import replay_success_rate
+
+    exact = replay_success_rate(None, "local/aloha_t", str(recorded), reconstruct=lambda a: (a, 0.0))
+    assert exact["n_episodes"] == 2 and exact["replay_success_rate"] == 1.0 == exact["ground_truth_replay_success_rate"]
+    frozen = replay_success_rate(None, "local/aloha_t", str(recorded), reconstruct=lambda a: (np.repeat(a[:1], len(a), 0), 1.0))
+    assert frozen["replay_success_rate"] == 0.0 and frozen["per_task"] == {"transfer_cube": 0.0}
+
+
 def test_recorder_refuses_bad_input_and_leaves_nothing(tmp_path, recorded):
     with pytest.raises(FileExistsError, match="root"):
         record_aloha(parse_args([f"--root={recorded}", "--episodes_per_task=1"]))

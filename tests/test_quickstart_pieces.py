@@ -4,6 +4,7 @@ import json
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from baat_testing import tiny_tokenizer_config
@@ -33,11 +34,34 @@ def test_replay_sr_of_a_tokenizer(demos):
         replay_success_rate(tok, demos[0], str(demos[1]), n_action_steps=9)
 
 
-def test_reconstruction_executes_n_steps_per_window_with_executed_history():
+@pytest.mark.parametrize("history", ["executed", "true", "none"])
+def test_reconstruction_executes_n_steps_per_window_with_the_chosen_history(history, monkeypatch):
+    """Windows start every n_action_steps; each is decoded with the history the option names."""
     tok = BAATTokenizer(tiny_tokenizer_config(action_dim=4))
     actions = torch.randn(23, 4).numpy()
-    recon, mse = reconstruct_episode(tok, actions, n_action_steps=6)
-    assert recon.shape == (23, 4) and mse > 0
+    calls = []
+    decode = tok.decode
+
+    def spy(labels, given=None, *args, **kwargs):
+        out = decode(labels, given, *args, **kwargs)
+        calls.append((None if given is None else given.clone(), out.clone()))
+        return out
+
+    monkeypatch.setattr(tok, "decode", spy)
+    recon, mse = reconstruct_episode(tok, actions, n_action_steps=6, history=history)
+    assert len(calls) == 4 and recon.shape == (23, 4)  # windows at 0, 6, 12, 18
+    for k, (given, out) in enumerate(calls):
+        np.testing.assert_array_equal(recon[6 * k : 6 * k + 6], out[0, : len(recon[6 * k : 6 * k + 6])].numpy())
+        if history == "none" or k == 0:
+            assert given is None
+        elif history == "true":
+            np.testing.assert_array_equal(given.numpy(), actions[6 * k - 1 : 6 * k])
+        else:  # the last action executed from the previous window's reconstruction
+            torch.testing.assert_close(given, calls[k - 1][1][0, 5:6], rtol=0, atol=0)
+    expected = ((tok.normalize(torch.from_numpy(recon)) - tok.normalize(torch.from_numpy(actions))) ** 2).mean()
+    assert mse == pytest.approx(float(expected), rel=1e-5)
+    with pytest.raises(ValueError, match="history: expected one of"):
+        reconstruct_episode(tok, actions, n_action_steps=6, history="demo")
 
 
 def test_report_from_eval_info(tmp_path):
