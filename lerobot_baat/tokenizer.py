@@ -22,9 +22,16 @@ from lerobot_baat.fsq import FSQ
 from lerobot_baat.tokenizer_base import ActionTokenizer, normalization_from_actions, read_tokenizer_config
 from lerobot_baat.tokenizer_config import BAATTokenizerConfig
 
-__all__ = ["BAATTokenizer", "drop_history", "normalization_from_actions", "read_tokenizer_config"]
+__all__ = ["BAATTokenizer", "drop_history", "perturb_history", "normalization_from_actions", "read_tokenizer_config"]
 
 logger = logging.getLogger(__name__)
+
+
+def perturb_history(history: Tensor, std: float) -> Tensor:
+    """History noise: Gaussian noise of ``std`` (normalized units) on each training history (B, D)."""
+    if std <= 0.0:
+        return history
+    return history + std * torch.randn_like(history)
 
 
 def drop_history(history_mask: Tensor, p: float) -> Tensor:
@@ -138,6 +145,7 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         a = self.normalize(actions.float())  # (B, H, D)
         hist = self.normalize(history.float())  # (B, D)
         hmask = drop_history(history_mask.to(torch.bool), cfg.history_dropout)
+        hist = perturb_history(hist, cfg.history_noise)
         z_q, labels = self.quantize(a)  # (B, L, M) each
         pred, rec = self.decoder.training_prediction(a, z_q, hist, hmask, valid)  # (B, H, D), scalar
         loss = rec

@@ -10,6 +10,7 @@ preset file; README for the measured step times).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 TOKENIZER_KINDS = ("baat", "bin")
@@ -40,6 +41,11 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
     if value < 0 or (value == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"BAATTokenizerConfig.{name} must be {bound}, got {value!r}")
+
+
+# Fields added after tokenizers were first saved, with their defaults: a fingerprint hashes them only when
+# they are set away from the default, so every earlier artifact keeps its fingerprint (and its label cache).
+ADDED_LATER = {"history_noise": 0.0}
 
 
 @dataclass
@@ -105,8 +111,13 @@ class BAATTokenizerConfig:
     # uniformly sampled noise levels. 0 = the plain uniform schedule. README "Reconstruction" measures it.
     code_only_fraction: float = 0.0
     # Probability that a training chunk's history is dropped (decoded as an episode's first chunk), so
-    # the no-history path that every first chunk takes is trained on more than ~1.5% of the chunks.
+    # the no-history path that every first chunk takes is trained on more than ~1.5 percent of the chunks.
     history_dropout: float = 0.0
+    # Std (normalized action units) of Gaussian noise added to each present training history a_{t-1}.
+    # At run time the history is the previously *decoded* and executed action, off the demonstration's by
+    # the reconstruction error; a decoder trained only on exact histories copies that error into the next
+    # chunk (errors compound over chunks). 0 = exact histories (the paper).
+    history_noise: float = 0.0
 
     # ---- behavioural alignment (Section III-B) ----
     # Pair construction: "soft_dtw" (paper), "l2" (pointwise ablation) or "none" (no alignment).
@@ -188,6 +199,8 @@ class BAATTokenizerConfig:
         for name in ("code_only_fraction", "history_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"BAATTokenizerConfig.{name} must be in [0, 1], got {getattr(self, name)}")
+        if not (self.history_noise >= 0.0 and math.isfinite(self.history_noise)):
+            raise ValueError(f"BAATTokenizerConfig.history_noise must be a finite value >= 0, got {self.history_noise}")
         if self.fsq_levels is not None and (len(self.fsq_levels) == 0 or any(k < 2 for k in self.fsq_levels)):
             raise ValueError(f"BAATTokenizerConfig.fsq_levels must be integers >= 2, got {self.fsq_levels}")
         _check_choice("decoder", self.decoder, DECODER_KINDS)
@@ -286,7 +299,8 @@ class BAATTokenizerConfig:
         d = self.to_dict()
         if self.kind == "bin":
             return {k: d[k] for k in BIN_FIELDS}
-        return {k: v for k, v in d.items() if k not in ("kind", *BIN_ONLY_FIELDS)}
+        later = {k for k, default in ADDED_LATER.items() if d[k] == default}  # hashed only when set
+        return {k: v for k, v in d.items() if k not in ("kind", *BIN_ONLY_FIELDS, *later)}
 
     @classmethod
     def from_dict(cls, data: dict) -> BAATTokenizerConfig:

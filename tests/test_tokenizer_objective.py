@@ -144,3 +144,29 @@ def test_min_max_normalization_maps_each_dim_onto_minus_one_one():
     z = (torch.tensor(actions) - loc.double()) / scale.double()
     torch.testing.assert_close(z.mean(0), torch.zeros(D, dtype=torch.float64), atol=1e-6, rtol=0)
     torch.testing.assert_close(z.std(0, unbiased=False), torch.ones(D, dtype=torch.float64), atol=1e-6, rtol=0)
+
+
+def captured_training_history(tok: BAATTokenizer, monkeypatch) -> tuple[torch.Tensor, torch.Tensor]:
+    """(normalized true history, history the decoder was trained on) for one compute_loss call."""
+    seen = {}
+    original = tok.decoder.training_prediction
+
+    def spy(a, z_q, hist, hmask, valid):
+        seen["hist"] = hist.detach().clone()
+        return original(a, z_q, hist, hmask, valid)
+
+    monkeypatch.setattr(tok.decoder, "training_prediction", spy)
+    g = torch.Generator().manual_seed(5)
+    actions, history = torch.randn(64, H, D, generator=g), torch.randn(64, D, generator=g)
+    tok.compute_loss(actions, history, torch.ones(64, dtype=torch.bool))
+    return tok.normalize(history), seen["hist"]
+
+
+def test_history_noise_perturbs_the_training_history_by_its_std(monkeypatch):
+    true, trained_on = captured_training_history(make_tokenizer(history_noise=0.0, pairing="none"), monkeypatch)
+    torch.testing.assert_close(trained_on, true, rtol=0, atol=0)
+    true, trained_on = captured_training_history(make_tokenizer(history_noise=0.3, pairing="none"), monkeypatch)
+    noise = trained_on - true  # normalized units: the std is in the tokenizer's normalized space
+    assert abs(noise.mean().item()) < 0.06 and 0.26 < noise.std().item() < 0.34
+    with pytest.raises(ValueError, match="history_noise"):
+        tiny_tokenizer_config(history_noise=-0.1)
