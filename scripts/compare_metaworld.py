@@ -660,6 +660,9 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     ]
     if meta["reused_tokenizers"]:
         lines.append(f"- reused tokenizers (not trained here, their cost not counted): {meta['reused_tokenizers']}")
+    for method in (m for m in s.methods if m in TOKENIZER_KIND):
+        lines.append(f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
+                     "with its defaults (no BAAT preset, no tokenizer steps)")
     lines += [
         f"- BAAT tokenizer: {meta['tokenizer_config'] or 'CPU sizes from flags'}"
         + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")

@@ -138,7 +138,7 @@ def test_baat_artifact_saved_before_kind_existed_loads_as_baat(tmp_path):
     path = tmp_path / "t" / "config.json"
     meta = json.loads(path.read_text())
     assert meta["config"]["kind"] == "baat"
-    for field in ("kind", "num_bins"):  # a config.json written before the bin kind existed
+    for field in ("kind", "num_bins", *ADDED_LATER):  # a config.json written before these fields existed
         del meta["config"][field]
     path.write_text(json.dumps(meta))
     again = ActionTokenizer.from_pretrained(tmp_path / "t")
@@ -354,3 +354,11 @@ def test_compare_harness_baat_bin_row_is_baat_on_a_fitted_bin_tokenizer(tmp_path
     # Apart from its tokenizer and its own folders, the row is baat's recipe, flag for flag.
     differ = {a.split("=")[0] for a in set(train["baat"]) ^ set(train["baat_bin"])}
     assert differ == {"--policy.tokenizer_path", "--policy.token_cache_dir", "--output_dir", "--job_name"}, differ
+
+
+def test_help_documents_the_kind_fields(capsys):
+    with pytest.raises(SystemExit) as exit_info:  # argparse %-formats every help text: a bare '%' crashes it
+        draccus.parse(TrainTokenizerConfig, args=["--help"])
+    assert exit_info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--tokenizer.kind" in text and "--tokenizer.num_bins" in text and '"bin": per-dim uniform' in text
