@@ -26,7 +26,7 @@ from lerobot_baat.bin_tokenizer import BinTokenizer
 from lerobot_baat.chunks import load_episode_actions, split_episodes
 from lerobot_baat.tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer_base import ActionTokenizer, make_tokenizer
-from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+from lerobot_baat.tokenizer_config import ADDED_LATER, BAATTokenizerConfig
 from lerobot_baat.train_tokenizer import TokenizerDatasetConfig, TrainTokenizerConfig, build_tokenizer, train_tokenizer
 
 H, D = 8, 4
@@ -362,3 +362,19 @@ def test_help_documents_the_kind_fields(capsys):
     assert exit_info.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "--tokenizer.kind" in text and "--tokenizer.num_bins" in text and '"bin": per-dim uniform' in text
+
+
+def test_tokenizer_path_of_a_bin_artifact_decides_the_kind(fitted, tmp_path):
+    from lerobot_baat.configuration_baat import BAATConfig
+
+    path = str(fitted[1] / "tokenizer")
+    cfg = BAATConfig(tokenizer_path=path, n_action_steps=6)  # the nested config is the default baat one
+    assert cfg.tokenizer.kind == "bin" and cfg.tokenizer.num_bins == 64 and not cfg.trains_tokenizer
+    assert BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin", num_bins=64), tokenizer_path=path,
+                      n_action_steps=6).tokenizer.horizon == H
+    with pytest.raises(ValueError, match="tokenizer.num_bins: given 32, tokenizer has 64"):
+        BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin", num_bins=32), tokenizer_path=path, n_action_steps=6)
+    baat_dir = tmp_path / "baat"
+    BAATTokenizer(tiny_tokenizer_config(action_dim=D)).save_pretrained(baat_dir)
+    with pytest.raises(ValueError, match="tokenizer.kind: given 'bin', tokenizer has 'baat'"):
+        BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin"), tokenizer_path=str(baat_dir), n_action_steps=6)
