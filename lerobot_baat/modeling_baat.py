@@ -65,12 +65,14 @@ _loading = threading.local()
 
 
 def reconcile_tokenizer_config(nested: BAATTokenizerConfig, saved: BAATTokenizerConfig, source: str) -> BAATTokenizerConfig:
-    """The saved tokenizer's config wins; a nested field set away from its kind's default to another value is a conflict."""
+    """The saved tokenizer's config wins; a nested field set away from its default (the nested kind's, for the
+    fields a kind resolves: num_slots, fsq_levels, normalization) to another value is a conflict."""
     default = BAATTokenizerConfig(kind=nested.kind)
     conflicts = []
     for f in dataclasses.fields(BAATTokenizerConfig):
         mine, theirs = getattr(nested, f.name), getattr(saved, f.name)
-        if mine != getattr(default, f.name) and mine != theirs:
+        unset = BAATTokenizerConfig.kind if f.name == "kind" else getattr(default, f.name)
+        if mine != unset and mine != theirs:
             conflicts.append(f"tokenizer.{f.name}: given {mine!r}, tokenizer has {theirs!r}")
     if conflicts:
         raise ValueError(f"--policy.tokenizer.* conflicts with the tokenizer at {source}: " + "; ".join(conflicts))
