@@ -5,5 +5,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_venv.sh bench
 export PATH="$PWD/.venv/bin:$PATH" PYTHON="$PWD/.venv/bin/python"
+# One thread per process: with torch's default (one per core) the tokenizer ran ~10x slower (2.4 s/step
+# instead of 0.3) on a 2-core machine that had other jobs; set OMP_NUM_THREADS yourself to override.
+export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" MKL_NUM_THREADS="${MKL_NUM_THREADS:-1}"
 if [[ " $* " != *" --preset"* ]]; then set -- --preset cpu "$@"; fi
 exec bash scripts/quickstart.sh "$@"
