@@ -30,38 +30,24 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from lerobot_baat import embodiments
 from lerobot_baat.chunks import load_episode_actions
-from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer_base import ActionTokenizer
 
 logger = logging.getLogger(__name__)
 
 HISTORIES = ("executed", "true", "none")
-SEEDS_FILE = "meta/baat_record_seeds.json"  # both recorders write it
 
 
 def recorded_embodiment(root: str | Path) -> tuple[list[dict], type, callable]:
     """(per-episode records, env class, replay_success) of a dataset written by one of our recorders."""
-    path = Path(root) / SEEDS_FILE
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"dataset_root: expected a dataset written by lerobot-baat-record-metaworld or -aloha with {path}"
-        )
-    doc = json.loads(path.read_text())
-    recorder = doc.get("recorder", "lerobot-baat-record-metaworld")  # the first MetaWorld files had no name
-    if recorder == "lerobot-baat-record-aloha":
-        from lerobot_baat.envs.aloha_state import AlohaStateEnv as env_class
-        from lerobot_baat.envs.aloha_state import replay_success
-    elif recorder == "lerobot-baat-record-metaworld":
-        from lerobot_baat.envs.metaworld_state import MetaworldStateEnv as env_class
-        from lerobot_baat.envs.metaworld_state import replay_success
-    else:
-        raise ValueError(f"{path}: recorder expected lerobot-baat-record-metaworld or -aloha, got {recorder!r}")
-    return doc["episodes"], env_class, replay_success
+    embodiment = embodiments.recorded_embodiment(root)
+    return embodiments.read_seeds_file(root)["episodes"], embodiment.env_class(), embodiment.replay_success
 
 
 @torch.no_grad()
 def reconstruct_episode(
-    tokenizer: BAATTokenizer, actions: np.ndarray, n_action_steps: int, history: str = "executed"
+    tokenizer: ActionTokenizer, actions: np.ndarray, n_action_steps: int, history: str = "executed"
 ) -> tuple[np.ndarray, float]:
     """(T, D) demo actions -> (T, D) executed reconstruction and its MSE in normalized units."""
     if history not in HISTORIES:
@@ -84,7 +70,7 @@ def reconstruct_episode(
 
 
 def replay_success_rate(
-    tokenizer: BAATTokenizer | None,
+    tokenizer: ActionTokenizer | None,
     repo_id: str,
     root: str,
     n_action_steps: int = 16,
@@ -151,8 +137,8 @@ def main() -> None:
     p.add_argument("--history", choices=HISTORIES, default="executed", help="history each window is decoded with")
     p.add_argument("--out", type=Path, default=None, help="write the result JSON here")
     args = p.parse_args()
-    meta = json.loads((Path(args.dataset_root) / "meta" / "baat_record_seeds.json").read_text())
-    tokenizer = BAATTokenizer.from_pretrained(args.tokenizer)
+    meta = embodiments.read_seeds_file(args.dataset_root)
+    tokenizer = ActionTokenizer.from_pretrained(args.tokenizer)
     result = replay_success_rate(
         tokenizer, args.repo_id or meta["repo_id"], args.dataset_root, args.n_action_steps, args.max_episodes_per_task,
         history=args.history,
