@@ -1,9 +1,11 @@
-"""Per-task success tables from `lerobot-eval` results on `metaworld_state` (markdown, JSON, PNG).
+"""Per-task success tables from `lerobot-eval` results on `metaworld_state` or `aloha_state` (markdown, JSON, PNG).
 
     python -m lerobot_baat.metaworld_report --eval_dir=OUT/eval --tasks=mt50 --out_dir=OUT --title="BAAT cpu"
+    python -m lerobot_baat.metaworld_report --embodiment=aloha --eval_dir=OUT/eval --tasks=transfer_cube --out_dir=OUT
 
 `lerobot-eval` writes `eval_info.json` with `per_task` entries keyed by (suite, task index); the index is
-the position of the task in `resolve_tasks(--env.task)`, which maps it back to the MetaWorld task name.
+the position of the task in the embodiment's `resolve_tasks(--env.task)`, which maps it back to the task
+name (MetaWorld: a group such as mt50 is one suite; ALOHA: the one task is its own suite, index 0).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_baat.envs.metaworld_state import resolve_tasks
+from lerobot_baat.embodiments import Embodiment, get_embodiment
 
 logger = logging.getLogger(__name__)
 
@@ -30,10 +32,13 @@ def find_eval_info(eval_dir: str | Path) -> Path:
     return found[-1]
 
 
-def load_eval_info(eval_dir: str | Path, tasks: str) -> dict[str, dict]:
-    """task name -> {"success_rate": float in [0, 1], "n_episodes": int, "seeds": [...]}."""
+def load_eval_info(eval_dir: str | Path, tasks: str, embodiment: str | Embodiment = "metaworld") -> dict[str, dict]:
+    """task name -> {"success_rate": float in [0, 1], "n_episodes": int}; ``tasks`` is the evaluated
+    ``--env.task`` of ``embodiment`` (a name of lerobot_baat.embodiments.EMBODIMENTS, or one of them)."""
+    if isinstance(embodiment, str):
+        embodiment = get_embodiment(embodiment)
     info = json.loads(find_eval_info(eval_dir).read_text())
-    names = {suite: task_names for suite, task_names in resolve_tasks(tasks)}
+    names = {suite: task_names for suite, task_names in embodiment.resolve_tasks(tasks, "task")}
     out: dict[str, dict] = {}
     for entry in info.get("per_task", []):
         suite, tid = entry["task_group"], int(entry["task_id"])
@@ -93,13 +98,16 @@ def main() -> None:
     logging.basicConfig(level=logging.INFO, force=True)
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--eval_dir", required=True, help="lerobot-eval output dir (or its eval_info.json)")
-    p.add_argument("--tasks", required=True, help="the --env.task that was evaluated (e.g. mt50)")
+    p.add_argument("--tasks", required=True, help="the --env.task that was evaluated (e.g. mt50, transfer_cube)")
+    p.add_argument("--embodiment", default="metaworld", help="metaworld (metaworld_state) or aloha (aloha_state)")
     p.add_argument("--out_dir", required=True)
-    p.add_argument("--title", default="BAAT on MetaWorld")
+    p.add_argument("--title", default=None, help="default: BAAT on MetaWorld / BAAT on ALOHA")
     p.add_argument("--method", default="baat")
     p.add_argument("--note", action="append", default=[], help="a line of run information (repeatable)")
     args = p.parse_args()
-    paths = write_report({args.method: load_eval_info(args.eval_dir, args.tasks)}, args.out_dir, args.title, args.note)
+    embodiment = get_embodiment(args.embodiment, "--embodiment")
+    title = args.title or f"BAAT on {embodiment.label}"
+    paths = write_report({args.method: load_eval_info(args.eval_dir, args.tasks, embodiment)}, args.out_dir, title, args.note)
     logger.info("Wrote %s", ", ".join(str(v) for v in paths.values()))
 
 

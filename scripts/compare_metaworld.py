@@ -1,18 +1,26 @@
 """Compare BAAT with LeRobot's ACT and Diffusion Policy, a plain MLP floor and BAAT's alignment ablation on
-MetaWorld-state, in one harness: same dataset, same step budget and batch size, same evaluation seeds.
+MetaWorld-state or ALOHA-state, in one harness: same dataset, same step budget and batch size, same
+evaluation seeds.
 
     python scripts/compare_metaworld.py --dataset-root DIR --repo-id ID --tasks mt50 --out OUT \
         --preset cpu [--seeds 1000,1001,1002] [--methods baat,baat_noalign,act,diffusion,mlp_bc] \
         [--steps N] [--batch-size B] [--eval-episodes 10] [--eval-seed 1000] [--jobs 2]
+    python scripts/compare_metaworld.py --dataset-root DIR --repo-id ID --out OUT --preset cpu  # an ALOHA dataset
 
-The dataset comes from ``lerobot-baat-record-metaworld``. For every method and training seed the
-script runs LeRobot's own command-line tools as subprocesses (each with ``OMP_NUM_THREADS=1``),
-``--jobs`` pipelines at a time:
+The dataset comes from ``lerobot-baat-record-metaworld`` or ``lerobot-baat-record-aloha``; the recorder
+named in its ``meta/baat_record_seeds.json`` picks the embodiment (``lerobot_baat.embodiments``), and
+``--embodiment metaworld|aloha``, when given, must agree with it. The embodiment sets the env
+(``--env.type=metaworld_state`` / ``aloha_state``), the valid ``--tasks`` (default ``mt50`` /
+``transfer_cube``), the BAAT tokenizer preset (``configs/tokenizer_<preset>.yaml`` /
+``configs/tokenizer_aloha_<preset>.yaml``; a missing file is an error), the preset's steps, batch,
+episodes and data workers (``PRESETS``) and the default learning rates (``DEFAULT_LRS``). For every
+method and training seed the script runs LeRobot's own command-line tools as subprocesses (each with
+``OMP_NUM_THREADS=1``), ``--jobs`` pipelines at a time:
 
-* ``baat``: ``lerobot-baat-train-tokenizer`` (``configs/tokenizer_<preset>.yaml``,
+* ``baat``: ``lerobot-baat-train-tokenizer`` (the embodiment's tokenizer preset,
   ``--tokenizer.align_weight=0.1``), then ``lerobot-train --config_path=configs/baat_metaworld_<preset>.yaml
-  --policy.tokenizer_path=...``. ``baat_noalign``: the same with ``--tokenizer.align_weight=0`` (its own
-  tokenizer and its own policy).
+  --policy.tokenizer_path=...`` (the policy preset of both embodiments; the harness sets steps, batch and
+  lr). ``baat_noalign``: the same with ``--tokenizer.align_weight=0`` (its own tokenizer and its own policy).
 * ``act``: ``lerobot-train --policy.type=act`` at width 128 (2 encoder layers, 1 decoder layer, a
   2-layer VAE encoder; ~1.1M parameters), chunk 20, 16 executed steps, no camera backbone.
 * ``diffusion``: ``lerobot-train --policy.type=diffusion`` with a 2-level U-Net, ``down_dims=(96, 192)``
@@ -30,7 +38,7 @@ leave ``observation.environment_state`` unnormalized (their ``normalization_mapp
 entry), so the script adds ``ENV`` with the mode each uses for the robot state (ACT: MEAN_STD,
 Diffusion: MIN_MAX); everything else is the policies' own recipe (ACT: AdamW, constant LR;
 Diffusion: Adam, cosine with warm-up; both with their own loss). Each policy then runs
-``lerobot-eval --policy.path=<run>/checkpoints/last/pretrained_model --env.type=metaworld_state
+``lerobot-eval --policy.path=<run>/checkpoints/last/pretrained_model --env.type=<metaworld_state|aloha_state>
 --env.render_mode=null --seed=<eval seed>``: lerobot-eval seeds episode ``i`` of every task with
 ``seed + i`` (``eval_policy``: batch ``b`` of ``n`` envs gets ``seed + b*n ... seed + b*n + n-1``), and
 the script refuses to start when any of those seeds was used by the recorder (kept or dropped;
@@ -44,7 +52,8 @@ dataset, which cost ~25% more evaluation time here.
 Warm-up: each method's scheduler warm-up is ``min(its default, steps // 10)`` (BAAT 200, Diffusion 500,
 MLP 100; ACT has no scheduler), so a short budget is not spent warming up.
 
-Learning rates (``--lr-<method>``): tuned for the ``cpu`` preset with ``scripts/sweep_lr_metaworld.py``
+Learning rates (``--lr-<method>``; ``DEFAULT_LRS`` says where each embodiment's were measured). MetaWorld:
+tuned for the ``cpu`` preset with ``scripts/sweep_lr_metaworld.py``
 on 2026-12-13 (MT50 x 10 perturbed demos, 1000 steps at batch 64, training seed 1000, scored on MT50 x 2
 episodes with lerobot-eval seeds 2000-2001, which neither the demos nor the comparison's seeds use; BAAT's
 policy stage on the quickstart's tokenizer). Mean success per learning rate, best in brackets:
@@ -53,6 +62,8 @@ ACT 1e-4: 35, [3e-4: 45], 1e-3: 30 (LeRobot's preset is 1e-5, for ~100k-step run
 3e-3: 29, [1e-2: 32], 3e-2: 15. The defaults below are those best values; the tables are in
 ``docs/results/lr_sweep/``. BAAT's tokenizer keeps its preset's 1e-3 (not swept: each point costs a
 tokenizer training). With 100 tuning episodes per point, differences under ~10 points are noise.
+ALOHA: the values of the measured transfer-cube runs (``docs/results/aloha/run_*.sh``: 30 demos, 2000
+steps at batch 64), not swept.
 
 Outputs in ``--out`` (which must not exist): ``comparison.md`` (the table: method, mean success over
 tasks, per seed, parameters, train and eval wall time, steps, batch, LR), ``comparison.json``,
@@ -84,6 +95,8 @@ from pathlib import Path
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from lerobot_baat.embodiments import Embodiment, get_embodiment, recorded_embodiment
+
 logger = logging.getLogger("compare_metaworld")
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -99,7 +112,16 @@ TOKENIZER_KIND = {"baat_bin": "bin"}
 AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND)
 # Our replanning rows: the same policy executing 8 of its 20 steps before replanning (twice as often).
 EXEC_STEPS = {"baat_exec8": 8, "act_exec8": 8}
-DEFAULT_LR = {"baat": 1e-2, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2}  # tuned: see the docstring
+# The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
+LR_METHODS = ("baat", "act", "diffusion", "mlp_bc")
+DEFAULT_LRS = {
+    # Tuned by scripts/sweep_lr_metaworld.py on the cpu preset, 2026-12-13 (docstring; docs/results/lr_sweep/).
+    "metaworld": {"baat": 1e-2, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
+    # Not swept. baat 1e-3 and act 3e-4: docs/results/aloha/run_baat.sh, run_act.sh (2026-12-15, 30
+    # transfer-cube demos, 2000 steps at batch 64); mlp_bc 1e-2: the floor of issue 12's ALOHA measurement;
+    # diffusion: MetaWorld's tuned value (never run on ALOHA).
+    "aloha": {"baat": 1e-3, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
+}
 DEFAULT_WARMUP = {"baat": 200, "diffusion": 500, "mlp_bc": 100}
 SUBPROCESS_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1", "TOKENIZERS_PARALLELISM": "false"}
 
@@ -117,15 +139,8 @@ DIFFUSION_FLAGS = [
     '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}',
 ]
 MLP_BC_FLAGS = ["--policy.type=mlp_bc"]
-# BAAT sizes when configs/{tokenizer,baat_metaworld}_<preset>.yaml are missing (the CPU preset).
-TOKENIZER_FALLBACK_FLAGS = [
-    "--tokenizer.d_model=128", "--tokenizer.encoder_layers=2", "--tokenizer.decoder_layers=2",
-    "--tokenizer.n_heads=4", "--tokenizer.dropout=0.0", "--tokenizer.matching_increments=false",
-]
-BAAT_FALLBACK_FLAGS = [
-    "--policy.type=baat", "--policy.dim_model=128", "--policy.n_layers=2", "--policy.n_heads=4",
-    "--policy.dim_feedforward=512", "--policy.dropout=0.0",
-]
+CONFIGS_DIR = REPO_ROOT / "configs"  # every BAAT preset lives here (issue 10: one source per preset)
+BAAT_POLICY_PRESET = "baat_metaworld_{preset}.yaml"  # both embodiments (ALOHA with the harness's steps and lr)
 LOG_NOISE = ("torchcodec", "libav", "FFmpeg", "load_library", "ctypes", "_dlopen", "direct cause", "Could not load")
 
 
@@ -134,14 +149,23 @@ class Preset:
     steps: int
     batch_size: int
     eval_episodes: int
-    episode_length: int | None  # None = the env's default (500)
+    episode_length: int | None  # None = the env's default (MetaWorld 500, ALOHA 400)
+    num_workers: int = 0  # lerobot-train --num_workers
 
 
-PRESETS = {
-    # Plumbing only: tens of steps, 2 short evaluation episodes per task.
-    "smoke": Preset(steps=30, batch_size=32, eval_episodes=2, episode_length=200),
-    # The real CPU run (MT50): see the README for the measured costs behind the step budget.
-    "cpu": Preset(steps=3000, batch_size=64, eval_episodes=10, episode_length=None),
+PRESETS = {  # embodiment -> preset name -> defaults
+    "metaworld": {
+        # Plumbing only: tens of steps, 2 short evaluation episodes per task.
+        "smoke": Preset(steps=30, batch_size=32, eval_episodes=2, episode_length=200),
+        # The real CPU run (MT50): see the README for the measured costs behind the step budget.
+        "cpu": Preset(steps=3000, batch_size=64, eval_episodes=10, episode_length=None),
+    },
+    "aloha": {
+        "smoke": Preset(steps=30, batch_size=32, eval_episodes=2, episode_length=None),
+        # The measured transfer-cube recipe (docs/results/aloha/run_*.sh): 2000 steps at batch 64, one data
+        # worker, 20 evaluation episodes (~10 s).
+        "cpu": Preset(steps=2000, batch_size=64, eval_episodes=20, episode_length=None, num_workers=1),
+    },
 }
 
 
@@ -158,11 +182,15 @@ def parse_int_list(text: str, name: str) -> list[int]:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--dataset-root", required=True, type=Path, help="dataset written by lerobot-baat-record-metaworld")
+    p.add_argument("--dataset-root", required=True, type=Path,
+                   help="dataset written by lerobot-baat-record-metaworld or lerobot-baat-record-aloha")
     p.add_argument("--repo-id", required=True, help="the dataset's repo id (any name for a local dataset)")
-    p.add_argument("--tasks", default="mt50", help="evaluation tasks: names, comma list, mt10/mt50, ...")
+    p.add_argument("--embodiment", help="metaworld or aloha: must match the dataset's recorder (default: the dataset's)")
+    p.add_argument("--tasks", help="evaluation tasks. metaworld: names, comma list, mt10/mt50, ... (default mt50); "
+                                   "aloha: one of transfer_cube, insertion (default transfer_cube)")
     p.add_argument("--out", required=True, type=Path, help="output folder (must not exist)")
-    p.add_argument("--preset", default="cpu", help=f"one of {sorted(PRESETS)}: default steps, batch, episodes")
+    p.add_argument("--preset", default="cpu",
+                   help=f"default steps, batch, episodes: {({e: sorted(v) for e, v in PRESETS.items()})}")
     p.add_argument("--methods", default=",".join(DEFAULT_METHODS), help=f"comma list among {','.join(METHODS)}")
     p.add_argument("--seeds", default="1000", help="training seeds, comma list (one full run per seed)")
     p.add_argument("--steps", type=int, help="policy training steps for every method (default: preset)")
@@ -172,11 +200,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-batch-size", type=int, help="parallel envs per task in lerobot-eval (default: episodes, at most 10)")
     p.add_argument("--eval-seed", type=int, default=1000, help="lerobot-eval --seed (episode i gets seed + i)")
     p.add_argument("--episode-length", type=int, help="evaluation step limit per episode (default: preset / env)")
-    p.add_argument("--num-workers", type=int, default=0, help="lerobot-train --num_workers for every method")
+    p.add_argument("--num-workers", type=int, help="lerobot-train --num_workers for every method (default: preset)")
     p.add_argument("--jobs", type=int, default=1, help="method pipelines run at the same time (2 on a 2-core CPU)")
-    for method, lr in DEFAULT_LR.items():
-        p.add_argument(f"--lr-{method.replace('_', '-')}", type=float, default=lr,
-                       help=f"{method} peak learning rate (default {lr:g}, tuned: see the docstring)")
+    for method in LR_METHODS:
+        defaults = ", ".join(f"{e} {lrs[method]:g}" for e, lrs in DEFAULT_LRS.items())
+        p.add_argument(f"--lr-{method.replace('_', '-')}", type=float,
+                       help=f"{method} peak learning rate (default: {defaults}; see DEFAULT_LRS)")
     p.add_argument("--lr-tokenizer", type=float, help="BAAT tokenizer learning rate (default: tokenizer yaml)")
     for method in AR_METHODS:
         p.add_argument(f"--{method.replace('_', '-')}-tokenizer", type=Path,
@@ -189,6 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
 class Settings:
     dataset_root: Path
     repo_id: str
+    embodiment: Embodiment
     tasks: str
     task_names: list[str]
     out: Path
@@ -206,8 +236,8 @@ class Settings:
     jobs: int
     lrs: dict[str, float]
     lr_tokenizer: float | None
-    tokenizer_config: Path | None
-    baat_config: Path | None
+    tokenizer_config: Path | None  # None when no method trains a BAAT tokenizer
+    baat_config: Path | None  # None when no method is BAAT's AR policy
     tokenizers: dict[str, Path] = field(default_factory=dict)  # method -> pre-trained tokenizer to reuse
     dry_run: bool = False
 
@@ -218,12 +248,29 @@ class Settings:
         return list(range(self.eval_seed, self.eval_seed + n_batches * self.eval_batch_size))
 
 
-def resolve_settings(args: argparse.Namespace) -> Settings:
-    from lerobot_baat.envs.metaworld_state import task_list
+def dataset_embodiment(dataset_root: Path, flag: str | None) -> Embodiment:
+    """The embodiment whose recorder wrote the dataset; ``--embodiment``, when given, must be that one."""
+    if flag is not None:
+        get_embodiment(flag, "--embodiment")  # an unknown name is refused before the dataset is read
+    if not dataset_root.is_dir():
+        raise FileNotFoundError(f"--dataset-root: no dataset folder at {str(dataset_root)!r}")
+    recorded = recorded_embodiment(dataset_root, "--dataset-root")
+    if flag is not None and flag != recorded.name:
+        raise ValueError(
+            f"--embodiment: expected {recorded.name!r} (the dataset {str(dataset_root)!r} was recorded by "
+            f"{recorded.recorder}), got {flag!r}"
+        )
+    return recorded
 
-    if args.preset not in PRESETS:
-        raise ValueError(f"--preset: expected one of {sorted(PRESETS)}, got {args.preset!r}")
-    preset = PRESETS[args.preset]
+
+def resolve_settings(args: argparse.Namespace) -> Settings:
+    emb = dataset_embodiment(args.dataset_root, args.embodiment)
+    if args.preset not in PRESETS[emb.name]:
+        raise ValueError(f"--preset: expected one of {sorted(PRESETS[emb.name])} for the {emb.name} embodiment, "
+                         f"got {args.preset!r}")
+    preset = PRESETS[emb.name][args.preset]
+    tasks = args.tasks if args.tasks is not None else emb.default_tasks
+    task_names = emb.task_list(tasks, "--tasks")
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
@@ -235,27 +282,27 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     batch = args.batch_size if args.batch_size is not None else preset.batch_size
     episodes = args.eval_episodes if args.eval_episodes is not None else preset.eval_episodes
     eval_batch = args.eval_batch_size if args.eval_batch_size is not None else min(episodes, 10)
+    num_workers = args.num_workers if args.num_workers is not None else preset.num_workers
     for name, value in (("steps", steps), ("batch-size", batch), ("eval-episodes", episodes),
                         ("eval-batch-size", eval_batch), ("jobs", args.jobs)):
         if value < 1:
             raise ValueError(f"--{name}: expected an integer >= 1, got {value}")
     if args.tokenizer_steps is not None and args.tokenizer_steps < 1:
         raise ValueError(f"--tokenizer-steps: expected an integer >= 1, got {args.tokenizer_steps}")
-    if args.num_workers < 0:
-        raise ValueError(f"--num-workers: expected an integer >= 0, got {args.num_workers}")
+    if num_workers < 0:
+        raise ValueError(f"--num-workers: expected an integer >= 0, got {num_workers}")
     if args.eval_seed < 0:
         raise ValueError(f"--eval-seed: expected an integer >= 0, got {args.eval_seed}")
     episode_length = args.episode_length if args.episode_length is not None else preset.episode_length
     if episode_length is not None and episode_length < 1:
         raise ValueError(f"--episode-length: expected an integer >= 1, got {episode_length}")
-    lrs = {m: getattr(args, f"lr_{m}") for m in DEFAULT_LR}
+    lrs = {m: DEFAULT_LRS[emb.name][m] if getattr(args, f"lr_{m}") is None else getattr(args, f"lr_{m}")
+           for m in LR_METHODS}
     for m, lr in lrs.items():
         if not lr > 0:
             raise ValueError(f"--lr-{m.replace('_', '-')}: expected a value > 0, got {lr}")
     if args.out.exists():
         raise FileExistsError(f"--out: expected a folder that does not exist yet, got existing {str(args.out)!r}")
-    if not args.dataset_root.is_dir():
-        raise FileNotFoundError(f"--dataset-root: no dataset folder at {str(args.dataset_root)!r}")
     tokenizers = {}
     for method in AR_METHODS:
         path = getattr(args, f"{method}_tokenizer")
@@ -267,25 +314,29 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
             tokenizers[method] = path.resolve()
     if "baat" in tokenizers:  # baat_exec8 is baat's policy replanning more often: same tokenizer
         tokenizers.setdefault("baat_exec8", tokenizers["baat"])
-    tok_cfg = REPO_ROOT / "configs" / f"tokenizer_{args.preset}.yaml"
-    baat_cfg = REPO_ROOT / "configs" / f"baat_metaworld_{args.preset}.yaml"
+    # The presets are files only (configs/): a missing one is an error, not a fallback.
+    trains_tokenizer = any(m in ALIGN_WEIGHT and m not in tokenizers for m in methods)
+    tok_cfg = emb.tokenizer_config(CONFIGS_DIR, args.preset) if trains_tokenizer else None
+    baat_cfg = None
+    if any(m in AR_METHODS for m in methods):
+        baat_cfg = CONFIGS_DIR / BAAT_POLICY_PRESET.format(preset=args.preset)
+        if not baat_cfg.is_file():
+            raise FileNotFoundError(f"--preset: no BAAT policy preset {baat_cfg.name} in {CONFIGS_DIR}")
     return Settings(
-        dataset_root=args.dataset_root.resolve(), repo_id=args.repo_id, tasks=args.tasks,
-        task_names=task_list(args.tasks, field_name="tasks"), out=args.out.resolve(), preset=args.preset,
+        dataset_root=args.dataset_root.resolve(), repo_id=args.repo_id, embodiment=emb, tasks=tasks,
+        task_names=task_names, out=args.out.resolve(), preset=args.preset,
         methods=methods, seeds=seeds, steps=steps, batch_size=batch, tokenizer_steps=args.tokenizer_steps,
         eval_episodes=episodes, eval_batch_size=eval_batch, eval_seed=args.eval_seed,
-        episode_length=episode_length, num_workers=args.num_workers, jobs=args.jobs, lrs=lrs,
-        lr_tokenizer=args.lr_tokenizer, tokenizer_config=tok_cfg if tok_cfg.is_file() else None,
-        baat_config=baat_cfg if baat_cfg.is_file() else None, tokenizers=tokenizers, dry_run=args.dry_run,
+        episode_length=episode_length, num_workers=num_workers, jobs=args.jobs, lrs=lrs,
+        lr_tokenizer=args.lr_tokenizer, tokenizer_config=tok_cfg, baat_config=baat_cfg, tokenizers=tokenizers,
+        dry_run=args.dry_run,
     )
 
 
 def check_eval_seeds(s: Settings) -> dict:
     """Raise if an evaluation seed was used by the recorder; return a summary of the dataset's seeds."""
-    from lerobot_baat.record_metaworld import load_recorded_seeds
-
-    kept = load_recorded_seeds(s.dataset_root)
-    used = load_recorded_seeds(s.dataset_root, include_dropped=True)
+    kept = s.embodiment.load_recorded_seeds(s.dataset_root)
+    used = s.embodiment.load_recorded_seeds(s.dataset_root, include_dropped=True)
     eval_seeds = set(s.eval_seeds)
     clashes = {t: sorted(eval_seeds & set(used.get(t, []))) for t in s.task_names}
     clashes = {t: c for t, c in clashes.items() if c}
@@ -370,8 +421,7 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
     if method in TOKENIZER_KIND:  # fitted, not trained: the BAAT preset, steps and lr do not apply
         return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={TOKENIZER_KIND[method]}"],
                      logs / f"{method}_s{seed}_tokenizer.log")
-    cmd += [f"--config_path={s.tokenizer_config}"] if s.tokenizer_config else TOKENIZER_FALLBACK_FLAGS
-    cmd += run + [f"--tokenizer.align_weight={ALIGN_WEIGHT[method]}"]
+    cmd += [f"--config_path={s.tokenizer_config}", *run, f"--tokenizer.align_weight={ALIGN_WEIGHT[method]}"]
     if s.tokenizer_steps is not None:
         cmd += [f"--steps={s.tokenizer_steps}", f"--save_freq={s.tokenizer_steps}"]
     if s.lr_tokenizer is not None:
@@ -383,7 +433,7 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     cmd = [cli("lerobot-train")]
     lr_key = recipe(method)
     if method in AR_METHODS:
-        cmd += [f"--config_path={s.baat_config}"] if s.baat_config else BAAT_FALLBACK_FLAGS
+        cmd.append(f"--config_path={s.baat_config}")
         cmd.append(f"--policy.tokenizer_path={s.tokenizers.get(method, run_dir / 'tokenizer' / 'tokenizer')}")
         # Its own label cache, so that labelling the dataset with the tokenizer is always in its train time.
         cmd.append(f"--policy.token_cache_dir={run_dir / 'token_cache'}")
@@ -414,7 +464,7 @@ def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -
         cmd += mlp_bc_discovery("env")
     cmd += [
         f"--policy.path={run_dir / 'train' / 'checkpoints' / 'last' / 'pretrained_model'}", "--policy.device=cpu",
-        "--env.type=metaworld_state", f"--env.task={s.tasks}", "--env.render_mode=null",
+        f"--env.type={s.embodiment.env_type}", f"--env.task={s.tasks}", "--env.render_mode=null",
     ]
     if s.episode_length is not None:
         cmd.append(f"--env.episode_length={s.episode_length}")
@@ -510,7 +560,7 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
             walls[stage.name], cpus[stage.name] = run_stage(stage, env, commands, tag)
             logger.info("[%s] %s done in %.0f s (%.0f s CPU)", tag, stage.name, walls[stage.name], cpus[stage.name])
             bar.update(1)
-        per_task = load_eval_info(p.run_dir / "eval", s.tasks)
+        per_task = load_eval_info(p.run_dir / "eval", s.tasks, s.embodiment)
         info = json.loads(find_eval_info(p.run_dir / "eval").read_text())["overall"]
         rates = [v["success_rate"] for v in per_task.values()]
         p.result = {
@@ -635,7 +685,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     eps = meta["dataset"]["episodes_per_task"]
     n_eps = sum(eps.values())
     lines = [
-        f"# MetaWorld-state comparison (`{s.preset}` preset)", "",
+        f"# {s.embodiment.title} comparison (`{s.preset}` preset)", "",
         (
             f"- dataset: `{s.repo_id}` ({s.dataset_root}): {n_eps} demonstrations, "
             f"{min(eps.values()) if eps else 0}-{max(eps.values()) if eps else 0} per task, "
@@ -644,7 +694,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
         (
             f"- evaluation: `{s.tasks}` ({len(s.task_names)} tasks) x {s.eval_episodes} episodes per task with "
             f"lerobot-eval, seeds {s.eval_seeds[0]}..{s.eval_seeds[0] + s.eval_episodes - 1} (disjoint from the "
-            f"demonstrations), episode length {s.episode_length or 500}"
+            f"demonstrations), episode length {s.episode_length or s.embodiment.episode_length}"
         ),
         (
             f"- training: {s.steps} policy steps at batch {s.batch_size} for every method (BAAT's tokenizer steps "
@@ -663,10 +713,11 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     for method in (m for m in s.methods if m in TOKENIZER_KIND):
         lines.append(f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
                      "with its defaults (no BAAT preset, no tokenizer steps)")
+    if meta["tokenizer_config"]:
+        lines.append(f"- BAAT tokenizer: {meta['tokenizer_config']}"
+                     + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")
+                     + (f", lr {s.lr_tokenizer:g}" if s.lr_tokenizer else ""))
     lines += [
-        f"- BAAT tokenizer: {meta['tokenizer_config'] or 'CPU sizes from flags'}"
-        + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")
-        + (f", lr {s.lr_tokenizer:g}" if s.lr_tokenizer else ""),
         "",
         "| method | mean success (%) | per seed (%) | params | train wall | eval wall | steps | batch | lr |",
         "|---|---:|---|---:|---:|---:|---:|---:|---:|",
@@ -762,7 +813,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     doc = {
         "settings": {
-            "preset": s.preset, "repo_id": s.repo_id, "dataset_root": str(s.dataset_root), "tasks": s.tasks,
+            "embodiment": s.embodiment.name, "preset": s.preset, "repo_id": s.repo_id, "dataset_root": str(s.dataset_root), "tasks": s.tasks,
             "task_names": s.task_names, "seeds": s.seeds, "steps": s.steps, "batch_size": s.batch_size,
             "tokenizer_steps": s.tokenizer_steps, "tokenizer_config": str(s.tokenizer_config) if s.tokenizer_config else None,
             "baat_config": str(s.baat_config) if s.baat_config else None,
@@ -776,7 +827,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     (s.out / "comparison.json").write_text(json.dumps(doc, indent=2))
     write_markdown(s, doc, s.out / "comparison.md")
-    title = f"MetaWorld-state {s.tasks}: {s.steps} steps x batch {s.batch_size}, {s.eval_episodes} episodes/task"
+    title = f"{s.embodiment.title} {s.tasks}: {s.steps} steps x batch {s.batch_size}, {s.eval_episodes} episodes/task"
     if any("mean_success" in e for e in doc["methods"].values()):
         write_plot(doc, s.out / "comparison.png", title)
         from lerobot_baat.metaworld_report import write_report

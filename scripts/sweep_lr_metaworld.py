@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import compare_metaworld as compare  # noqa: E402  (the harness this sweep shares)
 
 logger = logging.getLogger("sweep_lr_metaworld")
-SWEPT = tuple(compare.DEFAULT_LR)  # act, diffusion, mlp_bc, baat
+SWEPT = compare.LR_METHODS  # baat, act, diffusion, mlp_bc
 
 
 def parse_grid(items: list[str]) -> dict[str, list[float]]:
@@ -104,11 +104,11 @@ def summarize(points: list[tuple[compare.Settings, compare.Pipeline]]) -> dict[s
 def write_markdown(s: compare.Settings, doc: dict, path: Path) -> None:
     meta = doc["settings"]
     lines = [
-        "# Learning-rate sweep, MetaWorld-state", "",
+        f"# Learning-rate sweep, {s.embodiment.title}", "",
         f"- dataset: `{s.repo_id}` ({s.dataset_root})",
         (f"- tuning evaluation: `{s.tasks}` ({len(s.task_names)} tasks) x {s.eval_episodes} episodes per task, "
          f"lerobot-eval seeds {s.eval_seeds[0]}..{s.eval_seeds[0] + s.eval_episodes - 1}, episode length "
-         f"{s.episode_length or 500}"),
+         f"{s.episode_length or s.embodiment.episode_length}"),
         (f"- training: {s.steps} steps at batch {s.batch_size}, training seeds {', '.join(map(str, s.seeds))}, "
          f"warm-up min(default, steps/10), {s.jobs} pipeline(s) at a time, 1 torch thread per process"),
         f"- BAAT: policy stage only, on the tokenizer {meta['reused_tokenizers'].get('baat', '-')}",

@@ -117,3 +117,132 @@ def test_dry_run_runs_each_learning_rate_through_the_comparison_harness(sweep, d
     out_dirs = {next(a for a in c if a.startswith("--output_dir=")) for c in trains}
     assert len(out_dirs) == 3  # every point in its own folder
     assert all("--steps=9" in c for c in trains) and all("--seed=700" in c for c in evals)
+
+
+# ------------------------------------------------------------------ the ALOHA embodiment
+ALOHA_DEMO_SEED = 3000
+
+
+@pytest.fixture(scope="module")
+def aloha_demos(tmp_path_factory):
+    """One scripted transfer-cube demonstration recorded from seed 3000."""
+    from lerobot_baat.record_aloha import main as record_aloha
+
+    root = tmp_path_factory.mktemp("compare_aloha") / "demos"
+    record_aloha([f"--root={root}", "--episodes_per_task=1", "--repo_id=local/cmp_aloha", f"--seed={ALOHA_DEMO_SEED}"])
+    return root
+
+
+def aloha_args(demos, out, *extra):
+    return ["--dataset-root", str(demos), "--repo-id", "local/cmp_aloha", "--out", str(out), *extra]
+
+
+def commands(out):
+    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+    return {tool: [c for c in cmds if c[0].endswith(tool)]
+            for tool in ("lerobot-baat-train-tokenizer", "lerobot-train", "lerobot-eval")}
+
+
+def test_dry_run_on_an_aloha_dataset_is_the_measured_aloha_recipe(compare, aloha_demos, tmp_path):
+    """The dataset's recorder picks aloha_state, the ALOHA tokenizer preset, the cpu preset's 2000 steps at batch
+    64 with one data worker, 20 episodes of transfer_cube, and ALOHA's learning rates (docs/results/aloha/)."""
+    for embodiment_flag in ([], ["--embodiment", "aloha"]):
+        out = tmp_path / f"dry{len(embodiment_flag)}"
+        assert compare.main(aloha_args(aloha_demos, out, "--dry-run", "--preset", "cpu", *embodiment_flag)) == 0
+        cmds = commands(out)
+        trains, evals = cmds["lerobot-train"], cmds["lerobot-eval"]
+        assert len(trains) == len(evals) == 7 and len(cmds["lerobot-baat-train-tokenizer"]) == 3
+        for c in cmds["lerobot-baat-train-tokenizer"]:
+            assert f"--config_path={compare.REPO_ROOT / 'configs' / 'tokenizer_aloha_cpu.yaml'}" in c
+        for c in trains:
+            assert {"--steps=2000", "--batch_size=64", "--num_workers=1", "--log_freq=100", "--save_freq=2000"} <= set(c)
+        for c in evals:
+            assert {"--env.type=aloha_state", "--env.task=transfer_cube", "--env.render_mode=null", "--eval.n_episodes=20",
+                    "--eval.batch_size=10", "--eval.use_async_envs=false", "--seed=1000"} <= set(c)
+            assert not any(a.startswith("--env.episode_length") for a in c)  # the env's 400 steps
+        lr = {m: next(a for a in next(c for c in trains if f"--job_name={m}_s1000" in c) if "optimizer_lr" in a)
+              for m in ("baat", "baat_exec8", "act", "mlp_bc", "diffusion")}
+        assert lr == {"baat": "--policy.optimizer_lr=0.001", "baat_exec8": "--policy.optimizer_lr=0.001",
+                      "act": "--policy.optimizer_lr=0.0003", "mlp_bc": "--policy.optimizer_lr=0.01",
+                      "diffusion": "--policy.optimizer_lr=0.0003"}
+        baat = next(c for c in trains if "--job_name=baat_s1000" in c)
+        assert f"--config_path={compare.REPO_ROOT / 'configs' / 'baat_metaworld_cpu.yaml'}" in baat
+        assert "--policy.scheduler_warmup_steps=200" in baat
+        act = next(c for c in trains if "--job_name=act_s1000" in c)
+        assert set(compare.ACT_FLAGS) <= set(act)
+    # An explicit --lr wins over the embodiment's default.
+    out = tmp_path / "lr"
+    assert compare.main(aloha_args(aloha_demos, out, "--dry-run", "--methods", "baat", "--lr-baat", "0.005")) == 0
+    assert "--policy.optimizer_lr=0.005" in commands(out)["lerobot-train"][0]
+
+
+def test_metaworld_keeps_its_own_presets_and_learning_rates(compare, demos, tmp_path):
+    out = tmp_path / "dry"
+    assert compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,act", "--embodiment", "metaworld")) == 0
+    cmds = commands(out)
+    (tok,) = cmds["lerobot-baat-train-tokenizer"]
+    assert f"--config_path={compare.REPO_ROOT / 'configs' / 'tokenizer_smoke.yaml'}" in tok
+    baat, act = sorted(cmds["lerobot-train"], key=lambda c: "--policy.type=act" in c)
+    assert {"--steps=30", "--batch_size=32", "--num_workers=0", "--policy.optimizer_lr=0.01"} <= set(baat)
+    assert "--policy.optimizer_lr=0.0003" in act
+    assert all("--env.episode_length=200" in c and "--env.type=metaworld_state" in c for c in cmds["lerobot-eval"])
+
+
+def test_embodiment_flag_must_agree_with_the_dataset(compare, demos, aloha_demos, tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(ValueError, match=r"--embodiment: expected 'aloha' .*lerobot-baat-record-aloha.*got 'metaworld'"):
+        compare.main(aloha_args(aloha_demos, out, "--embodiment", "metaworld", "--dry-run"))
+    with pytest.raises(ValueError, match=r"--embodiment: expected 'metaworld' .*got 'aloha'"):
+        compare.main(args_for(demos, out, "--embodiment", "aloha", "--dry-run"))
+    with pytest.raises(ValueError, match=r"--embodiment: expected one of \['metaworld', 'aloha'\], got 'humanoid'"):
+        compare.main(aloha_args(aloha_demos, out, "--embodiment", "humanoid", "--dry-run"))
+    with pytest.raises(FileNotFoundError, match="--dataset-root: expected a dataset written by"):
+        compare.main(aloha_args(tmp_path, out, "--dry-run"))  # a folder without the recorder's seeds file
+    assert not out.exists()
+
+
+def test_refuses_eval_seeds_the_aloha_recorder_used_or_dropped(compare, aloha_demos, tmp_path):
+    import json
+    import shutil
+
+    out = tmp_path / "out"
+    with pytest.raises(ValueError, match="--eval-seed: evaluation seeds 2999..3000 overlap"):
+        compare.main(aloha_args(aloha_demos, out, "--eval-seed", str(ALOHA_DEMO_SEED - 1), "--eval-episodes", "2", "--dry-run"))
+    # A seed the recorder tried and dropped (the expert failed on it) is refused too.
+    dropped = tmp_path / "dropped"
+    shutil.copytree(aloha_demos, dropped)
+    seeds_file = dropped / "meta" / "baat_record_seeds.json"
+    doc = json.loads(seeds_file.read_text())
+    doc["dropped_seeds"] = {"transfer_cube": [4005]}
+    seeds_file.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="--eval-seed: evaluation seeds 4000..4009 overlap"):
+        compare.main(aloha_args(dropped, out, "--eval-seed", "4000", "--eval-episodes", "10", "--dry-run"))
+    assert not out.exists()
+    assert compare.main(aloha_args(dropped, out, "--eval-seed", "4006", "--eval-episodes", "10", "--dry-run")) == 0
+
+
+def test_aloha_tasks_and_presets_are_checked(compare, aloha_demos, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    for tasks in ("reach-v3", "mt10", "transfer_cube,insertion"):
+        with pytest.raises(ValueError, match="--tasks: expected one ALOHA task of"):
+            compare.main(aloha_args(aloha_demos, out, "--tasks", tasks, "--dry-run"))
+    with pytest.raises(ValueError, match=r"--preset: expected one of \['cpu', 'smoke'\] for the aloha embodiment"):
+        compare.main(aloha_args(aloha_demos, out, "--preset", "paper", "--dry-run"))
+    # A harness preset without its tokenizer preset file is refused (no built-in fallback sizes).
+    monkeypatch.setitem(compare.PRESETS["aloha"], "tiny", compare.PRESETS["aloha"]["smoke"])
+    with pytest.raises(FileNotFoundError, match="no BAAT tokenizer preset tokenizer_aloha_tiny.yaml for the aloha"):
+        compare.main(aloha_args(aloha_demos, out, "--preset", "tiny", "--dry-run"))
+    assert not out.exists()
+    # ... unless no method trains a BAAT tokenizer.
+    assert compare.main(aloha_args(aloha_demos, out, "--preset", "tiny", "--methods", "act", "--dry-run")) == 0
+
+
+def test_a_missing_metaworld_preset_file_is_an_error(compare, demos, tmp_path, monkeypatch):
+    configs = tmp_path / "configs"
+    configs.mkdir()
+    monkeypatch.setattr(compare, "CONFIGS_DIR", configs)
+    with pytest.raises(FileNotFoundError, match="no BAAT tokenizer preset tokenizer_smoke.yaml for the metaworld"):
+        compare.main(args_for(demos, tmp_path / "a", "--methods", "baat", "--dry-run"))
+    (configs / "tokenizer_smoke.yaml").write_text("steps: 1\n")
+    with pytest.raises(FileNotFoundError, match="no BAAT policy preset baat_metaworld_smoke.yaml"):
+        compare.main(args_for(demos, tmp_path / "b", "--methods", "baat", "--dry-run"))

@@ -1,6 +1,7 @@
 """Pieces of scripts/quickstart.sh beyond the LeRobot CLIs: replay SR, the report, argument errors."""
 
 import json
+import os
 import subprocess
 from pathlib import Path
 
@@ -86,3 +87,48 @@ def test_quickstart_argument_errors(tmp_path):
     taken = subprocess.run(["bash", str(QUICKSTART), "--preset", "smoke", "--out", str(tmp_path / "taken")],
                            capture_output=True, text=True)
     assert taken.returncode == 2 and "already exists" in taken.stderr
+
+
+def test_report_from_aloha_eval_info(tmp_path):
+    """aloha_state's eval_info.json names the task as its group (task_id 0); the MetaWorld names refuse it."""
+    info = {"per_task": [{"task_group": "transfer_cube", "task_id": 0, "metrics": {"successes": [True, False, True, True]}}]}
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "eval" / "eval_info.json").write_text(json.dumps(info))
+    per_task = load_eval_info(tmp_path / "eval", "transfer_cube", "aloha")
+    assert per_task == {"transfer_cube": {"success_rate": 0.75, "n_episodes": 4}}
+    with pytest.raises(ValueError, match="unknown MetaWorld task"):
+        load_eval_info(tmp_path / "eval", "transfer_cube")  # the default embodiment is MetaWorld
+    paths = write_report({"baat": per_task}, tmp_path / "out", "t")
+    assert "| transfer_cube | 75 |" in paths["markdown"].read_text() and paths["png"].stat().st_size > 1000
+
+
+def test_quickstart_embodiment_argument_errors(tmp_path):
+    def quickstart(*args):
+        return subprocess.run(["bash", str(QUICKSTART), *args], check=False, capture_output=True, text=True, cwd=tmp_path)
+
+    bad = quickstart("--embodiment", "humanoid", "--preset", "smoke")
+    assert bad.returncode == 2 and "--embodiment must be one of metaworld, aloha; got 'humanoid'" in bad.stderr
+    paper = quickstart("--embodiment=aloha", "--preset", "paper")
+    assert paper.returncode == 2 and "--preset for --embodiment aloha must be one of smoke, cpu; got 'paper'" in paper.stderr
+    (tmp_path / "taken").mkdir()
+    taken = quickstart("--embodiment", "aloha", "--preset", "smoke", "--out", str(tmp_path / "taken"))
+    assert taken.returncode == 2 and "already exists" in taken.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]  # nothing written, no default outputs/ folder
+
+
+def test_quickstart_refuses_a_missing_aloha_tokenizer_preset(tmp_path):
+    """The ALOHA tokenizer preset comes from lerobot_baat.embodiments; without its file nothing runs."""
+    import shutil
+    import sys
+
+    repo = tmp_path / "repo"
+    (repo / "scripts").mkdir(parents=True)
+    shutil.copy(QUICKSTART, repo / "scripts" / "quickstart.sh")
+    shutil.copytree(QUICKSTART.parents[1] / "configs", repo / "configs")
+    (repo / "configs" / "tokenizer_aloha_smoke.yaml").unlink()
+    proc = subprocess.run(["bash", str(repo / "scripts" / "quickstart.sh"), "--embodiment", "aloha", "--preset", "smoke",
+                           "--out", str(tmp_path / "out")], check=False, capture_output=True, text=True,
+                          env={**os.environ, "PYTHON": sys.executable})
+    assert proc.returncode == 2, proc.stderr
+    assert "no BAAT tokenizer preset tokenizer_aloha_smoke.yaml for the aloha embodiment" in proc.stderr
+    assert not (tmp_path / "out").exists()
