@@ -6,7 +6,7 @@ NAME=${1:-act}; SEED=${2:-1000}
 mkdir -p ${ALOHA_OUT:-outputs/aloha}/$NAME
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false MUJOCO_GL=egl
 start=$(date +%s)
-nice -n 19 .venv/bin/lerobot-train --policy.type=act --policy.dim_model=128 --policy.n_heads=4 --policy.dim_feedforward=512 \
+.venv/bin/lerobot-train --policy.type=act --policy.dim_model=128 --policy.n_heads=4 --policy.dim_feedforward=512 \
   --policy.n_encoder_layers=2 --policy.n_decoder_layers=1 --policy.use_vae=true --policy.latent_dim=32 --policy.n_vae_encoder_layers=2 \
   --policy.chunk_size=20 --policy.n_action_steps=16 --policy.dropout=0.0 --policy.pretrained_backbone_weights=null \
   '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}' \

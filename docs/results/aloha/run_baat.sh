@@ -10,12 +10,12 @@ export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELI
 D=${ALOHA_OUT:-outputs/aloha}/$NAME; mkdir -p $D
 t0=$(date +%s)
 if [[ -n "${TOKENIZER:-}" ]]; then mkdir -p $D/tokenizer; ln -sfn "$(realpath "$TOKENIZER")" $D/tokenizer/tokenizer; else
-nice -n 19 .venv/bin/lerobot-baat-train-tokenizer --config_path=${TOKENIZER_CONFIG:-configs/tokenizer_aloha_cpu.yaml} \
+.venv/bin/lerobot-baat-train-tokenizer --config_path=${TOKENIZER_CONFIG:-configs/tokenizer_aloha_cpu.yaml} \
   --dataset.repo_id=local/aloha_transfer_cube --dataset.root=${ALOHA_OUT:-outputs/aloha}/data --output_dir=$D/tokenizer \
   --seed=1000 --device=cpu "$@" > $D/tokenizer.log 2>&1
 fi
 t1=$(date +%s); echo "tokenizer_s $((t1-t0))" > $D/timings.txt
-nice -n 19 .venv/bin/lerobot-train --config_path=configs/baat_metaworld_cpu.yaml --policy.tokenizer_path=$D/tokenizer/tokenizer \
+.venv/bin/lerobot-train --config_path=configs/baat_metaworld_cpu.yaml --policy.tokenizer_path=$D/tokenizer/tokenizer \
   --policy.token_cache_dir=$D/token_cache --dataset.repo_id=local/aloha_transfer_cube --dataset.root=${ALOHA_OUT:-outputs/aloha}/data \
   --output_dir=$D/train --job_name=baat_$NAME --seed=${SEED:-1000} --steps=2000 --save_freq=2000 --log_freq=100 --batch_size=64 \
   --num_workers=1 --env_eval_freq=0 --wandb.enable=false --policy.device=cpu --policy.push_to_hub=false \
