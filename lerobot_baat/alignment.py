@@ -21,6 +21,13 @@ from lerobot_baat.soft_dtw import select_pairs
 from lerobot_baat.tokenizer_config import BAATTokenizerConfig
 
 
+def pair_groups(batch: dict, exclusion: str) -> Tensor | None:
+    """Pair-exclusion keys (B,) of a batch for `pair_exclusion` (episode or task index; None for "none"
+    or when the batch has no such key): pairs sharing a key are never selected."""
+    key = {"episode": "episode_index", "task": "task_index"}.get(exclusion)
+    return None if key is None else batch.get(key)
+
+
 def matching_sequences(
     actions: Tensor, dims: list[int], increments: bool, normalization: str, eps: float
 ) -> Tensor:

@@ -45,6 +45,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor
 
+from lerobot_baat.alignment import pair_groups
 from lerobot_baat.ar_transformer import FactorizedARTransformer
 from lerobot_baat.configuration_baat import BAATConfig
 from lerobot_baat.observation_encoder import ObservationEncoder
@@ -314,7 +315,7 @@ class BAATPolicy(PreTrainedPolicy):
                 raise ValueError(f"BAAT's tokenizer stage supports reduction='mean' only, got {reduction!r}")
             self._ensure_action_statistics(chunk, valid, history, history_mask)
             exclusion = self.config.tokenizer.pair_exclusion
-            groups = {"episode": batch.get("episode_index"), "task": batch.get("task_index")}.get(exclusion)
+            groups = pair_groups(batch, exclusion)
             loss, stats = self.tokenizer.compute_loss(
                 chunk, history, history_mask, valid, groups=groups, task_index=batch.get("task_index")
             )

@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import math
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,8 +30,10 @@ import torch
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
+from lerobot_baat.alignment import pair_groups
 from lerobot_baat.chunks import ChunkSampler, load_episode_actions, split_episodes
 from lerobot_baat.metrics import evaluate_tokenizer
+from lerobot_baat.schedulers import warmup_cosine
 from lerobot_baat.tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer_base import ActionTokenizer, make_tokenizer, normalization_from_actions
 from lerobot_baat.tokenizer_config import BAATTokenizerConfig
@@ -111,23 +112,6 @@ class TrainTokenizerConfig:
     def comparable(self) -> dict:
         d = dataclasses.asdict(self)
         return {k: v for k, v in d.items() if k not in RESUMABLE_FIELDS}
-
-
-def lr_lambda(step: int, warmup: int, total: int, floor: float = 0.1) -> float:
-    """Linear warm-up, then cosine decay to `floor` of the peak."""
-    if step < warmup:
-        return (step + 1) / max(warmup, 1)
-    progress = min(1.0, (step - warmup) / max(total - warmup, 1))
-    return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
-
-
-def pair_groups(window: dict[str, torch.Tensor], exclusion: str) -> torch.Tensor | None:
-    """Pair-exclusion keys of a batch of windows (design note 5)."""
-    if exclusion == "episode":
-        return window["episode_index"]
-    if exclusion == "task":
-        return window["task_index"]
-    return None
 
 
 def check_output_dir(cfg: TrainTokenizerConfig) -> Path:
@@ -231,7 +215,7 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
     if not cfg.tokenizer.trainable:  # fitted by build_tokenizer: no gradient step
         return finish(cfg, tokenizer.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=0)
     optimizer = torch.optim.AdamW(tokenizer.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_lambda(s, cfg.warmup_steps, cfg.steps, cfg.min_lr_ratio))
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: warmup_cosine(s, 0, cfg.steps, cfg.warmup_steps, cfg.min_lr_ratio))
     generator = torch.Generator().manual_seed(cfg.seed)
     start = 0
     if cfg.resume:

@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_baat.alignment import matching_sequences, select_alignment_pairs
+from lerobot_baat.alignment import matching_sequences, pair_groups, select_alignment_pairs
 from lerobot_baat.soft_dtw import pairwise_l2, pairwise_soft_dtw, soft_dtw_divergence
 from lerobot_baat.tokenizer import BAATTokenizer, normalization_from_actions
-from lerobot_baat.train_tokenizer import pair_groups
 from baat_testing import tiny_tokenizer_config
 
 B, H, D = 12, 8, 3
@@ -129,7 +128,7 @@ def test_task_exclusion_never_pairs_chunks_of_one_task():
     # With episode exclusion (every chunk its own episode here) same-task pairs are allowed and chosen.
     episode_pairs = select_alignment_pairs(actions, None, pair_groups(window, "episode"), cfg)
     assert bool((task[episode_pairs[:, 0]] == task[episode_pairs[:, 1]]).any())
-    assert pair_groups(window, "none") is None
+    assert pair_groups(window, "none") is None and pair_groups({}, "task") is None
 
 
 def test_min_max_normalization_maps_each_dim_onto_minus_one_one():
