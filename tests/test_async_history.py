@@ -168,10 +168,10 @@ def test_chunk_for_t_is_decoded_with_the_action_sent_for_t_minus_1(served, check
         no_history = local(s1)
         assert not torch.allclose(actions(second), no_history, atol=1e-3), "history made no difference"
         assert not torch.allclose(actions(second), local(s1, history=first[3].get_action()), atol=1e-3)
-        # The later chunk's action for a timestep replaces the earlier one's: #6 comes from `second`.
-        third = client.chunk(7, s2)
-        assert torch.allclose(actions(third), local(s2, history=second[3].get_action()), atol=1e-5)
-        assert not torch.allclose(actions(third), local(s2, history=first[0].get_action()), atol=1e-3)
+        # Both chunks were sent an action for #4: the later one's (second[1]) is the history of #5.
+        third = client.chunk(5, s2)
+        assert torch.allclose(actions(third), local(s2, history=second[1].get_action()), atol=1e-5)
+        assert not torch.allclose(actions(third), local(s2, history=first[4].get_action()), atol=1e-3)
         # Nothing was sent for timestep 99: no history.
         assert torch.allclose(actions(client.chunk(100, s0)), local(s0), atol=1e-5)
     finally:
