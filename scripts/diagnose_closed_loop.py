@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import sys
 import time
 from pathlib import Path
@@ -41,8 +40,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lerobot_baat.closed_loop import VARIANTS, binomial_se, load_policy, run_episode
+
 logger = logging.getLogger("diagnose_closed_loop")
-VARIANTS = ("executed", "state_first", "none", "state_all")
 
 
 def parse_args(argv=None):
@@ -69,23 +69,6 @@ def parse_args(argv=None):
     if args.episodes < 1 or args.offline_frames < 0 or args.episode_length < 1:
         p.error("--episodes and --episode-length must be >= 1, --offline-frames >= 0")
     return args
-
-
-def load_policy(path: Path):
-    import lerobot_baat  # noqa: F401  (registers baat)
-    from lerobot.policies.factory import make_pre_post_processors
-
-    from lerobot_baat.modeling_baat import BAATPolicy
-
-    policy = BAATPolicy.from_pretrained(str(path))
-    policy.eval()
-    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(path))
-    return policy, pre
-
-
-def binomial_se(k: int, n: int) -> float:
-    p = k / n
-    return math.sqrt(p * (1 - p) / n)
 
 
 # ------------------------------------------------------------------------------------------- offline
@@ -128,44 +111,14 @@ def offline_error(policy, pre, dataset_root: Path, repo_id: str, n_frames: int) 
 
 
 # ------------------------------------------------------------------------------------------- closed loop
-@torch.no_grad()
 def closed_loop(policy, pre, task: str, seeds: list[int], variant: str, replan: int, episode_length: int) -> dict:
-    from lerobot.envs.utils import preprocess_observation
-
     from lerobot_baat.envs.aloha_state import AlohaStateEnv
 
     env = AlohaStateEnv(task=task, render_mode=None, episode_length=episode_length)
     results = []
     for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        queue: list[torch.Tensor] = []
-        last: torch.Tensor | None = None
-        first = True
-        info, steps = {"is_success": False, "max_reward": 0}, 0
-        while True:
-            if not queue:
-                state = torch.from_numpy(obs["agent_pos"]).unsqueeze(0)  # raw joint state (1, 14)
-                batch = preprocess_observation({k: v[None] for k, v in obs.items()})
-                batch["task"] = [env.task_description]
-                batch = pre(batch)
-                if variant == "executed":
-                    history = last
-                elif variant == "state_first":
-                    history = state if first else last
-                elif variant == "state_all":
-                    history = state
-                else:
-                    history = None
-                chunk = policy.predict_action_chunk(batch, history=history)  # (1, H, A)
-                queue = list(chunk[0, :replan])
-                first = False
-            action = queue.pop(0)
-            last = action.unsqueeze(0)
-            obs, _, terminated, truncated, info = env.step(action.cpu().numpy())
-            steps += 1
-            if terminated or truncated:
-                break
-        results.append({"seed": seed, "success": bool(info["is_success"]), "max_reward": int(info["max_reward"]), "steps": steps})
+        r = run_episode(env, policy, pre, seed, variant, replan)
+        results.append({k: r[k] for k in ("seed", "success", "max_reward", "steps")})
     k = sum(r["success"] for r in results)
     return {"variant": variant, "replan": replan, "successes": k, "episodes": len(results),
             "binomial_se": binomial_se(k, len(results)), "per_episode": results}

@@ -1,0 +1,186 @@
+#!/usr/bin/env python
+"""Closed-loop boundary jumps of a trained BAAT policy, with the decoder's history on vs off.
+
+    python scripts/benchmark_boundary_jumps.py --policy-path RUN/checkpoints/last/pretrained_model \\
+        --dataset-root outputs/i8/data --repo-id local/metaworld_cpu \\
+        --tasks reach-v3,drawer-open-v3,door-open-v3,button-press-v3 --episodes 2 --out outputs/i11/jumps_mw
+
+The dataset's recorder picks the env (``metaworld_state`` or ``aloha_state``, as in the comparison
+harness); evaluation seeds ``--seed ..`` must be ones the demonstrations did not use. Each task runs
+``--episodes`` episodes per history variant (``lerobot_baat.closed_loop``: ``executed`` = history on, what
+``select_action`` does; ``none`` = history off), replanning every ``--replan`` steps (default: the
+policy's ``n_action_steps``). At every replanning but an episode's first chunk it records the jump
+``|a_first(new chunk) - a_last(previous executed)|`` (Euclidean norm over the action dims), in raw units
+and in the tokenizer's normalized units (its per-dim ``(a - loc) / scale``); next to it, the executed
+step-to-step changes inside chunks, and the demonstrations' step-to-step changes ``|a_{t+1} - a_t|`` of
+the same tasks, from the dataset. Reports p50 / p95 / p99 in ``jumps.md`` and ``jumps.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lerobot_baat.closed_loop import VARIANTS, load_policy, run_episode
+
+logger = logging.getLogger("benchmark_boundary_jumps")
+QUANTILES = (50, 95, 99)
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy-path", required=True, type=Path)
+    p.add_argument("--dataset-root", required=True, type=Path)
+    p.add_argument("--repo-id", required=True)
+    p.add_argument("--tasks", default=None, help="comma list (default: the embodiment's default tasks)")
+    p.add_argument("--episodes", type=int, default=2, help="episodes per task and variant")
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--episode-length", type=int, default=None, help="default: the env's")
+    p.add_argument("--variants", default="executed,none")
+    p.add_argument("--replan", type=int, default=None, help="steps executed per chunk (default n_action_steps)")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    args.variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    bad = [v for v in args.variants if v not in VARIANTS]
+    if bad or not args.variants:
+        p.error(f"--variants: expected a comma list of {list(VARIANTS)}, got {bad or args.variants}")
+    if args.episodes < 1 or (args.episode_length is not None and args.episode_length < 1):
+        p.error("--episodes and --episode-length must be >= 1")
+    return args
+
+
+def quantiles(values) -> dict:
+    v = np.asarray(values, dtype=np.float64)
+    out = {"n": int(v.size)}
+    out.update({f"p{q}": (float(np.percentile(v, q)) if v.size else None) for q in QUANTILES})
+    return out
+
+
+def demo_step_changes(repo_id: str, root: Path, task_descriptions: set[str], loc: np.ndarray, scale: np.ndarray) -> dict:
+    """|a_{t+1} - a_t| within each demonstration of the given tasks: {"raw": [...], "norm": [...], "episodes"}."""
+    from lerobot.datasets import LeRobotDatasetMetadata
+
+    from lerobot_baat.chunks import load_episode_actions
+
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    task_ids = {int(meta.tasks.loc[d, "task_index"]) for d in task_descriptions if d in meta.tasks.index}
+    if not task_ids:
+        raise ValueError(f"{root}: none of the tasks {sorted(task_descriptions)} is in the dataset")
+    data = load_episode_actions(repo_id, root=str(root))
+    raw, norm, episodes = [], [], 0
+    for _, s, e in data.episode_bounds():
+        if int(data.task_index[s]) not in task_ids or e - s < 2:
+            continue
+        a = data.actions[s:e]
+        raw.append(np.linalg.norm(np.diff(a, axis=0), axis=1))
+        norm.append(np.linalg.norm(np.diff((a - loc) / scale, axis=0), axis=1))
+        episodes += 1
+    return {"raw": np.concatenate(raw), "norm": np.concatenate(norm), "episodes": episodes}
+
+
+def rollout_jumps(env, policy, pre, seeds: list[int], variant: str, replan: int) -> dict:
+    """Boundary jumps and within-chunk steps (raw and normalized) over the episodes, and success."""
+    tok = policy.tokenizer
+    jumps_raw, jumps_norm, successes = [], [], 0
+
+    def on_chunk(chunk, last):
+        if last is not None:  # an episode's first chunk has no previous action
+            new = chunk[:, 0].to(last)
+            jumps_raw.append(float(torch.linalg.vector_norm(new - last)))
+            jumps_norm.append(float(torch.linalg.vector_norm(tok.normalize(new) - tok.normalize(last))))
+
+    inside_raw, inside_norm = [], []
+    scale = tok.action_scale.cpu().numpy()
+    for seed in seeds:
+        r = run_episode(env, policy, pre, seed, variant, replan, on_chunk=on_chunk)
+        successes += r["success"]
+        steps = np.diff(r["executed"], axis=0)  # step t -> t+1; those with t+1 = k * replan are boundaries
+        inside = (np.arange(1, len(r["executed"])) % replan) != 0
+        inside_raw.append(np.linalg.norm(steps[inside], axis=1))
+        inside_norm.append(np.linalg.norm(steps[inside] / scale, axis=1))
+    return {"jumps_raw": jumps_raw, "jumps_norm": jumps_norm, "inside_raw": np.concatenate(inside_raw).tolist(),
+            "inside_norm": np.concatenate(inside_norm).tolist(), "successes": int(successes), "episodes": len(seeds)}
+
+
+def fmt(q: dict) -> str:
+    return " | ".join("-" if q[f"p{p}"] is None else f"{q[f'p{p}']:.3g}" for p in QUANTILES)
+
+
+def main(argv=None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    args = parse_args(argv)
+    torch.set_num_threads(1)
+    from lerobot_baat.embodiments import recorded_embodiment
+
+    emb = recorded_embodiment(args.dataset_root, "--dataset-root")
+    tasks = emb.task_list(args.tasks or emb.default_tasks, "--tasks")
+    demo_seeds = {s for seeds in emb.load_recorded_seeds(args.dataset_root, include_dropped=True).values() for s in seeds}
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    clash = sorted(demo_seeds.intersection(seeds))
+    if clash:
+        print(f"--seed: evaluation seeds {clash[:5]} were used by the demonstrations; pick others", file=sys.stderr)
+        return 2
+    policy, pre = load_policy(args.policy_path)
+    replan = args.replan or policy.config.n_action_steps
+    episode_length = args.episode_length or emb.episode_length
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    pooled = {v: {"jumps_raw": [], "jumps_norm": [], "inside_raw": [], "inside_norm": [], "successes": 0,
+                  "episodes": 0} for v in args.variants}
+    descriptions = set()
+    for task in tasks:
+        env = emb.env_class()(task=task, render_mode=None, episode_length=episode_length)
+        descriptions.add(env.task_description)
+        for variant in args.variants:
+            t = time.perf_counter()
+            res = rollout_jumps(env, policy, pre, seeds, variant, replan)
+            for k, v in res.items():
+                pooled[variant][k] += v
+            logger.info("%s %s: %d/%d, %d replannings (%.0fs)", task, variant, res["successes"], res["episodes"],
+                        len(res["jumps_raw"]), time.perf_counter() - t)
+        env.close()
+    tok = policy.tokenizer
+    demos = demo_step_changes(args.repo_id, args.dataset_root, descriptions, tok.action_loc.cpu().numpy(),
+                              tok.action_scale.cpu().numpy())
+    report = {
+        "date": time.strftime("%Y-%m-%d"), "policy_path": str(args.policy_path), "embodiment": emb.name,
+        "tasks": tasks, "seeds": [seeds[0], seeds[-1]], "episode_length": episode_length, "replan": replan,
+        "norm": "Euclidean norm over the action dims; normalized = the tokenizer's (a - loc) / scale",
+        "variants": {v: {"successes": r["successes"], "episodes": r["episodes"],
+                         **{k: quantiles(r[k]) for k in ("jumps_raw", "jumps_norm", "inside_raw", "inside_norm")}}
+                     for v, r in pooled.items()},
+        "demos": {"episodes": demos["episodes"], "steps_raw": quantiles(demos["raw"]), "steps_norm": quantiles(demos["norm"])},
+    }
+    report["wall_s"] = round(time.perf_counter() - t0, 1)
+    (args.out / "jumps.json").write_text(json.dumps(report, indent=1))
+    name = {"executed": "history on (executed)", "none": "history off", "state_first": "state first",
+            "state_all": "state as history"}
+    lines = [f"# Closed-loop boundary jumps ({report['date']})", "", f"policy: `{args.policy_path}`", "",
+             f"{emb.title}: {', '.join(tasks)}; seeds {seeds[0]}-{seeds[-1]} per task and variant, "
+             f"{episode_length}-step limit, replan every {replan} steps; {report['norm']}.", "",
+             "| what | n | raw p50 | raw p95 | raw p99 | norm p50 | norm p95 | norm p99 | success |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for v, r in report["variants"].items():
+        sr = f"{r['successes']}/{r['episodes']}"
+        lines.append(f"| jump at replanning, {name[v]} | {r['jumps_raw']['n']} | {fmt(r['jumps_raw'])} | "
+                     f"{fmt(r['jumps_norm'])} | {sr} |")
+        lines.append(f"| step inside chunks, {name[v]} | {r['inside_raw']['n']} | {fmt(r['inside_raw'])} | "
+                     f"{fmt(r['inside_norm'])} | |")
+    d = report["demos"]
+    lines.append(f"| demonstrations' step, {d['episodes']} episodes of these tasks | {d['steps_raw']['n']} | "
+                 f"{fmt(d['steps_raw'])} | {fmt(d['steps_norm'])} | |")
+    lines += ["", f"wall time {report['wall_s']:.0f} s"]
+    (args.out / "jumps.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
