@@ -6,6 +6,7 @@ Sizes are tiny; each command runs in seconds to tens of seconds.
 """
 
 import json
+import math
 import os
 import pickle
 import re
@@ -125,13 +126,22 @@ def test_pretrained_tokenizer_mode(demos, work):
     assert "stage:2" in log.replace(" ", "") or "ar_loss" in log
     saved = json.loads((out / "checkpoints" / "000004" / "pretrained_model" / "config.json").read_text())
     assert saved["tokenizer"]["horizon"] == 8 and saved["tokenizer_path"].endswith("tokenizer")
-    # The documented multi-GPU launch, with one CPU process.
-    acc_out = work / "accelerate"
-    cmd = train_cmd(demos, acc_out, f"--policy.tokenizer_path={tok_out / 'tokenizer'}", "--steps=2", "--save_freq=2")
+    # Two processes (torchrun: on a CPU, `accelerate launch --cpu` starts one): both ranks train on one
+    # offline label table (each writes it atomically; one file results), losses are finite, the
+    # checkpoint loads and acts.
+    acc_out, cache = work / "two_ranks", work / "two_ranks_cache"
+    cmd = train_cmd(demos, acc_out, f"--policy.tokenizer_path={tok_out / 'tokenizer'}", "--steps=4", "--save_freq=4",
+                    f"--policy.token_cache_dir={cache}")
     cmd = [c for c in cmd if not c.startswith("--policy.tokenizer.")]
-    run([str(BIN / "accelerate"), "launch", "--cpu", "--num_processes=1", "--num_machines=1",
-         "--mixed_precision=no", "--dynamo_backend=no", *cmd], work)
-    assert (acc_out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").is_file()
+    log = run([str(BIN / "torchrun"), "--nproc_per_node=2", "--master_port=29561", *cmd], work)
+    assert "Effective batch size: 16 x 2 = 32" in log
+    losses = [float(x) for x in re.findall(r"step:\d+ .*? loss:(\S+)", log)]
+    assert losses and all(math.isfinite(x) for x in losses)
+    assert len(list(cache.glob("*.safetensors"))) == 1 and not list(cache.glob("*.tmp"))
+    from lerobot_baat.modeling_baat import BAATPolicy
+
+    policy = BAATPolicy.from_pretrained(str(acc_out / "checkpoints" / "000004" / "pretrained_model"))
+    assert int(policy.train_step) == 4
 
 
 def test_async_server_admits_baat(two_stage, work, monkeypatch):
