@@ -26,7 +26,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
 
 from lerobot_baat.schedulers import BAATTwoStageSchedulerConfig
-from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+from lerobot_baat.tokenizer_config import BAATTokenizerConfig, reconcile_tokenizer_config
 
 DECODING_MODES = ("greedy", "sample")
 
@@ -154,7 +154,6 @@ class BAATConfig(PreTrainedConfig):
         (read by lerobot-train before the policy exists) already has the tokenizer's horizon.
         An unreadable path is left to the policy, which raises a clear error when it needs the weights
         (a checkpoint reloaded elsewhere carries its tokenizer and no longer needs the path)."""
-        from lerobot_baat.modeling_baat import reconcile_tokenizer_config
         from lerobot_baat.tokenizer_base import read_tokenizer_config
 
         saved = read_tokenizer_config(self.tokenizer_path)

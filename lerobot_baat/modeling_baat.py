@@ -33,7 +33,6 @@ No `from __future__ import annotations` here: LeRobot inspects `BAATPolicy.__ini
 annotation at run time (`issubclass(cfg_cls, annotation)`), which must be the class, not a string.
 """
 
-import dataclasses
 import logging
 import threading
 from collections import deque
@@ -57,27 +56,12 @@ from lerobot_baat.tokenizer_base import (
     normalization_from_actions,
     normalization_from_stats,
 )
-from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+from lerobot_baat.tokenizer_config import BAATTokenizerConfig, reconcile_tokenizer_config
 
 logger = logging.getLogger(__name__)
 
 TOKENIZER_SUBDIR = "tokenizer"
 _loading = threading.local()
-
-
-def reconcile_tokenizer_config(nested: BAATTokenizerConfig, saved: BAATTokenizerConfig, source: str) -> BAATTokenizerConfig:
-    """The saved tokenizer's config wins; a nested field set away from its default (the nested kind's, for the
-    fields a kind resolves: num_slots, fsq_levels, normalization) to another value is a conflict."""
-    default = BAATTokenizerConfig(kind=nested.kind)
-    conflicts = []
-    for f in dataclasses.fields(BAATTokenizerConfig):
-        mine, theirs = getattr(nested, f.name), getattr(saved, f.name)
-        unset = BAATTokenizerConfig.kind if f.name == "kind" else getattr(default, f.name)
-        if mine != unset and mine != theirs:
-            conflicts.append(f"tokenizer.{f.name}: given {mine!r}, tokenizer has {theirs!r}")
-    if conflicts:
-        raise ValueError(f"--policy.tokenizer.* conflicts with the tokenizer at {source}: " + "; ".join(conflicts))
-    return saved
 
 
 def action_stats_to_normalization(stats: dict | None, cfg: BAATTokenizerConfig) -> tuple[Tensor, Tensor] | None:

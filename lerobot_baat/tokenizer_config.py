@@ -311,6 +311,21 @@ class BAATTokenizerConfig:
         return cls(**data)
 
 
+def reconcile_tokenizer_config(nested: BAATTokenizerConfig, saved: BAATTokenizerConfig, source: str) -> BAATTokenizerConfig:
+    """The saved tokenizer's config wins; a nested field set away from its default (the nested kind's, for the
+    fields a kind resolves: num_slots, fsq_levels, normalization) to another value is a conflict."""
+    default = BAATTokenizerConfig(kind=nested.kind)
+    conflicts = []
+    for f in dataclasses.fields(BAATTokenizerConfig):
+        mine, theirs = getattr(nested, f.name), getattr(saved, f.name)
+        unset = BAATTokenizerConfig.kind if f.name == "kind" else getattr(default, f.name)
+        if mine != unset and mine != theirs:
+            conflicts.append(f"tokenizer.{f.name}: given {mine!r}, tokenizer has {theirs!r}")
+    if conflicts:
+        raise ValueError(f"--policy.tokenizer.* conflicts with the tokenizer at {source}: " + "; ".join(conflicts))
+    return saved
+
+
 def tokenizer_config_from_yaml(path, **overrides) -> BAATTokenizerConfig:
     """The `tokenizer:` section of a preset file (configs/tokenizer_*.yaml, the one source of each preset)."""
     import yaml

@@ -265,7 +265,7 @@ def finish(cfg: TrainTokenizerConfig, tokenizer: ActionTokenizer, data, eval_eps
 def main() -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s", force=True)
     cfg = draccus.parse(TrainTokenizerConfig)
-    tokenizer = train_tokenizer(cfg)
+    train_tokenizer(cfg)
     logger.info("Tokenizer written to %s/tokenizer", cfg.output_dir)
 
 
