@@ -55,6 +55,7 @@ class Embodiment:
     default_tasks: str
     episode_length: int  # the env's default step limit
     tokenizer_preset: str  # file name in configs/ of a BAAT tokenizer preset; {preset} = smoke, cpu, ...
+    policy_preset: str  # file name in configs/ of the BAAT policy (lerobot-train) preset; {preset} as above
     parse_tasks: Callable[[str, str], list[tuple[str, list[str]]]]  # (spec, field name) -> [(group, [task])]
 
     @property
@@ -81,11 +82,18 @@ class Embodiment:
 
     def tokenizer_config(self, configs_dir: str | Path, preset: str) -> Path:
         """The tokenizer preset file for ``preset``; FileNotFoundError naming it when it is missing."""
-        path = Path(configs_dir) / self.tokenizer_preset.format(preset=preset)
+        return self._preset_file(self.tokenizer_preset, "tokenizer", configs_dir, preset)
+
+    def policy_config(self, configs_dir: str | Path, preset: str) -> Path:
+        """The BAAT policy preset file for ``preset``; FileNotFoundError naming it when it is missing."""
+        return self._preset_file(self.policy_preset, "policy", configs_dir, preset)
+
+    def _preset_file(self, pattern: str, what: str, configs_dir: str | Path, preset: str) -> Path:
+        path = Path(configs_dir) / pattern.format(preset=preset)
         if not path.is_file():
-            known = sorted(p.name for p in Path(configs_dir).glob(self.tokenizer_preset.format(preset="*")))
+            known = sorted(p.name for p in Path(configs_dir).glob(pattern.format(preset="*")))
             raise FileNotFoundError(
-                f"--preset: no BAAT tokenizer preset {path.name} for the {self.name} embodiment in {configs_dir} "
+                f"--preset: no BAAT {what} preset {path.name} for the {self.name} embodiment in {configs_dir} "
                 f"(there: {known})"
             )
         return path
@@ -95,13 +103,15 @@ METAWORLD = Embodiment(
     name="metaworld", label="MetaWorld", demos="perturbed scripted demos", recorder="lerobot-baat-record-metaworld",
     recorder_module="lerobot_baat.record_metaworld", env_type="metaworld_state",
     env_module="lerobot_baat.envs.metaworld_state", env_class_name="MetaworldStateEnv", default_tasks="mt50",
-    episode_length=500, tokenizer_preset="tokenizer_{preset}.yaml", parse_tasks=_metaworld_tasks,
+    episode_length=500, tokenizer_preset="tokenizer_{preset}.yaml", policy_preset="baat_metaworld_{preset}.yaml",
+    parse_tasks=_metaworld_tasks,
 )
 ALOHA = Embodiment(
     name="aloha", label="ALOHA", demos="IK-scripted, replay-verified demos", recorder="lerobot-baat-record-aloha",
     recorder_module="lerobot_baat.record_aloha", env_type="aloha_state",
     env_module="lerobot_baat.envs.aloha_state", env_class_name="AlohaStateEnv", default_tasks="transfer_cube",
-    episode_length=400, tokenizer_preset="tokenizer_aloha_{preset}.yaml", parse_tasks=_aloha_tasks,
+    episode_length=400, tokenizer_preset="tokenizer_aloha_{preset}.yaml", policy_preset="baat_aloha_{preset}.yaml",
+    parse_tasks=_aloha_tasks,
 )
 EMBODIMENTS = {e.name: e for e in (METAWORLD, ALOHA)}
 

@@ -18,8 +18,8 @@ method and training seed the script runs LeRobot's own command-line tools as sub
 ``OMP_NUM_THREADS=1``), ``--jobs`` pipelines at a time:
 
 * ``baat``: ``lerobot-baat-train-tokenizer`` (the embodiment's tokenizer preset,
-  ``--tokenizer.align_weight=0.1``), then ``lerobot-train --config_path=configs/baat_metaworld_<preset>.yaml
-  --policy.tokenizer_path=...`` (the policy preset of both embodiments; the harness sets steps, batch and
+  ``--tokenizer.align_weight=0.1``), then ``lerobot-train --config_path=configs/baat_<metaworld|aloha>_<preset>.yaml
+  --policy.tokenizer_path=...`` (each embodiment its own policy preset; the harness sets steps, batch and
   lr). ``baat_noalign``: the same with ``--tokenizer.align_weight=0`` (its own tokenizer and its own policy).
 * ``act``: ``lerobot-train --policy.type=act`` at width 128 (2 encoder layers, 1 decoder layer, a
   2-layer VAE encoder; ~1.1M parameters), chunk 20, 16 executed steps, no camera backbone.
@@ -140,7 +140,6 @@ DIFFUSION_FLAGS = [
 ]
 MLP_BC_FLAGS = ["--policy.type=mlp_bc"]
 CONFIGS_DIR = REPO_ROOT / "configs"  # every BAAT preset lives here (issue 10: one source per preset)
-BAAT_POLICY_PRESET = "baat_metaworld_{preset}.yaml"  # both embodiments (ALOHA with the harness's steps and lr)
 LOG_NOISE = ("torchcodec", "libav", "FFmpeg", "load_library", "ctypes", "_dlopen", "direct cause", "Could not load")
 
 
@@ -319,9 +318,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     tok_cfg = emb.tokenizer_config(CONFIGS_DIR, args.preset) if trains_tokenizer else None
     baat_cfg = None
     if any(m in AR_METHODS for m in methods):
-        baat_cfg = CONFIGS_DIR / BAAT_POLICY_PRESET.format(preset=args.preset)
-        if not baat_cfg.is_file():
-            raise FileNotFoundError(f"--preset: no BAAT policy preset {baat_cfg.name} in {CONFIGS_DIR}")
+        baat_cfg = emb.policy_config(CONFIGS_DIR, args.preset)
     return Settings(
         dataset_root=args.dataset_root.resolve(), repo_id=args.repo_id, embodiment=emb, tasks=tasks,
         task_names=task_names, out=args.out.resolve(), preset=args.preset,

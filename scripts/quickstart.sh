@@ -28,7 +28,6 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 
-POLICY_FLAGS=()  # lerobot-train flags on top of configs/baat_metaworld_<preset>.yaml
 case "$EMBODIMENT" in
   metaworld)
     case "$PRESET" in
@@ -44,10 +43,8 @@ case "$EMBODIMENT" in
   aloha)
     case "$PRESET" in
       smoke) TASKS="transfer_cube"; DEMOS=3; EVAL_EPISODES=2; EVAL_BATCH=2; EPISODE_LENGTH=400 ;;
-      # The measured recipe (docs/results/aloha/run_baat.sh, run_eval.sh): the MetaWorld cpu policy preset
-      # (batch 64, one data worker, lr 1e-3) for 2000 steps.
-      cpu)   TASKS="transfer_cube"; DEMOS=30; EVAL_EPISODES=20; EVAL_BATCH=10; EPISODE_LENGTH=400
-             POLICY_FLAGS=(--steps=2000 --save_freq=2000) ;;
+      # The measured recipe is configs/baat_aloha_cpu.yaml (docs/results/aloha/run3_unimodal_demos/).
+      cpu)   TASKS="transfer_cube"; DEMOS=30; EVAL_EPISODES=20; EVAL_BATCH=10; EPISODE_LENGTH=400 ;;
       *) echo "quickstart.sh: --preset for --embodiment aloha must be one of smoke, cpu; got '${PRESET}'" >&2; exit 2 ;;
     esac
     EVAL_NO_VIDEO="--env.render_mode=null"  # no camera at all: aloha_state renders only for videos
@@ -63,19 +60,19 @@ if [[ -e "$OUT" ]]; then
 fi
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
 PY="${PYTHON:-python}"
-# The recorder, env type and tokenizer preset of the embodiment (lerobot_baat.embodiments; a missing
+# The recorder, env type, tokenizer and policy presets of the embodiment (lerobot_baat.embodiments; a missing
 # preset file is an error here, before anything runs).
 EMB=$("$PY" - "$EMBODIMENT" "$HERE/configs" "$PRESET" <<'EOF'
 import sys
 from lerobot_baat.embodiments import get_embodiment
 try:
     emb = get_embodiment(sys.argv[1], "--embodiment")
-    print(emb.recorder, emb.env_type, emb.tokenizer_config(sys.argv[2], sys.argv[3]))
+    print(emb.recorder, emb.env_type, emb.tokenizer_config(sys.argv[2], sys.argv[3]), emb.policy_config(sys.argv[2], sys.argv[3]))
 except (ValueError, FileNotFoundError) as err:
     sys.exit(f"quickstart.sh: {err}")
 EOF
 ) || exit 2
-read -r RECORDER ENV_TYPE TOKENIZER_CONFIG <<< "${EMB##*$'\n'}"  # its last line
+read -r RECORDER ENV_TYPE TOKENIZER_CONFIG POLICY_CONFIG <<< "${EMB##*$'\n'}"  # its last line
 mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
 REPO_ID="local/${EMBODIMENT}_${PRESET}"
@@ -113,9 +110,9 @@ run tokenizer lerobot-baat-train-tokenizer --config_path="$TOKENIZER_CONFIG" \
 run replay "$PY" -m lerobot_baat.replay_sr --tokenizer="$OUT/tokenizer/tokenizer" --dataset_root="$OUT/data" \
   --repo_id="$REPO_ID" --max_episodes_per_task=3 --out="$OUT/replay_sr.json"
 
-run policy lerobot-train --config_path="$HERE/configs/baat_metaworld_${PRESET}.yaml" \
+run policy lerobot-train --config_path="$POLICY_CONFIG" \
   --policy.tokenizer_path="$OUT/tokenizer/tokenizer" --dataset.repo_id="$REPO_ID" --dataset.root="$OUT/data" \
-  --output_dir="$OUT/policy" --job_name="baat_${NAME}" ${POLICY_FLAGS[@]+"${POLICY_FLAGS[@]}"}
+  --output_dir="$OUT/policy" --job_name="baat_${NAME}"
 
 run eval lerobot-eval --policy.path="$OUT/policy/checkpoints/last/pretrained_model" \
   --env.type="$ENV_TYPE" --env.task="$TASKS" --env.episode_length="$EPISODE_LENGTH" \

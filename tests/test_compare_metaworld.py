@@ -166,7 +166,7 @@ def test_dry_run_on_an_aloha_dataset_is_the_measured_aloha_recipe(compare, aloha
                       "act": "--policy.optimizer_lr=0.0003", "mlp_bc": "--policy.optimizer_lr=0.01",
                       "diffusion": "--policy.optimizer_lr=0.0003"}
         baat = next(c for c in trains if "--job_name=baat_s1000" in c)
-        assert f"--config_path={compare.REPO_ROOT / 'configs' / 'baat_metaworld_cpu.yaml'}" in baat
+        assert f"--config_path={compare.REPO_ROOT / 'configs' / 'baat_aloha_cpu.yaml'}" in baat
         assert "--policy.scheduler_warmup_steps=200" in baat
         act = next(c for c in trains if "--job_name=act_s1000" in c)
         assert set(compare.ACT_FLAGS) <= set(act)
@@ -184,6 +184,7 @@ def test_metaworld_keeps_its_own_presets_and_learning_rates(compare, demos, tmp_
     assert f"--config_path={compare.REPO_ROOT / 'configs' / 'tokenizer_smoke.yaml'}" in tok
     baat, act = sorted(cmds["lerobot-train"], key=lambda c: "--policy.type=act" in c)
     assert {"--steps=30", "--batch_size=32", "--num_workers=0", "--policy.optimizer_lr=0.01"} <= set(baat)
+    assert f"--config_path={compare.REPO_ROOT / 'configs' / 'baat_metaworld_smoke.yaml'}" in baat
     assert "--policy.optimizer_lr=0.0003" in act
     assert all("--env.episode_length=200" in c and "--env.type=metaworld_state" in c for c in cmds["lerobot-eval"])
 
