@@ -32,7 +32,10 @@ for lr in 3e-3 1e-2; do TOKENIZER=$TOK LR=$lr bash $R/run_baat.sh baat_mlp_lr$lr
 .venv/bin/lerobot-baat-train-tokenizer --tokenizer.kind=bin --dataset.repo_id=local/aloha_transfer_cube --dataset.root=$ALOHA_OUT/data \
   --output_dir=$ALOHA_OUT/baat_bin/bin --seed=1000 --device=cpu
 TOKENIZER=$ALOHA_OUT/baat_bin/bin/tokenizer bash $R/run_baat.sh baat_bin && bash $R/run_eval.sh $ALOHA_OUT/baat_bin
-# dropout 0 (ACT's setting): lerobot-train as in run_baat.sh plus --policy.dropout=0.0 (outputs/aloha3/baat_mlp_do0)
+# dropout 0 (ACT's setting; now configs/baat_aloha_cpu.yaml)
+for s in 1000 1001; do n=baat_mlp_do0; [[ $s == 1000 ]] || n=baat_mlp_do0_s$s
+  TOKENIZER=$TOK SEED=$s POLICY_FLAGS="--policy.dropout=0.0" bash $R/run_baat.sh $n && bash $R/run_eval.sh $ALOHA_OUT/$n \
+    && EVAL_SEED=2000 bash $R/run_eval.sh $ALOHA_OUT/$n; done
 # The second evaluation set (tuning seeds) for every policy:
 for d in act act_s1001 baat_mlp baat_mlp_s1001 baat_mlp_lr3e-3 baat_mlp_lr1e-2; do
   EVAL_SEED=2000 bash $R/run_eval.sh $ALOHA_OUT/$d
