@@ -28,6 +28,15 @@ import torch
 VARIANTS = ("executed", "state_first", "none", "state_all")
 
 
+def parse_variants(text: str) -> list[str]:
+    """A comma list of history variants (``--variants``) -> names; ValueError naming the flag if invalid."""
+    variants = [v.strip() for v in str(text).split(",") if v.strip()]
+    bad = [v for v in variants if v not in VARIANTS]
+    if bad or not variants:
+        raise ValueError(f"--variants: expected a comma list of {list(VARIANTS)}, got {bad or variants}")
+    return variants
+
+
 def load_policy(path: str | Path):
     """(BAATPolicy in eval mode, its pre-processor) from a ``pretrained_model`` folder."""
     import lerobot_baat  # noqa: F401  (registers baat)

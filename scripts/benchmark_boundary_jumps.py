@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_baat.closed_loop import VARIANTS, load_policy, run_episode
+from lerobot_baat.closed_loop import load_policy, parse_variants, run_episode
 
 logger = logging.getLogger("benchmark_boundary_jumps")
 QUANTILES = (50, 95, 99)
@@ -47,10 +47,10 @@ def parse_args(argv=None):
     p.add_argument("--replan", type=int, default=None, help="steps executed per chunk (default n_action_steps)")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
-    args.variants = [v.strip() for v in args.variants.split(",") if v.strip()]
-    bad = [v for v in args.variants if v not in VARIANTS]
-    if bad or not args.variants:
-        p.error(f"--variants: expected a comma list of {list(VARIANTS)}, got {bad or args.variants}")
+    try:
+        args.variants = parse_variants(args.variants)
+    except ValueError as err:
+        p.error(str(err))
     if args.episodes < 1 or (args.episode_length is not None and args.episode_length < 1):
         p.error("--episodes and --episode-length must be >= 1")
     return args
