@@ -17,6 +17,6 @@ policy:
   n_layers: 2
   n_heads: 4
   dim_feedforward: 512
-  dropout: 0.1
+  dropout: 0.0  # 0.1 until 2026-12-15: MT50 49.8% -> 55.0% at 0.0 (seed 1000), ALOHA 63/80 -> 72/80
   optimizer_lr: 0.001
   scheduler_warmup_steps: 200
