@@ -135,8 +135,13 @@ def read_seeds_file(root: str | Path, field_name: str = "dataset_root") -> dict:
 
 def recorded_embodiment(root: str | Path, field_name: str = "dataset_root") -> Embodiment:
     """The embodiment whose recorder wrote the dataset at ``root``."""
+    return embodiment_of_seeds(read_seeds_file(root, field_name), root)
+
+
+def embodiment_of_seeds(seeds: dict, root: str | Path) -> Embodiment:
+    """The embodiment whose recorder wrote ``seeds`` (the seeds file of the dataset at ``root``)."""
     # The first MetaWorld seeds files had no recorder name.
-    recorder = read_seeds_file(root, field_name).get("recorder", METAWORLD.recorder)
+    recorder = seeds.get("recorder", METAWORLD.recorder)
     for emb in EMBODIMENTS.values():
         if emb.recorder == recorder:
             return emb

@@ -39,10 +39,9 @@ logger = logging.getLogger(__name__)
 HISTORIES = ("executed", "true", "none")
 
 
-def recorded_embodiment(root: str | Path) -> tuple[list[dict], type, callable]:
-    """(per-episode records, env class, replay_success) of a dataset written by one of our recorders."""
-    embodiment = embodiments.recorded_embodiment(root)
-    return embodiments.read_seeds_file(root)["episodes"], embodiment.env_class(), embodiment.replay_success
+def check_history(history: str) -> None:
+    if history not in HISTORIES:
+        raise ValueError(f"history: expected one of {list(HISTORIES)}, got {history!r}")
 
 
 @torch.no_grad()
@@ -50,8 +49,7 @@ def reconstruct_episode(
     tokenizer: ActionTokenizer, actions: np.ndarray, n_action_steps: int, history: str = "executed"
 ) -> tuple[np.ndarray, float]:
     """(T, D) demo actions -> (T, D) executed reconstruction and its MSE in normalized units."""
-    if history not in HISTORIES:
-        raise ValueError(f"history: expected one of {list(HISTORIES)}, got {history!r}")
+    check_history(history)
     h = tokenizer.config.horizon
     t_len = len(actions)
     acts = torch.from_numpy(actions).float()
@@ -87,9 +85,10 @@ def replay_success_rate(
         raise ValueError("replay_success_rate needs a tokenizer or a reconstruct function, got neither")
     if tokenizer is not None and not 1 <= n_action_steps <= tokenizer.config.horizon:
         raise ValueError(f"n_action_steps must be in [1, {tokenizer.config.horizon}], got {n_action_steps}")
-    if history not in HISTORIES:
-        raise ValueError(f"history: expected one of {list(HISTORIES)}, got {history!r}")
-    records, env_class, replay_success = recorded_embodiment(root)
+    check_history(history)
+    seeds = embodiments.read_seeds_file(root)
+    embodiment = embodiments.embodiment_of_seeds(seeds, root)
+    env_class, replay_success = embodiment.env_class(), embodiment.replay_success
     data = load_episode_actions(repo_id, root)
     bounds = {ep: (s, e) for ep, s, e in data.episode_bounds()}
     per_task: dict[str, list[float]] = defaultdict(list)
@@ -99,7 +98,7 @@ def replay_success_rate(
     if reconstruct is None:
         def reconstruct(actions):
             return reconstruct_episode(tokenizer, actions, n_action_steps, history)
-    for rec in tqdm(records, desc="replay"):
+    for rec in tqdm(seeds["episodes"], desc="replay"):
         task = rec["task"]
         if keep is not None and rec["episode_index"] not in keep:
             continue
