@@ -15,23 +15,23 @@ try:
 except ImportError as err:  # pragma: no cover - a packaging error, not a runtime path
     raise ImportError("lerobot_baat needs LeRobot: pip install 'lerobot[training]>=0.6.1,<0.7'") from err
 
-from lerobot_baat.bin_tokenizer import BinTokenizer
-from lerobot_baat.configuration_baat import BAATConfig
-from lerobot_baat.envs.aloha_state import AlohaStateEnvConfig
-from lerobot_baat.envs.metaworld_state import MetaworldStateEnvConfig
-from lerobot_baat.fsq import FSQ
-from lerobot_baat.mlp_bc.configuration_mlp_bc import MLPBCConfig
-from lerobot_baat.processor_baat import BAATActionTokenizerStep, make_baat_pre_post_processors
-from lerobot_baat.schedulers import BAATTwoStageSchedulerConfig
-from lerobot_baat.tokenizer import BAATTokenizer
-from lerobot_baat.tokenizer_base import ActionTokenizer
-from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+from lerobot_baat.baselines.mlp_bc.configuration_mlp_bc import MLPBCConfig
+from lerobot_baat.benchmark.envs.aloha_state import AlohaStateEnvConfig
+from lerobot_baat.benchmark.envs.metaworld_state import MetaworldStateEnvConfig
+from lerobot_baat.policy.configuration_baat import BAATConfig
+from lerobot_baat.policy.processor_baat import BAATActionTokenizerStep, make_baat_pre_post_processors
+from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer.base import ActionTokenizer
+from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.fsq import FSQ
 
 
 def __getattr__(name: str):
     # The policy class pulls in torchvision; import it on first use, as LeRobot's factory does.
     if name == "BAATPolicy":
-        from lerobot_baat.modeling_baat import BAATPolicy
+        from lerobot_baat.policy.modeling_baat import BAATPolicy
 
         return BAATPolicy
     raise AttributeError(name)

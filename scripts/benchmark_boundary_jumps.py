@@ -7,7 +7,7 @@
 
 The dataset's recorder picks the env (``metaworld_state`` or ``aloha_state``, as in the comparison
 harness); evaluation seeds ``--seed ..`` must be ones the demonstrations did not use. Each task runs
-``--episodes`` episodes per history variant (``lerobot_baat.closed_loop``: ``executed`` = history on, what
+``--episodes`` episodes per history variant (``lerobot_baat.benchmark.closed_loop``: ``executed`` = history on, what
 ``select_action`` does; ``none`` = history off), replanning every ``--replan`` steps (default: the
 policy's ``n_action_steps``). At every replanning but an episode's first chunk it records the jump
 ``|a_first(new chunk) - a_last(previous executed)|`` (Euclidean norm over the action dims), in raw units
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_baat.closed_loop import load_policy, parse_variants, run_episode
+from lerobot_baat.benchmark.closed_loop import load_policy, parse_variants, run_episode
 
 logger = logging.getLogger("benchmark_boundary_jumps")
 QUANTILES = (50, 95, 99)
@@ -67,7 +67,7 @@ def demo_step_changes(repo_id: str, root: Path, task_descriptions: set[str], loc
     """|a_{t+1} - a_t| within each demonstration of the given tasks: {"raw": [...], "norm": [...], "episodes"}."""
     from lerobot.datasets import LeRobotDatasetMetadata
 
-    from lerobot_baat.chunks import load_episode_actions
+    from lerobot_baat.tokenizer.chunks import load_episode_actions
 
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     task_ids = {int(meta.tasks.loc[d, "task_index"]) for d in task_descriptions if d in meta.tasks.index}
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     args = parse_args(argv)
     torch.set_num_threads(1)
-    from lerobot_baat.embodiments import recorded_embodiment
+    from lerobot_baat.benchmark.embodiments import recorded_embodiment
 
     emb = recorded_embodiment(args.dataset_root, "--dataset-root")
     tasks = emb.task_list(args.tasks or emb.default_tasks, "--tasks")

@@ -40,13 +40,13 @@ def stats(dim: int) -> dict:
 
 def make_policies(args, device: str):
     """(name, policy, n_action_steps) for each benchmarked configuration."""
-    import lerobot_baat  # noqa: F401
     from lerobot.policies.act.configuration_act import ACTConfig
     from lerobot.policies.act.modeling_act import ACTPolicy
 
-    from lerobot_baat.configuration_baat import BAATConfig
-    from lerobot_baat.modeling_baat import BAATPolicy
-    from lerobot_baat.tokenizer_config import tokenizer_config_from_yaml
+    import lerobot_baat  # noqa: F401
+    from lerobot_baat.policy.configuration_baat import BAATConfig
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
+    from lerobot_baat.tokenizer.config import tokenizer_config_from_yaml
 
     inputs, outputs = features(args.state_dim, args.env_dim, args.action_dim)
     ds_stats = {"action": stats(args.action_dim)}

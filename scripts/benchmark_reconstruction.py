@@ -124,7 +124,7 @@ def tokenizer_split(preset: Path, args) -> tuple:
     """The data and the train / held-out episodes exactly as the tokenizer CLI splits them."""
     import yaml
 
-    from lerobot_baat.chunks import load_episode_actions, split_episodes
+    from lerobot_baat.tokenizer.chunks import load_episode_actions, split_episodes
 
     cfg = yaml.safe_load(preset.read_text())
     data = load_episode_actions(args.repo_id, str(args.dataset_root))
@@ -134,7 +134,7 @@ def tokenizer_split(preset: Path, args) -> tuple:
 
 
 def chunk_array(data, episodes, horizon: int, max_chunks: int) -> np.ndarray:
-    from lerobot_baat.chunks import ChunkSampler
+    from lerobot_baat.tokenizer.chunks import ChunkSampler
 
     sampler = ChunkSampler(data, horizon, episodes=episodes)
     n = min(len(sampler), max_chunks)
@@ -161,8 +161,8 @@ def window_reconstruction(code, normalize, horizon: int, n_exec: int):
 
 def reference_rows(args, preset: Path, tokenizer_dir: Path | None) -> list[dict]:
     """Ground truth, 256 bins, PCA-k and the rate-distortion bound, with replay rates for the codes."""
-    from lerobot_baat.tokenizer import normalization_from_actions
-    from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+    from lerobot_baat.tokenizer.baat_tokenizer import normalization_from_actions
+    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
 
     data, train_eps, eval_eps = tokenizer_split(preset, args)
     base = BAATTokenizerConfig()
@@ -205,7 +205,7 @@ def _replay_columns(args, eval_eps, code, normalize, unnormalize) -> dict:
 def replay_columns(args, eval_eps, tokenizer=None, reconstruct=None) -> dict:
     """Replay SR, its episode count and replay MSE on the held-out demos and on up to
     `--replay-train-per-task` training demos per task, as `replay_<split>[_n|_mse]` columns."""
-    from lerobot_baat.replay_sr import replay_success_rate
+    from lerobot_baat.benchmark.replay_sr import replay_success_rate
 
     out = {}
     for split, eps, per_task in (("held_out", eval_eps, None), ("train", None, args.replay_train_per_task)):
@@ -255,8 +255,8 @@ def train_variant(args, preset: Path, name: str, variant: Variant) -> float:
 def evaluate_variant(args, preset: Path, name: str, steps: int, train_seconds: float) -> dict:
     """Held-out MSE, boundary jumps, MAE and replay rates of one trained variant at `steps` decoder steps."""
     torch.set_num_threads(args.threads)
-    from lerobot_baat.metrics import evaluate_tokenizer
-    from lerobot_baat.tokenizer import BAATTokenizer
+    from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
+    from lerobot_baat.tokenizer.metrics import evaluate_tokenizer
 
     tok = BAATTokenizer.from_pretrained(args.out / f"tok_{name}" / "tokenizer")
     if tok.config.decoder != "transformer":

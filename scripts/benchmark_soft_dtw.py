@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Benchmark lerobot_baat.soft_dtw.pairwise_soft_dtw against two baselines.
+"""Benchmark lerobot_baat.tokenizer.soft_dtw.pairwise_soft_dtw against two baselines.
 
 Baselines:
 - tslearn's ``soft_dtw`` (numba, float64), called pair by pair on a random subset of pairs and
@@ -30,10 +30,10 @@ import numpy as np
 import torch
 
 try:
-    from lerobot_baat.soft_dtw import pairwise_soft_dtw, select_pairs
+    from lerobot_baat.tokenizer.soft_dtw import pairwise_soft_dtw, select_pairs
 except ImportError:  # run from a checkout without `pip install -e .`
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from lerobot_baat.soft_dtw import pairwise_soft_dtw, select_pairs
+    from lerobot_baat.tokenizer.soft_dtw import pairwise_soft_dtw, select_pairs
 
 logger = logging.getLogger("benchmark_soft_dtw")
 

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import torch
 
-from lerobot_baat.alignment import select_alignment_pairs
-from lerobot_baat.token_cache import OfflineTokenCache
-from lerobot_baat.tokenizer import BAATTokenizer
-from lerobot_baat.tokenizer_config import BAATTokenizerConfig, tokenizer_config_from_yaml
+from lerobot_baat.policy.token_cache import OfflineTokenCache
+from lerobot_baat.tokenizer.alignment import select_alignment_pairs
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig, tokenizer_config_from_yaml
 
 logger = logging.getLogger("benchmark_tokenizer")
 

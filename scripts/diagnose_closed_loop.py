@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_baat.closed_loop import binomial_se, load_policy, parse_variants, run_episode
+from lerobot_baat.benchmark.closed_loop import binomial_se, load_policy, parse_variants, run_episode
 
 logger = logging.getLogger("diagnose_closed_loop")
 
@@ -112,7 +112,7 @@ def offline_error(policy, pre, dataset_root: Path, repo_id: str, n_frames: int) 
 
 # ------------------------------------------------------------------------------------------- closed loop
 def closed_loop(policy, pre, task: str, seeds: list[int], variant: str, replan: int, episode_length: int) -> dict:
-    from lerobot_baat.envs.aloha_state import AlohaStateEnv
+    from lerobot_baat.benchmark.envs.aloha_state import AlohaStateEnv
 
     env = AlohaStateEnv(task=task, render_mode=None, episode_length=episode_length)
     results = []
@@ -128,7 +128,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     args = parse_args(argv)
     torch.set_num_threads(1)
-    from lerobot_baat.record_aloha import load_recorded_seeds
+    from lerobot_baat.benchmark.record_aloha import load_recorded_seeds
 
     demo_seeds = {s for seeds in load_recorded_seeds(args.dataset_root, include_dropped=True).values() for s in seeds}
     seeds = list(range(args.seed, args.seed + args.episodes))

@@ -60,11 +60,11 @@ if [[ -e "$OUT" ]]; then
 fi
 export HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
 PY="${PYTHON:-python}"
-# The recorder, env type, tokenizer and policy presets of the embodiment (lerobot_baat.embodiments; a missing
+# The recorder, env type, tokenizer and policy presets of the embodiment (lerobot_baat.benchmark.embodiments; a missing
 # preset file is an error here, before anything runs).
 EMB=$("$PY" - "$EMBODIMENT" "$HERE/configs" "$PRESET" <<'EOF'
 import sys
-from lerobot_baat.embodiments import get_embodiment
+from lerobot_baat.benchmark.embodiments import get_embodiment
 try:
     emb = get_embodiment(sys.argv[1], "--embodiment")
     print(emb.recorder, emb.env_type, emb.tokenizer_config(sys.argv[2], sys.argv[3]), emb.policy_config(sys.argv[2], sys.argv[3]))
@@ -95,7 +95,7 @@ run record "$RECORDER" --tasks="$TASKS" --episodes_per_task="$DEMOS" \
 
 "$PY" - "$OUT/data" "$EVAL_SEED" "$EVAL_EPISODES" <<'EOF'
 import sys
-from lerobot_baat.embodiments import recorded_embodiment
+from lerobot_baat.benchmark.embodiments import recorded_embodiment
 seeds = recorded_embodiment(sys.argv[1]).load_recorded_seeds(sys.argv[1], include_dropped=True)
 used = {s for task_seeds in seeds.values() for s in task_seeds}
 start, n = int(sys.argv[2]), int(sys.argv[3])
@@ -107,7 +107,7 @@ EOF
 run tokenizer lerobot-baat-train-tokenizer --config_path="$TOKENIZER_CONFIG" \
   --dataset.repo_id="$REPO_ID" --dataset.root="$OUT/data" --output_dir="$OUT/tokenizer"
 
-run replay "$PY" -m lerobot_baat.replay_sr --tokenizer="$OUT/tokenizer/tokenizer" --dataset_root="$OUT/data" \
+run replay "$PY" -m lerobot_baat.benchmark.replay_sr --tokenizer="$OUT/tokenizer/tokenizer" --dataset_root="$OUT/data" \
   --repo_id="$REPO_ID" --max_episodes_per_task=3 --out="$OUT/replay_sr.json"
 
 run policy lerobot-train --config_path="$POLICY_CONFIG" \
@@ -122,8 +122,8 @@ run eval lerobot-eval --policy.path="$OUT/policy/checkpoints/last/pretrained_mod
 "$PY" - "$OUT" "$PRESET" "$TASKS" "$DEMOS" "$EVAL_EPISODES" "$EVAL_SEED" "$EMBODIMENT" <<'EOF'
 import json, os, platform, sys
 from pathlib import Path
-from lerobot_baat.embodiments import get_embodiment
-from lerobot_baat.metaworld_report import load_eval_info, write_report
+from lerobot_baat.benchmark.embodiments import get_embodiment
+from lerobot_baat.benchmark.report import load_eval_info, write_report
 out, preset, tasks, demos, n_eval, seed, embodiment = sys.argv[1:]
 emb = get_embodiment(embodiment)
 times = dict(line.split() for line in Path(out, "timings.txt").read_text().splitlines())

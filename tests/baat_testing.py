@@ -52,7 +52,7 @@ def make_dataset(root, repo_id="local/baat_tiny", num_episodes=6, lengths=(40, 6
 
 
 def tiny_tokenizer_config(**overrides):
-    from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
 
     values = dict(
         horizon=8, num_slots=4, d_model=32, encoder_layers=1, decoder_layers=1, n_heads=2,
@@ -79,7 +79,7 @@ def load_script(name: str):
 
 def record_reach_demos(root, repo_id: str):
     """One scripted reach-v3 demonstration recorded from seed 2000 (seeds 2000.. are the recorder's)."""
-    from lerobot_baat.record_metaworld import parse_args, record_metaworld
+    from lerobot_baat.benchmark.record_metaworld import parse_args, record_metaworld
 
     record_metaworld(parse_args(["--tasks=reach-v3", "--episodes_per_task=1", f"--root={root}", "--seed=2000",
                                  f"--repo_id={repo_id}"]))

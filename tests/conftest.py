@@ -11,9 +11,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 import pytest
 import torch
-
 from baat_testing import make_dataset
-
 
 # Tiny models are dominated by per-op overhead: one thread is faster and immune to oversubscription.
 torch.set_num_threads(1)

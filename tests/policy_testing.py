@@ -7,7 +7,7 @@ from baat_testing import tiny_tokenizer_config
 
 
 def tiny_policy_config(**overrides):
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     values = dict(
         tokenizer=tiny_tokenizer_config(), tokenizer_steps=30, n_action_steps=6, dim_model=32, n_layers=1,

@@ -1,7 +1,7 @@
 import torch
-
-from lerobot_baat.alignment import alignment_loss, matching_sequences, select_alignment_pairs
 from baat_testing import tiny_tokenizer_config
+
+from lerobot_baat.tokenizer.alignment import alignment_loss, matching_sequences, select_alignment_pairs
 
 
 def test_alignment_loss_value_on_hand_made_pair():

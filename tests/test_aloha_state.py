@@ -10,22 +10,21 @@ import numpy as np
 import pytest
 from lerobot.datasets import LeRobotDataset
 
-from lerobot_baat.envs.aloha_state import (
+from lerobot_baat.benchmark.aloha_experts import run_scripted_episode, scripted_joint_targets
+from lerobot_baat.benchmark.envs.aloha_state import (
     ACTION_NAMES,
-    AlohaStateEnv,
-    AlohaStateEnvConfig,
     MAX_REWARD,
     START_ARM_POSE,
+    AlohaStateEnv,
+    AlohaStateEnvConfig,
     replay_success,
 )
-from lerobot_baat.record_aloha import (
+from lerobot_baat.benchmark.record_aloha import (
     SEEDS_FILE,
     load_recorded_seeds,
     main,
     parse_args,
     record_aloha,
-    run_scripted_episode,
-    scripted_joint_targets,
 )
 
 SEED = 100_000
@@ -154,7 +153,7 @@ def test_reward_stages_and_success_need_the_cube_off_the_table(env):
     """gym_aloha's staged reward, on contact sets (MuJoCo's data.contact replaced by plain pairs)."""
     from types import SimpleNamespace
 
-    from lerobot_baat.envs.aloha_state import _ContactReward
+    from lerobot_baat.benchmark.envs.aloha_state import _ContactReward
 
     env.reset(seed=0)
     fn = _ContactReward(env.model, "transfer_cube")
@@ -176,7 +175,7 @@ def test_left_gripper_on_a_cube_on_the_table_is_stage_3_not_success(env):
     """The left fingers around the cube while it rests on the table: reward 3, no success, no termination."""
     import mujoco
 
-    from lerobot_baat.record_aloha import ArmIK, _axis_quat
+    from lerobot_baat.benchmark.aloha_experts import ArmIK, _axis_quat
 
     obs, _ = env.reset(seed=0)
     data = env.data
@@ -254,7 +253,7 @@ def test_recorder_writes_a_loadable_dataset_with_seeds(recorded, env):
 def test_replay_sr_runs_on_aloha_demos(recorded):
     """replay_sr reads the recorder from the seeds file and replays in aloha_state: the demos replay, a
     reconstruction that holds the start pose does not."""
-    from lerobot_baat.replay_sr import replay_success_rate
+    from lerobot_baat.benchmark.replay_sr import replay_success_rate
 
     exact = replay_success_rate(None, "local/aloha_t", str(recorded), reconstruct=lambda a: (a, 0.0))
     assert exact["n_episodes"] == 2 and exact["replay_success_rate"] == 1.0 == exact["ground_truth_replay_success_rate"]

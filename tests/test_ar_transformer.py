@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lerobot_baat.ar_transformer import FactorizedARTransformer
+from lerobot_baat.policy.ar_transformer import FactorizedARTransformer
 
 LEVELS = (8, 5, 5, 5)
 L = 6

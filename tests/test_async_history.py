@@ -12,7 +12,6 @@ import pickle
 
 import pytest
 import torch
-
 from policy_testing import tiny_policy_config
 
 STATE_DIM, ACTION_DIM, N = 4, 4, 6  # N = the client's actions_per_chunk
@@ -25,7 +24,7 @@ def checkpoint(tmp_path_factory):
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_baat.modeling_baat import BAATPolicy
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     torch.manual_seed(0)
     cfg = tiny_policy_config()
@@ -54,9 +53,9 @@ def checkpoint(tmp_path_factory):
 def served(checkpoint, tmp_path_factory):
     """(port, server object) of a running BAATPolicyServer; LeRobot's logger writes logs/ into the cwd."""
     import os
+    from concurrent import futures
 
     import grpc
-    from concurrent import futures
 
     cwd = os.getcwd()
     os.chdir(tmp_path_factory.mktemp("server_cwd"))
@@ -64,7 +63,7 @@ def served(checkpoint, tmp_path_factory):
         from lerobot.async_inference.configs import PolicyServerConfig
         from lerobot.transport import services_pb2_grpc
 
-        from lerobot_baat.policy_server import BAATPolicyServer, admit_baat
+        from lerobot_baat.policy.server import BAATPolicyServer, admit_baat
 
         admit_baat()
         cfg = PolicyServerConfig(host="127.0.0.1", port=1, fps=30, inference_latency=0.0, obs_queue_timeout=5)
@@ -130,7 +129,7 @@ def local(checkpoint):
     from lerobot.async_inference.helpers import raw_observation_to_observation
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_baat.modeling_baat import BAATPolicy
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     policy = BAATPolicy.from_pretrained(str(checkpoint))
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))

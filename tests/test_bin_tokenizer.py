@@ -22,12 +22,17 @@ from baat_testing import tiny_tokenizer_config
 from policy_testing import batches, build, make_optim, tiny_policy_config, train_steps
 
 import lerobot_baat  # noqa: F401  (registers the tokenizer kinds and the policy)
-from lerobot_baat.bin_tokenizer import BinTokenizer
-from lerobot_baat.chunks import load_episode_actions, split_episodes
-from lerobot_baat.tokenizer import BAATTokenizer
-from lerobot_baat.tokenizer_base import ActionTokenizer, make_tokenizer
-from lerobot_baat.tokenizer_config import ADDED_LATER, BAATTokenizerConfig
-from lerobot_baat.train_tokenizer import TokenizerDatasetConfig, TrainTokenizerConfig, build_tokenizer, train_tokenizer
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer.base import ActionTokenizer, make_tokenizer
+from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
+from lerobot_baat.tokenizer.chunks import load_episode_actions, split_episodes
+from lerobot_baat.tokenizer.config import ADDED_LATER, BAATTokenizerConfig
+from lerobot_baat.tokenizer.train import (
+    TokenizerDatasetConfig,
+    TrainTokenizerConfig,
+    build_tokenizer,
+    train_tokenizer,
+)
 
 H, D = 8, 4
 LOW = torch.tensor([-2.0, 0.0, 10.0, -0.5])
@@ -275,7 +280,7 @@ def test_policy_fits_bins_from_dataset_stats_and_trains_from_the_first_step(tiny
 def test_bin_policy_without_statistics_takes_them_from_the_first_batch():
     from lerobot.configs.types import FeatureType, PolicyFeature
 
-    from lerobot_baat.modeling_baat import BAATPolicy
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     cfg = tiny_policy_config(
         tokenizer=BAATTokenizerConfig(kind="bin", horizon=H, num_bins=32, normalization="min_max"), use_task=False,
@@ -302,7 +307,7 @@ POLICY = ["--policy.n_action_steps=6", "--policy.dim_model=32", "--policy.n_laye
 def test_lerobot_train_on_bin_tokens_saves_reloads_and_predicts(tiny_dataset, fitted, tmp_path):
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_baat.modeling_baat import BAATPolicy
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     tok, fit_out = fitted
     repo_id, root = tiny_dataset
@@ -333,11 +338,12 @@ def test_lerobot_train_on_bin_tokens_saves_reloads_and_predicts(tiny_dataset, fi
 
 # ---------------------------------------------------------------- scripts/compare_metaworld.py: the baat_bin row
 def test_compare_harness_baat_bin_row_is_baat_on_a_fitted_bin_tokenizer(tmp_path):
+    import importlib
     import shlex
 
-    from baat_testing import load_script, record_reach_demos
+    from baat_testing import record_reach_demos
 
-    compare = load_script("compare_metaworld")
+    compare = importlib.import_module("lerobot_baat.benchmark.compare")
     assert "baat_bin" not in compare.build_parser().parse_args(["--dataset-root=x", "--repo-id=x", "--out=x"]).methods
     demos = record_reach_demos(tmp_path / "demos", "local/cmp")
     out = tmp_path / "dry"
@@ -365,7 +371,7 @@ def test_help_documents_the_kind_fields(capsys):
 
 
 def test_tokenizer_path_of_a_bin_artifact_decides_the_kind(fitted, tmp_path):
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     path = str(fitted[1] / "tokenizer")
     cfg = BAATConfig(tokenizer_path=path, n_action_steps=6)  # the nested config is the default baat one

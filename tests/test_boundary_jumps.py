@@ -1,4 +1,4 @@
-"""scripts/benchmark_boundary_jumps.py and lerobot_baat.closed_loop on a scripted env and policy (no sim)."""
+"""scripts/benchmark_boundary_jumps.py and lerobot_baat.benchmark.closed_loop on a scripted env and policy (no sim)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
-
 from baat_testing import load_script
 
 H, A, REPLAN, STEPS = 4, 2, 3, 10
@@ -70,9 +69,8 @@ def test_jumps_are_new_first_minus_last_executed(variant):
 
 
 def test_demo_step_changes_of_the_named_tasks(tiny_dataset):
-    from lerobot.datasets import LeRobotDataset
-
     from baat_testing import TASKS
+    from lerobot.datasets import LeRobotDataset
 
     bench = load_script("benchmark_boundary_jumps")
     repo_id, root = tiny_dataset

@@ -1,22 +1,23 @@
-"""scripts/compare_metaworld.py and scripts/sweep_lr_metaworld.py (one harness): input checks and the
+"""The comparison harness and its learning-rate sweep (`lerobot_baat.benchmark.compare` / `.sweep_lr`, behind
+scripts/compare_metaworld.py and scripts/sweep_lr_metaworld.py): input checks and the
 commands they would run (the full runs are documented commands, see the README; the smoke preset takes
 ~5 minutes)."""
 
+import importlib
 import shlex
 
 import pytest
-
-from baat_testing import load_script, record_reach_demos
+from baat_testing import record_reach_demos
 
 
 @pytest.fixture(scope="module")
 def compare():
-    return load_script("compare_metaworld")
+    return importlib.import_module("lerobot_baat.benchmark.compare")
 
 
 @pytest.fixture(scope="module")
 def sweep():
-    return load_script("sweep_lr_metaworld")
+    return importlib.import_module("lerobot_baat.benchmark.sweep_lr")
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +127,7 @@ ALOHA_DEMO_SEED = 3000
 @pytest.fixture(scope="module")
 def aloha_demos(tmp_path_factory):
     """One scripted transfer-cube demonstration recorded from seed 3000."""
-    from lerobot_baat.record_aloha import main as record_aloha
+    from lerobot_baat.benchmark.record_aloha import main as record_aloha
 
     root = tmp_path_factory.mktemp("compare_aloha") / "demos"
     record_aloha([f"--root={root}", "--episodes_per_task=1", "--repo_id=local/cmp_aloha", f"--seed={ALOHA_DEMO_SEED}"])
@@ -241,7 +242,7 @@ def test_aloha_tasks_and_presets_are_checked(compare, aloha_demos, tmp_path, mon
 def test_a_missing_metaworld_preset_file_is_an_error(compare, demos, tmp_path, monkeypatch):
     configs = tmp_path / "configs"
     configs.mkdir()
-    monkeypatch.setattr(compare, "CONFIGS_DIR", configs)
+    monkeypatch.setattr(compare.settings, "CONFIGS_DIR", configs)
     with pytest.raises(FileNotFoundError, match="no BAAT tokenizer preset tokenizer_smoke.yaml for the metaworld"):
         compare.main(args_for(demos, tmp_path / "a", "--methods", "baat", "--dry-run"))
     (configs / "tokenizer_smoke.yaml").write_text("steps: 1\n")

@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 import lerobot_baat  # noqa: F401  (registers baat, metaworld_state)
-from lerobot_baat.train_tokenizer import TrainTokenizerConfig
+from lerobot_baat.tokenizer.train import TrainTokenizerConfig
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 

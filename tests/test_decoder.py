@@ -1,11 +1,11 @@
-"""Tests for lerobot_baat.decoder: the three chunk-decoder variants on tiny CPU configs."""
+"""Tests for lerobot_baat.tokenizer.decoder: the three chunk-decoder variants on tiny CPU configs."""
 
 import math
 
 import pytest
 import torch
 
-from lerobot_baat.decoder import (
+from lerobot_baat.tokenizer.decoder import (
     DECODER_KINDS,
     DiffusionChunkDecoder,
     cosine_alpha_bar,

@@ -3,7 +3,7 @@ import itertools
 import pytest
 import torch
 
-from lerobot_baat.fsq import FSQ
+from lerobot_baat.tokenizer.fsq import FSQ
 
 
 def test_labels_in_range_and_coords_match_labels():

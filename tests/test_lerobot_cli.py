@@ -138,7 +138,7 @@ def test_pretrained_tokenizer_mode(demos, work):
     losses = [float(x) for x in re.findall(r"step:\d+ .*? loss:(\S+)", log)]
     assert losses and all(math.isfinite(x) for x in losses)
     assert len(list(cache.glob("*.safetensors"))) == 1 and not list(cache.glob("*.tmp"))
-    from lerobot_baat.modeling_baat import BAATPolicy
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     policy = BAATPolicy.from_pretrained(str(acc_out / "checkpoints" / "000004" / "pretrained_model"))
     assert int(policy.train_step) == 4
@@ -146,7 +146,7 @@ def test_pretrained_tokenizer_mode(demos, work):
 
 def test_async_server_admits_baat(two_stage, work, monkeypatch):
     """The launcher's server accepts and loads a `baat` checkpoint, and its pipelines yield a chunk."""
-    from lerobot_baat.policy_server import admit_baat
+    from lerobot_baat.policy.server import admit_baat
 
     monkeypatch.chdir(work)  # LeRobot's server writes logs/ into the working directory
 

@@ -15,11 +15,11 @@ import inspect
 
 import pytest
 import torch
+from baat_testing import tiny_tokenizer_config
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import get_policy_class, make_policy_config
 from lerobot.utils.constants import ACTION, DEFAULT_FEATURES, OBS_IMAGES, OBS_STATE
 from lerobot.utils.feature_utils import dataset_to_policy_features
-from baat_testing import tiny_tokenizer_config
 from policy_testing import tiny_policy_config
 
 import lerobot_baat  # noqa: F401  (registers "baat" and "mlp_bc")
@@ -115,7 +115,7 @@ def action_batch(b=16, h=8, seed=0, mean=5.0, std=3.0):
 
 
 def test_baat_without_statistics_refuses_to_act_even_after_reload(tmp_path):
-    from lerobot_baat.modeling_baat import BAATPolicy
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     policy = BAATPolicy(state_only_config())
     assert not policy.has_action_statistics
@@ -136,7 +136,7 @@ def test_baat_without_statistics_refuses_to_act_even_after_reload(tmp_path):
 def test_baat_without_statistics_takes_the_dataset_metadata_at_stage_1(tiny_dataset):
     from lerobot.datasets import LeRobotDatasetMetadata
 
-    from lerobot_baat.modeling_baat import BAATPolicy
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     meta = LeRobotDatasetMetadata(tiny_dataset[0], root=tiny_dataset[1])
     cfg = tiny_policy_config(
@@ -154,7 +154,7 @@ def test_baat_without_statistics_takes_the_dataset_metadata_at_stage_1(tiny_data
 
 
 def test_baat_without_statistics_or_metadata_estimates_them_from_the_first_batch():
-    from lerobot_baat.modeling_baat import BAATPolicy
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     policy = BAATPolicy(state_only_config())
     batch = action_batch(mean=5.0, std=3.0)

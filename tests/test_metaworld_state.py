@@ -16,17 +16,15 @@ from lerobot.envs.factory import make_env, make_env_config  # noqa: E402
 from lerobot.envs.utils import NEW_ROLLOUT_OPTION, close_envs, preprocess_observation  # noqa: E402
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE  # noqa: E402
 
-from lerobot_baat.envs.metaworld_state import (  # noqa: E402
+from lerobot_baat.benchmark.envs.metaworld_state import (  # noqa: E402
     GYM_ID,
     TASK_DESCRIPTIONS,
     MetaworldStateEnv,
     MetaworldStateEnvConfig,
-    make_expert_policy,
-    replay_success,
     resolve_tasks,
-    run_expert_episode,
     task_list,
 )
+from lerobot_baat.benchmark.metaworld_experts import make_expert_policy, replay_success, run_expert_episode  # noqa: E402
 
 
 @pytest.fixture(scope="module")

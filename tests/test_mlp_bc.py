@@ -4,9 +4,9 @@ import pytest
 import torch
 from baat_testing import ACTION_DIM, ENV_DIM, STATE_DIM
 
-import lerobot_baat.mlp_bc.configuration_mlp_bc  # noqa: F401  (registers "mlp_bc")
-from lerobot_baat.mlp_bc.configuration_mlp_bc import MLPBCConfig
-from lerobot_baat.mlp_bc.modeling_mlp_bc import MLPBCPolicy
+import lerobot_baat.baselines.mlp_bc.configuration_mlp_bc  # noqa: F401  (registers "mlp_bc")
+from lerobot_baat.baselines.mlp_bc.configuration_mlp_bc import MLPBCConfig
+from lerobot_baat.baselines.mlp_bc.modeling_mlp_bc import MLPBCPolicy
 
 
 def build(dataset, **overrides):

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from lerobot_baat.observation_encoder import ObservationEncoder, sinusoid_2d
-from lerobot_baat.text_encoding import HashedTextEncoder
+from lerobot_baat.policy.observation_encoder import ObservationEncoder, sinusoid_2d
+from lerobot_baat.policy.text_encoding import HashedTextEncoder
 
 D = 32
 B = 2
@@ -161,7 +161,7 @@ def test_hashed_text_encoder_stable_across_instances_and_processes():
     assert ids[3] == ids[4] == [a.empty_bucket]
     # A fresh process with another hash seed gives the same bucket ids.
     # The child loads the module file alone (it needs only torch), skipping the package's LeRobot import.
-    path = Path(__file__).resolve().parents[1] / "lerobot_baat" / "text_encoding.py"
+    path = Path(__file__).resolve().parents[1] / "lerobot_baat" / "policy" / "text_encoding.py"
     code = (
         "import importlib.util as u; "
         f"s = u.spec_from_file_location('text_encoding', {str(path)!r}); mod = u.module_from_spec(s); "

@@ -9,9 +9,9 @@ from baat_testing import make_dataset, tiny_tokenizer_config
 from policy_testing import batches, build, make_optim, tiny_policy_config, train_steps
 
 import lerobot_baat  # noqa: F401  (registers "baat")
-from lerobot_baat.modeling_baat import BAATPolicy
-from lerobot_baat.processor_baat import LABELS_KEY
-from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.policy.modeling_baat import BAATPolicy
+from lerobot_baat.policy.processor_baat import LABELS_KEY
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 
 
 def obs_batch(b=2, seed=0):
@@ -162,7 +162,7 @@ def test_offline_labels_match_encoder_and_cache_rebuilds_after_retraining(tiny_d
 # ---------------------------------------------------------------- tokenizer_path mode
 @pytest.fixture(scope="module")
 def saved_tokenizer(tiny_dataset, tmp_path_factory):
-    from lerobot_baat.train_tokenizer import TokenizerDatasetConfig, TrainTokenizerConfig, train_tokenizer
+    from lerobot_baat.tokenizer.train import TokenizerDatasetConfig, TrainTokenizerConfig, train_tokenizer
 
     out = tmp_path_factory.mktemp("policy_tok") / "run"
     train_tokenizer(TrainTokenizerConfig(
@@ -173,7 +173,7 @@ def saved_tokenizer(tiny_dataset, tmp_path_factory):
 
 
 def test_tokenizer_path_overfits_one_batch_with_labels_in_range(tiny_dataset, saved_tokenizer):
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
     assert cfg.tokenizer.horizon == 8  # adopted from the saved tokenizer before the dataset is built
@@ -207,7 +207,7 @@ def test_tokenizer_path_conflicts_and_bad_paths(tiny_dataset, saved_tokenizer, t
 def test_tokenizer_action_dim_must_match_dataset(tiny_dataset, tmp_path):
     other = BAATTokenizer(tiny_tokenizer_config(action_dim=3))
     other.save_pretrained(tmp_path / "tok3")
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     cfg = tiny_policy_config(tokenizer_path=str(tmp_path / "tok3"), tokenizer=BAATConfig().tokenizer)
     with pytest.raises(ValueError, match="action_dim=3 does not match the dataset's action dim 4"):
@@ -230,7 +230,7 @@ class RecordingTokenizer:
 
 
 def test_select_action_queue_and_history_semantics(tiny_dataset, saved_tokenizer):
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, n_action_steps=6)
     policy, *_ = build(tiny_dataset, cfg)
@@ -249,7 +249,7 @@ def test_select_action_queue_and_history_semantics(tiny_dataset, saved_tokenizer
 def test_save_load_identical_actions_and_tokenizer_travels(tiny_dataset, saved_tokenizer, tmp_path):
     import shutil
 
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
     policy, pre, post, _ = build(tiny_dataset, cfg)
@@ -340,7 +340,7 @@ def test_trained_policy_reloaded_with_processors_acts_identically(trained_checkp
 
 
 def test_checkpoint_with_a_different_tokenizer_than_named(tiny_dataset, saved_tokenizer, tmp_path):
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
     policy, *_ = build(tiny_dataset, cfg)
@@ -352,7 +352,7 @@ def test_checkpoint_with_a_different_tokenizer_than_named(tiny_dataset, saved_to
 
 
 def test_select_action_bad_observations(tiny_dataset, saved_tokenizer):
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
     policy, *_ = build(tiny_dataset, cfg)
@@ -374,7 +374,7 @@ def test_cameras_and_state_only_batches():
     """A camera policy trains and acts (ResNet-18 trunk, random init), and a state-only policy needs no task."""
     from lerobot.configs.types import FeatureType, PolicyFeature
 
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     stats = {"action": {"mean": torch.zeros(4), "std": torch.ones(4), "min": -torch.ones(4), "max": torch.ones(4)}}
     cam = tiny_policy_config(
@@ -521,7 +521,7 @@ def test_bad_action_windows_are_refused(stage, tiny_dataset):
 
 
 def test_batch_size_cannot_change_inside_an_episode(tiny_dataset, saved_tokenizer):
-    from lerobot_baat.configuration_baat import BAATConfig
+    from lerobot_baat.policy.configuration_baat import BAATConfig
 
     cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, n_action_steps=3)
     policy, *_ = build(tiny_dataset, cfg)

@@ -10,10 +10,10 @@ import pytest
 import torch
 from baat_testing import tiny_tokenizer_config
 
-from lerobot_baat.metaworld_report import load_eval_info, write_report
-from lerobot_baat.record_metaworld import RecordMetaworldConfig, record_metaworld
-from lerobot_baat.replay_sr import reconstruct_episode, replay_success_rate
-from lerobot_baat.tokenizer import BAATTokenizer
+from lerobot_baat.benchmark.record_metaworld import RecordMetaworldConfig, record_metaworld
+from lerobot_baat.benchmark.replay_sr import reconstruct_episode, replay_success_rate
+from lerobot_baat.benchmark.report import load_eval_info, write_report
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 
 QUICKSTART = Path(__file__).resolve().parents[1] / "scripts" / "quickstart.sh"
 
@@ -117,7 +117,7 @@ def test_quickstart_embodiment_argument_errors(tmp_path):
 
 
 def test_quickstart_refuses_a_missing_aloha_tokenizer_preset(tmp_path):
-    """The ALOHA tokenizer preset comes from lerobot_baat.embodiments; without its file nothing runs."""
+    """The ALOHA tokenizer preset comes from lerobot_baat.benchmark.embodiments; without its file nothing runs."""
     import shutil
     import sys
 

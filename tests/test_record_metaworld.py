@@ -11,12 +11,12 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from lerobot.datasets import LeRobotDataset  # noqa: E402
 
-from lerobot_baat.envs.metaworld_state import (  # noqa: E402
+from lerobot_baat.benchmark.envs.metaworld_state import (  # noqa: E402
     TASK_DESCRIPTIONS,
     MetaworldStateEnv,
-    replay_success,
 )
-from lerobot_baat.record_metaworld import (  # noqa: E402
+from lerobot_baat.benchmark.metaworld_experts import replay_success  # noqa: E402
+from lerobot_baat.benchmark.record_metaworld import (  # noqa: E402
     SEEDS_FILE,
     HumanLikePerturbation,
     PerturbationConfig,

@@ -1,4 +1,4 @@
-"""Soft-DTW matching cost and pair selection (lerobot_baat/soft_dtw.py) against brute-force references."""
+"""Soft-DTW matching cost and pair selection (lerobot_baat/tokenizer/soft_dtw.py) against brute-force references."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_baat import soft_dtw
-from lerobot_baat.soft_dtw import pairwise_l2, pairwise_soft_dtw, select_pairs, soft_dtw_divergence
+from lerobot_baat.tokenizer import soft_dtw
+from lerobot_baat.tokenizer.soft_dtw import pairwise_l2, pairwise_soft_dtw, select_pairs, soft_dtw_divergence
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 

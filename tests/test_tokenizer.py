@@ -7,9 +7,9 @@ import pytest
 import torch
 from baat_testing import make_dataset, tiny_tokenizer_config
 
-from lerobot_baat.chunks import ChunkSampler, load_episode_actions
-from lerobot_baat.tokenizer import BAATTokenizer
-from lerobot_baat.train_tokenizer import TokenizerDatasetConfig, TrainTokenizerConfig, train_tokenizer
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer.chunks import ChunkSampler, load_episode_actions
+from lerobot_baat.tokenizer.train import TokenizerDatasetConfig, TrainTokenizerConfig, train_tokenizer
 
 
 def _train_cfg(repo_id, root, out, **kw):
@@ -139,7 +139,7 @@ def test_unreadable_tokenizer_path(tmp_path):
 
 
 def test_history_dropout_trains_the_no_history_path(tiny_dataset):
-    from lerobot_baat.tokenizer import drop_history
+    from lerobot_baat.tokenizer.baat_tokenizer import drop_history
 
     mask = torch.ones(20000, dtype=torch.bool)
     mask[:5000] = False
@@ -180,7 +180,7 @@ def test_smooth_synthetic_chunks_reconstruct_within_a_fixed_budget():
         amp = torch.rand(n, 1, 4, generator=g) + 0.5
         return amp * torch.sin(2 * math.pi * freq * t[None, :, None] + phase)  # (n, 20, 4)
 
-    from lerobot_baat.tokenizer_config import BAATTokenizerConfig
+    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
 
     torch.manual_seed(0)
     cfg = BAATTokenizerConfig(

@@ -8,11 +8,11 @@ it fail.
 import numpy as np
 import pytest
 import torch
-
-from lerobot_baat.alignment import matching_sequences, pair_groups, select_alignment_pairs
-from lerobot_baat.soft_dtw import pairwise_l2, pairwise_soft_dtw, soft_dtw_divergence
-from lerobot_baat.tokenizer import BAATTokenizer, normalization_from_actions
 from baat_testing import tiny_tokenizer_config
+
+from lerobot_baat.tokenizer.alignment import matching_sequences, pair_groups, select_alignment_pairs
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer, normalization_from_actions
+from lerobot_baat.tokenizer.soft_dtw import pairwise_l2, pairwise_soft_dtw, soft_dtw_divergence
 
 B, H, D = 12, 8, 3
 

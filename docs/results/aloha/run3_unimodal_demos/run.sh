@@ -20,7 +20,7 @@ wait
 .venv/bin/lerobot-baat-train-tokenizer --config_path=configs/tokenizer_aloha_cpu.yaml --tokenizer.history_noise=0.1 \
   --dataset.repo_id=local/aloha_transfer_cube --dataset.root=$ALOHA_OUT/data --output_dir=$ALOHA_OUT/tok_mlp_hn/tokenizer --seed=1000 --device=cpu
 for t in tok_mlp tok_mlp_hn baat_hd02; do for h in executed true none; do
-  .venv/bin/python -m lerobot_baat.replay_sr --tokenizer=$ALOHA_OUT/$t/tokenizer/tokenizer --dataset_root=$ALOHA_OUT/data \
+  .venv/bin/python -m lerobot_baat.benchmark.replay_sr --tokenizer=$ALOHA_OUT/$t/tokenizer/tokenizer --dataset_root=$ALOHA_OUT/data \
     --max_episodes_per_task=10 --history=$h --out=$ALOHA_OUT/$t/replay_$h.json
 done; done
 # BAAT on the MLP tokenizer: two policy seeds, the lr sweep, dropout 0, and the Bin tokenizer under the same AR policy

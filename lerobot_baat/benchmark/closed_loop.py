@@ -1,0 +1,106 @@
+"""Closed-loop rollouts of a trained BAAT policy on our state envs, with a choice of decoder history.
+
+Shared by ``scripts/diagnose_closed_loop.py`` (success per history variant on ALOHA) and
+``scripts/benchmark_boundary_jumps.py`` (the jump between consecutive chunks at every replanning, on
+MetaWorld and ALOHA). One env, one episode at a time; a chunk is predicted every ``replan`` steps from
+the observation, run through the policy's own pre-processor as ``lerobot-eval`` does, and decoded with
+the history the variant names:
+
+* ``executed``: the last executed action, none for an episode's first chunk (what ``select_action`` does);
+* ``state_first``: the first chunk gets the robot's state (``observation.state``, raw) as history, later
+  chunks the last executed action (ALOHA: the state is the joint positions, the action's units);
+* ``none``: no history for any chunk;
+* ``state_all``: the robot's state as history for every chunk.
+
+Both ``MetaworldStateEnv`` and ``AlohaStateEnv`` return ``{"agent_pos", "environment_state"}``, which
+LeRobot's ``preprocess_observation`` maps to ``observation.state`` / ``observation.environment_state``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+VARIANTS = ("executed", "state_first", "none", "state_all")
+
+
+def parse_variants(text: str) -> list[str]:
+    """A comma list of history variants (``--variants``) -> names; ValueError naming the flag if invalid."""
+    variants = [v.strip() for v in str(text).split(",") if v.strip()]
+    bad = [v for v in variants if v not in VARIANTS]
+    if bad or not variants:
+        raise ValueError(f"--variants: expected a comma list of {list(VARIANTS)}, got {bad or variants}")
+    return variants
+
+
+def load_policy(path: str | Path):
+    """(BAATPolicy in eval mode, its pre-processor) from a ``pretrained_model`` folder."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    import lerobot_baat  # noqa: F401  (registers baat)
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
+
+    policy = BAATPolicy.from_pretrained(str(path))
+    policy.eval()
+    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(path))
+    return policy, pre
+
+
+def binomial_se(k: int, n: int) -> float:
+    p = k / n
+    return math.sqrt(p * (1 - p) / n)
+
+
+def history_for(variant: str, state: torch.Tensor, last: torch.Tensor | None, first: bool) -> torch.Tensor | None:
+    """The decoder history (1, A) or None for the chunk about to be decoded."""
+    if variant == "executed":
+        return last
+    if variant == "state_first":
+        return state if first else last
+    if variant == "state_all":
+        return state
+    if variant == "none":
+        return None
+    raise ValueError(f"history variant: expected one of {list(VARIANTS)}, got {variant!r}")
+
+
+ChunkHook = Callable[[torch.Tensor, "torch.Tensor | None"], None]
+
+
+@torch.no_grad()
+def run_episode(env, policy, pre, seed: int, variant: str, replan: int, on_chunk: ChunkHook | None = None) -> dict:
+    """One episode; ``on_chunk(chunk (1, H, A), last executed action (1, A) or None)`` at every new chunk.
+
+    Returns ``{"seed", "success", "max_reward", "steps", "executed"}`` (``executed``: (T, A) numpy)."""
+    from lerobot.envs.utils import preprocess_observation
+
+    obs, _ = env.reset(seed=seed)
+    queue: list[torch.Tensor] = []
+    last: torch.Tensor | None = None
+    first = True
+    executed: list[np.ndarray] = []
+    info, steps = {"is_success": False, "max_reward": 0}, 0
+    while True:
+        if not queue:
+            state = torch.from_numpy(obs["agent_pos"]).unsqueeze(0)  # raw robot state (1, S)
+            batch = preprocess_observation({k: v[None] for k, v in obs.items()})
+            batch["task"] = [env.task_description]
+            batch = pre(batch)
+            chunk = policy.predict_action_chunk(batch, history=history_for(variant, state, last, first))  # (1, H, A)
+            if on_chunk is not None:
+                on_chunk(chunk, last)
+            queue = list(chunk[0, :replan])
+            first = False
+        action = queue.pop(0)
+        last = action.unsqueeze(0)
+        executed.append(action.cpu().numpy())
+        obs, _, terminated, truncated, info = env.step(action.cpu().numpy())
+        steps += 1
+        if terminated or truncated:
+            break
+    return {"seed": seed, "success": bool(info["is_success"]), "max_reward": int(info.get("max_reward", 0)),
+            "steps": steps, "executed": np.stack(executed)}

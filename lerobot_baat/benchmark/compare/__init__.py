@@ -1,0 +1,167 @@
+"""Compare BAAT with LeRobot's ACT and Diffusion Policy, a plain MLP floor and BAAT's alignment ablation on
+MetaWorld-state or ALOHA-state, in one harness: same dataset, same step budget and batch size, same
+evaluation seeds.
+
+    python scripts/compare_metaworld.py --dataset-root DIR --repo-id ID --tasks mt50 --out OUT \
+        --preset cpu [--seeds 1000,1001,1002] [--methods baat,baat_noalign,act,diffusion,mlp_bc] \
+        [--steps N] [--batch-size B] [--eval-episodes 10] [--eval-seed 1000] [--jobs 2]
+    python scripts/compare_metaworld.py --dataset-root DIR --repo-id ID --out OUT --preset cpu  # an ALOHA dataset
+
+The dataset comes from ``lerobot-baat-record-metaworld`` or ``lerobot-baat-record-aloha``; the recorder
+named in its ``meta/baat_record_seeds.json`` picks the embodiment (``lerobot_baat.benchmark.embodiments``), and
+``--embodiment metaworld|aloha``, when given, must agree with it. The embodiment sets the env
+(``--env.type=metaworld_state`` / ``aloha_state``), the valid ``--tasks`` (default ``mt50`` /
+``transfer_cube``), the BAAT tokenizer preset (``configs/tokenizer_<preset>.yaml`` /
+``configs/tokenizer_aloha_<preset>.yaml``; a missing file is an error), the preset's steps, batch,
+episodes and data workers (``PRESETS``) and the default learning rates (``DEFAULT_LRS``). For every
+method and training seed the script runs LeRobot's own command-line tools as subprocesses (each with
+``OMP_NUM_THREADS=1``), ``--jobs`` pipelines at a time:
+
+* ``baat``: ``lerobot-baat-train-tokenizer`` (the embodiment's tokenizer preset,
+  ``--tokenizer.align_weight=0.1``), then ``lerobot-train --config_path=configs/baat_<metaworld|aloha>_<preset>.yaml
+  --policy.tokenizer_path=...`` (each embodiment its own policy preset; the harness sets steps, batch and
+  lr). ``baat_noalign``: the same with ``--tokenizer.align_weight=0`` (its own tokenizer and its own policy).
+* ``act``: ``lerobot-train --policy.type=act`` at width 128 (2 encoder layers, 1 decoder layer, a
+  2-layer VAE encoder; ~1.1M parameters), chunk 20, 16 executed steps, no camera backbone.
+* ``diffusion``: ``lerobot-train --policy.type=diffusion`` with a 2-level U-Net, ``down_dims=(96, 192)``
+  (~2.6M parameters; LeRobot's default is 252M), 2 observation steps, horizon 16, 8 executed steps,
+  DDIM with 10 inference steps.
+* ``mlp_bc``: ``lerobot-train --policy.type=mlp_bc`` (3 x 256 GELU MLP, single step; ~0.14M parameters).
+* ``baat_exec8`` / ``act_exec8``: ``baat`` / ``act`` with ``--policy.n_action_steps=8`` (replanning twice as
+  often); ``baat_exec8`` reuses ``--baat-tokenizer`` when it is given.
+* ``baat_bin`` (issue 9, opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
+  tokenizer (``lerobot-baat-train-tokenizer --tokenizer.kind=bin``: 256 uniform bins per dim over the
+  dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).
+
+BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
+leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``
+entry), so the script adds ``ENV`` with the mode each uses for the robot state (ACT: MEAN_STD,
+Diffusion: MIN_MAX); everything else is the policies' own recipe (ACT: AdamW, constant LR;
+Diffusion: Adam, cosine with warm-up; both with their own loss). Each policy then runs
+``lerobot-eval --policy.path=<run>/checkpoints/last/pretrained_model --env.type=<metaworld_state|aloha_state>
+--env.render_mode=null --seed=<eval seed>``: lerobot-eval seeds episode ``i`` of every task with
+``seed + i`` (``eval_policy``: batch ``b`` of ``n`` envs gets ``seed + b*n ... seed + b*n + n-1``), and
+the script refuses to start when any of those seeds was used by the recorder (kept or dropped;
+``load_recorded_seeds``). ``--env.render_mode=null``: lerobot-eval renders the first 10 episodes of
+every task for videos, and software GL renders only a few frames per second here (430 s instead of 6 s
+for 4 short episodes); without a render mode the env returns no frame, so no video is written (each
+task's video thread logs a harmless ``AttributeError`` traceback) and the success flags are unchanged.
+``--eval.recording=true`` (quickstart.sh) also avoids rendering but writes every rollout frame to a
+dataset, which cost ~25% more evaluation time here.
+
+Warm-up: each method's scheduler warm-up is ``min(its default, steps // 10)`` (BAAT 200, Diffusion 500,
+MLP 100; ACT has no scheduler), so a short budget is not spent warming up.
+
+Learning rates (``--lr-<method>``; ``DEFAULT_LRS`` says where each embodiment's were measured). MetaWorld:
+tuned for the ``cpu`` preset with ``scripts/sweep_lr_metaworld.py``
+on 2026-12-13 (MT50 x 10 perturbed demos, 1000 steps at batch 64, training seed 1000, scored on MT50 x 2
+episodes with lerobot-eval seeds 2000-2001, which neither the demos nor the comparison's seeds use; BAAT's
+policy stage on the quickstart's tokenizer). Mean success per learning rate, best in brackets:
+ACT 1e-4: 35, [3e-4: 45], 1e-3: 30 (LeRobot's preset is 1e-5, for ~100k-step runs); Diffusion 1e-4: 22,
+[3e-4: 24], 1e-3: 21; MLP 3e-4: 33, 1e-3: 48, 3e-3: 59, [1e-2: 71], 3e-2: 10; BAAT 3e-4: 22, 1e-3: 27,
+3e-3: 29, [1e-2: 32], 3e-2: 15. The defaults below are those best values; the tables are in
+``docs/results/lr_sweep/``. BAAT's tokenizer keeps its preset's 1e-3 (not swept: each point costs a
+tokenizer training). With 100 tuning episodes per point, differences under ~10 points are noise.
+ALOHA: the values of the measured transfer-cube runs (``docs/results/aloha/run_*.sh``: 30 demos, 2000
+steps at batch 64), not swept.
+
+Outputs in ``--out`` (which must not exist): ``comparison.md`` (the table: method, mean success over
+tasks, per seed, parameters, train and eval wall time, steps, batch, LR), ``comparison.json``,
+``comparison.png`` (bar chart), ``results.md/json/png`` (per-task success by method, via
+``lerobot_baat.benchmark.report``), ``commands.txt`` (every command run, with its environment),
+``logs/`` (one log per command) and ``runs/<method>/seed<S>/`` (tokenizer, policy checkpoints, eval).
+
+Modules: `settings` (methods, presets, arguments), `commands` (each pipeline's commands), `running`,
+`report`; `main` is here. `scripts/compare_metaworld.py` runs it.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import logging
+import os
+import sys
+import time
+
+from lerobot_baat.benchmark.compare.commands import Pipeline, build_pipelines
+from lerobot_baat.benchmark.compare.report import fmt_s, machine_info, summarize, write_markdown, write_plot
+from lerobot_baat.benchmark.compare.running import run_pipelines, start_output
+from lerobot_baat.benchmark.compare.settings import (
+    ACT_FLAGS,
+    LR_METHODS,
+    PRESETS,
+    REPO_ROOT,
+    RUN_ORDER,
+    Settings,
+    build_parser,
+    check_eval_seeds,
+    resolve_settings,
+)
+
+logger = logging.getLogger("compare_metaworld")
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    args = build_parser().parse_args(argv)
+    s = resolve_settings(args)
+    dataset = check_eval_seeds(s)
+    env, commands = start_output(s.out)
+    pipelines = build_pipelines(s)
+    logger.info(
+        "%d pipeline(s) (%s x seeds %s), %d steps at batch %d, eval %s x %d episodes from seed %d, %d at a time -> %s",
+        len(pipelines), ",".join(s.methods), s.seeds, s.steps, s.batch_size, s.tasks, s.eval_episodes,
+        s.eval_seed, s.jobs, s.out,
+    )
+    started = dt.datetime.now().isoformat(timespec="seconds")
+    load_start = [round(x, 2) for x in os.getloadavg()]
+    t0 = time.perf_counter()
+    run_pipelines([(s, p) for p in pipelines], s.jobs, env, commands, "comparison", dry_run=s.dry_run)
+    if s.dry_run:
+        return 0
+    doc = {
+        "settings": {
+            "embodiment": s.embodiment.name, "preset": s.preset, "repo_id": s.repo_id, "dataset_root": str(s.dataset_root), "tasks": s.tasks,
+            "task_names": s.task_names, "seeds": s.seeds, "steps": s.steps, "batch_size": s.batch_size,
+            "tokenizer_steps": s.tokenizer_steps, "tokenizer_config": str(s.tokenizer_config) if s.tokenizer_config else None,
+            "baat_config": str(s.baat_config) if s.baat_config else None,
+            "reused_tokenizers": {m: str(t) for m, t in s.tokenizers.items()}, "eval_episodes": s.eval_episodes,
+            "eval_batch_size": s.eval_batch_size, "eval_seed": s.eval_seed, "eval_seeds": s.eval_seeds,
+            "episode_length": s.episode_length, "num_workers": s.num_workers, "jobs": s.jobs, "lrs": s.lrs,
+            "dataset": dataset, "machine": machine_info(), "started": started, "load_start": load_start,
+            "load_end": [round(x, 2) for x in os.getloadavg()], "total_wall_s": time.perf_counter() - t0,
+        },
+        "methods": summarize(s, pipelines),
+    }
+    (s.out / "comparison.json").write_text(json.dumps(doc, indent=2))
+    write_markdown(s, doc, s.out / "comparison.md")
+    title = f"{s.embodiment.title} {s.tasks}: {s.steps} steps x batch {s.batch_size}, {s.eval_episodes} episodes/task"
+    if any("mean_success" in e for e in doc["methods"].values()):
+        write_plot(doc, s.out / "comparison.png", title)
+        from lerobot_baat.benchmark.report import write_report
+
+        per_task = {}
+        for m, e in doc["methods"].items():
+            if "per_task_mean" in e:
+                per_task[m] = {
+                    t: {"success_rate": v, "n_episodes": sum(r["per_task"][t]["n_episodes"] for r in e["per_seed"].values())}
+                    for t, v in e["per_task_mean"].items()
+                }
+        write_report(per_task, s.out, f"Per-task success, mean over seeds {s.seeds}", [title])
+    print((s.out / "comparison.md").read_text())
+    failed = [p for p in pipelines if p.error]
+    if failed:
+        logger.error("%d run(s) failed: %s", len(failed), [f"{p.method}/seed{p.seed}" for p in failed])
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+__all__ = [  # what scripts/sweep_lr_metaworld.py and the tests use
+    "ACT_FLAGS", "LR_METHODS", "PRESETS", "REPO_ROOT", "RUN_ORDER", "Pipeline", "Settings", "build_parser",
+    "build_pipelines", "check_eval_seeds", "fmt_s", "machine_info", "main", "resolve_settings", "run_pipelines",
+    "start_output", "summarize",
+]

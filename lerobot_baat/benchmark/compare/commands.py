@@ -1,0 +1,156 @@
+"""The commands of every method's pipeline (tokenizer, lerobot-train, lerobot-eval), built from `Settings`."""
+
+
+from __future__ import annotations
+
+import logging
+import shutil
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot_baat.benchmark.compare.settings import (
+    ACT_FLAGS,
+    ALIGN_WEIGHT,
+    AR_METHODS,
+    DEFAULT_WARMUP,
+    DIFFUSION_FLAGS,
+    EXEC_STEPS,
+    MLP_BC_FLAGS,
+    RUN_ORDER,
+    TOKENIZER_KIND,
+    Settings,
+)
+
+logger = logging.getLogger("compare_metaworld")
+
+def cli(name: str) -> str:
+    local = Path(sys.executable).parent / name
+    found = str(local) if local.exists() else shutil.which(name)
+    if not found:
+        raise FileNotFoundError(f"{name}: not found next to {sys.executable} nor on PATH (is lerobot_policy_baat installed?)")
+    return found
+
+
+def mlp_bc_discovery(prefix: str) -> list[str]:
+    """The plugin flag for `mlp_bc` while `lerobot_baat` itself does not register it.
+
+    With `--policy.path`, lerobot-eval forwards every `--policy.*` flag to the saved config, including
+    `--policy.discover_packages_path`, so eval loads the plugin through `--env.discover_packages_path`.
+    """
+    from lerobot.configs import PreTrainedConfig
+
+    import lerobot_baat  # noqa: F401  (what LeRobot's plugin discovery imports)
+
+    if "mlp_bc" in PreTrainedConfig.get_known_choices():
+        return []
+    return [f"--{prefix}.discover_packages_path=lerobot_baat.baselines.mlp_bc"]
+
+
+def recipe(method: str) -> str:
+    """The method whose learning rate and warm-up a method uses (every BAAT variant: baat's)."""
+    return "baat" if method in AR_METHODS else method.removesuffix("_exec8")
+
+
+def warmup(method: str, steps: int) -> int:
+    return max(1, min(DEFAULT_WARMUP[method], steps // 10))
+
+
+@dataclass
+class Stage:
+    name: str  # tokenizer | train | eval
+    cmd: list[str]
+    log: Path
+
+
+@dataclass
+class Pipeline:
+    method: str
+    seed: int
+    run_dir: Path
+    stages: list[Stage] = field(default_factory=list)
+    result: dict = field(default_factory=dict)
+    error: str | None = None
+    label: str = ""  # how logs and commands.txt name this pipeline; default "<method> seed <seed>"
+
+    def __post_init__(self):
+        self.label = self.label or f"{self.method} seed {self.seed}"
+
+
+def dataset_flags(s: Settings) -> list[str]:
+    return [f"--dataset.repo_id={s.repo_id}", f"--dataset.root={s.dataset_root}"]
+
+
+def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
+    cmd = [cli("lerobot-baat-train-tokenizer")]
+    run = dataset_flags(s) + [f"--output_dir={run_dir / 'tokenizer'}", f"--seed={seed}", "--device=cpu"]
+    if method in TOKENIZER_KIND:  # fitted, not trained: the BAAT preset, steps and lr do not apply
+        return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={TOKENIZER_KIND[method]}"],
+                     logs / f"{method}_s{seed}_tokenizer.log")
+    cmd += [f"--config_path={s.tokenizer_config}", *run, f"--tokenizer.align_weight={ALIGN_WEIGHT[method]}"]
+    if s.tokenizer_steps is not None:
+        cmd += [f"--steps={s.tokenizer_steps}", f"--save_freq={s.tokenizer_steps}"]
+    if s.lr_tokenizer is not None:
+        cmd.append(f"--lr={s.lr_tokenizer}")
+    return Stage("tokenizer", cmd, logs / f"{method}_s{seed}_tokenizer.log")
+
+
+def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
+    cmd = [cli("lerobot-train")]
+    lr_key = recipe(method)
+    if method in AR_METHODS:
+        cmd.append(f"--config_path={s.baat_config}")
+        cmd.append(f"--policy.tokenizer_path={s.tokenizers.get(method, run_dir / 'tokenizer' / 'tokenizer')}")
+        # Its own label cache, so that labelling the dataset with the tokenizer is always in its train time.
+        cmd.append(f"--policy.token_cache_dir={run_dir / 'token_cache'}")
+    elif lr_key == "act":
+        cmd += ACT_FLAGS
+    elif method == "diffusion":
+        cmd += DIFFUSION_FLAGS
+    else:
+        cmd += mlp_bc_discovery("policy") + MLP_BC_FLAGS
+    cmd += dataset_flags(s) + [
+        f"--output_dir={run_dir / 'train'}", f"--job_name={method}_s{seed}", f"--seed={seed}",
+        f"--steps={s.steps}", f"--batch_size={s.batch_size}", f"--num_workers={s.num_workers}",
+        f"--log_freq={max(1, s.steps // 20)}", f"--save_freq={s.steps}", "--env_eval_freq=0",
+        "--wandb.enable=false", "--policy.device=cpu", "--policy.push_to_hub=false",
+        f"--policy.optimizer_lr={s.lrs[lr_key]}",
+    ]
+    if lr_key in DEFAULT_WARMUP:
+        cmd.append(f"--policy.scheduler_warmup_steps={warmup(lr_key, s.steps)}")
+    if method in EXEC_STEPS:
+        cmd = [c for c in cmd if not c.startswith("--policy.n_action_steps=")]
+        cmd.append(f"--policy.n_action_steps={EXEC_STEPS[method]}")
+    return Stage("train", cmd, logs / f"{method}_s{seed}_train.log")
+
+
+def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
+    cmd = [cli("lerobot-eval")]
+    if method == "mlp_bc":
+        cmd += mlp_bc_discovery("env")
+    cmd += [
+        f"--policy.path={run_dir / 'train' / 'checkpoints' / 'last' / 'pretrained_model'}", "--policy.device=cpu",
+        f"--env.type={s.embodiment.env_type}", f"--env.task={s.tasks}", "--env.render_mode=null",
+    ]
+    if s.episode_length is not None:
+        cmd.append(f"--env.episode_length={s.episode_length}")
+    cmd += [
+        f"--eval.n_episodes={s.eval_episodes}", f"--eval.batch_size={s.eval_batch_size}",
+        "--eval.use_async_envs=false", f"--seed={s.eval_seed}",
+        f"--output_dir={run_dir / 'eval'}",
+    ]
+    return Stage("eval", cmd, logs / f"{method}_s{seed}_eval.log")
+
+
+def build_pipelines(s: Settings) -> list[Pipeline]:
+    logs = s.out / "logs"
+    pipelines = []
+    for method in sorted(s.methods, key=RUN_ORDER.index):
+        for seed in s.seeds:
+            run_dir = s.out / "runs" / method / f"seed{seed}"
+            p = Pipeline(method, seed, run_dir)
+            if method in AR_METHODS and method not in s.tokenizers:
+                p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
+            p.stages += [train_stage(s, method, seed, run_dir, logs), eval_stage(s, method, seed, run_dir, logs)]
+            pipelines.append(p)
+    return pipelines

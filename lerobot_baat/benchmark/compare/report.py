@@ -1,0 +1,188 @@
+"""The comparison's report: comparison.json / .md / .png and the per-task tables."""
+
+
+from __future__ import annotations
+
+import logging
+import os
+import platform
+from pathlib import Path
+
+from lerobot_baat.benchmark.compare.commands import Pipeline, recipe, warmup
+from lerobot_baat.benchmark.compare.settings import ALIGN_WEIGHT, DEFAULT_WARMUP, TOKENIZER_KIND, Settings
+
+logger = logging.getLogger("compare_metaworld")
+
+def machine_info() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    import torch
+
+    try:
+        lerobot_version = version("lerobot")
+    except PackageNotFoundError:  # pragma: no cover - metadata missing
+        lerobot_version = "?"
+    return {
+        "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(), "torch": torch.__version__, "lerobot": lerobot_version,
+        "python": platform.python_version(),
+    }
+
+
+def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
+    methods = {}
+    for method in s.methods:
+        runs = [p for p in pipelines if p.method == method]
+        ok = [p for p in runs if p.error is None]
+        lr_key = recipe(method)
+        entry = {
+            "lr": s.lrs[lr_key], "steps": s.steps, "batch_size": s.batch_size,
+            "warmup_steps": warmup(lr_key, s.steps) if lr_key in DEFAULT_WARMUP else None,
+            "per_seed": {str(p.seed): p.result for p in ok},
+            "failed": {str(p.seed): p.error for p in runs if p.error is not None},
+        }
+        if method in ALIGN_WEIGHT:
+            entry["align_weight"] = ALIGN_WEIGHT[method]
+        if method in TOKENIZER_KIND:
+            entry["tokenizer_kind"] = TOKENIZER_KIND[method]
+        if ok:
+            means = [p.result["mean_success"] for p in ok]
+            entry["mean_success"] = sum(means) / len(means)
+            entry["std_success"] = (sum((m - entry["mean_success"]) ** 2 for m in means) / len(means)) ** 0.5
+            for key in ("train_wall_s", "tokenizer_wall_s", "policy_train_wall_s", "eval_wall_s", "tokenizer_cpu_s",
+                        "policy_train_cpu_s", "eval_cpu_s", "update_s_per_step", "data_s_per_step",
+                        "eval_s_per_episode", "last_logged_loss"):
+                vals = [p.result[key] for p in ok if p.result.get(key) is not None]
+                entry[key] = sum(vals) / len(vals) if vals else None
+            entry["num_total_params"] = ok[0].result.get("num_total_params")
+            entry["num_learnable_params"] = ok[0].result.get("num_learnable_params")
+            tasks = ok[0].result["per_task"]
+            entry["per_task_mean"] = {t: sum(p.result["per_task"][t]["success_rate"] for p in ok) / len(ok) for t in tasks}
+        methods[method] = entry
+    return methods
+
+
+def fmt_s(x: float | None) -> str:
+    if x is None:
+        return "-"
+    return f"{x:.0f} s" if x < 120 else f"{x / 60:.1f} min"
+
+
+def fmt_num(entry: dict, key: str, digits: int) -> str:
+    return "-" if entry.get(key) is None else f"{entry[key]:.{digits}f}"
+
+
+def fmt_params(n: int | None) -> str:
+    return "-" if n is None else (f"{n / 1e6:.2f}M" if n >= 1e5 else f"{n / 1e3:.0f}k")
+
+
+def write_markdown(s: Settings, doc: dict, path: Path) -> None:
+    meta, methods = doc["settings"], doc["methods"]
+    eps = meta["dataset"]["episodes_per_task"]
+    n_eps = sum(eps.values())
+    lines = [
+        f"# {s.embodiment.title} comparison (`{s.preset}` preset)", "",
+        (
+            f"- dataset: `{s.repo_id}` ({s.dataset_root}): {n_eps} demonstrations, "
+            f"{min(eps.values()) if eps else 0}-{max(eps.values()) if eps else 0} per task, "
+            f"recorded with seeds {meta['dataset']['recorded_seed_range']}"
+        ),
+        (
+            f"- evaluation: `{s.tasks}` ({len(s.task_names)} tasks) x {s.eval_episodes} episodes per task with "
+            f"lerobot-eval, seeds {s.eval_seeds[0]}..{s.eval_seeds[0] + s.eval_episodes - 1} (disjoint from the "
+            f"demonstrations), episode length {s.episode_length or s.embodiment.episode_length}"
+        ),
+        (
+            f"- training: {s.steps} policy steps at batch {s.batch_size} for every method (BAAT's tokenizer steps "
+            f"come on top, in its train time), training seeds {', '.join(map(str, s.seeds))}, num_workers "
+            f"{s.num_workers}, {s.jobs} pipeline(s) at a time, 1 torch thread per process"
+        ),
+        (
+            f"- machine: {meta['machine']['processor']}, {meta['machine']['cpus']} CPUs, torch "
+            f"{meta['machine']['torch']}, lerobot {meta['machine']['lerobot']}; load average at start "
+            f"{meta['load_start']}, end {meta['load_end']}"
+        ),
+        f"- started {meta['started']}, total wall time {fmt_s(meta['total_wall_s'])}",
+    ]
+    if meta["reused_tokenizers"]:
+        lines.append(f"- reused tokenizers (not trained here, their cost not counted): {meta['reused_tokenizers']}")
+    for method in (m for m in s.methods if m in TOKENIZER_KIND):
+        lines.append(f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
+                     "with its defaults (no BAAT preset, no tokenizer steps)")
+    if meta["tokenizer_config"]:
+        lines.append(f"- BAAT tokenizer: {meta['tokenizer_config']}"
+                     + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")
+                     + (f", lr {s.lr_tokenizer:g}" if s.lr_tokenizer else ""))
+    lines += [
+        "",
+        "| method | mean success (%) | per seed (%) | params | train wall | eval wall | steps | batch | lr |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for method, e in methods.items():
+        if "mean_success" not in e:
+            lines.append(f"| {method} | failed | - | - | - | - | {e['steps']} | {e['batch_size']} | {e['lr']:g} |")
+            continue
+        per_seed = ", ".join(f"{100 * r['mean_success']:.1f}" for r in e["per_seed"].values())
+        mean = f"{100 * e['mean_success']:.1f}" + (f" ± {100 * e['std_success']:.1f}" if len(e["per_seed"]) > 1 else "")
+        train = fmt_s(e["train_wall_s"])
+        if e.get("tokenizer_wall_s"):
+            train += f" (tokenizer {fmt_s(e['tokenizer_wall_s'])})"
+        lines.append(
+            f"| {method} | {mean} | {per_seed} | {fmt_params(e['num_total_params'])} | {train} | {fmt_s(e['eval_wall_s'])} "
+            f"| {e['steps']} | {e['batch_size']} | {e['lr']:g} |"
+        )
+    failed = {m: e["failed"] for m, e in methods.items() if e["failed"]}
+    if failed:
+        lines += ["", "Failed runs (see logs/): " + "; ".join(f"{m} seeds {list(f)}" for m, f in failed.items())]
+    lines += ["", (
+        "Costs. Wall times grow with other load on the machine; CPU times (user + system of each command, "
+        "1 torch thread) are what an idle core needs. Per step: lerobot-train's own log (model update / data "
+        "loading, wall). Per episode: lerobot-eval's rollout time (wall)."
+    ), "",
+              "| method | tokenizer CPU | train CPU | CPU s/step | update s/step | data s/step | eval CPU | eval s/episode |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for method, e in methods.items():
+        if "mean_success" in e:
+            lines.append(
+                f"| {method} | {fmt_s(e.get('tokenizer_cpu_s') or None)} | {fmt_s(e.get('policy_train_cpu_s'))} "
+                f"| {e['policy_train_cpu_s'] / e['steps']:.3f} | {fmt_num(e, 'update_s_per_step', 3)} "
+                f"| {fmt_num(e, 'data_s_per_step', 3)} | {fmt_s(e.get('eval_cpu_s'))} "
+                f"| {fmt_num(e, 'eval_s_per_episode', 2)} |"
+            )
+    lines += ["", "Per-task success rates: results.md / results.png. Commands: commands.txt.", ""]
+    path.write_text("\n".join(lines))
+
+
+def write_plot(doc: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = [m for m, e in doc["methods"].items() if "mean_success" in e]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    x = range(len(methods))
+    means = [100 * doc["methods"][m]["mean_success"] for m in methods]
+    ax1.bar(x, means, color="tab:blue", alpha=0.8)
+    for i, m in enumerate(methods):
+        seeds = [100 * r["mean_success"] for r in doc["methods"][m]["per_seed"].values()]
+        ax1.scatter([i] * len(seeds), seeds, color="black", s=12, zorder=3)
+        ax1.text(i, means[i] + 1, f"{means[i]:.1f}", ha="center", fontsize=8)
+    ax1.set_xticks(list(x), methods, rotation=20)
+    ax1.set_ylabel("mean success over tasks (%)")
+    ax1.set_ylim(0, 100)
+    ax1.set_title("success (dots: training seeds)")
+    tok = [(doc["methods"][m].get("tokenizer_wall_s") or 0) / 60 for m in methods]
+    pol = [(doc["methods"][m].get("policy_train_wall_s") or 0) / 60 for m in methods]
+    ev = [(doc["methods"][m].get("eval_wall_s") or 0) / 60 for m in methods]
+    ax2.bar(x, tok, label="tokenizer", color="tab:purple")
+    ax2.bar(x, pol, bottom=tok, label="policy training", color="tab:orange")
+    ax2.bar(x, ev, bottom=[a + b for a, b in zip(tok, pol, strict=True)], label="evaluation", color="tab:green")
+    ax2.set_xticks(list(x), methods, rotation=20)
+    ax2.set_ylabel("wall time per seed (min)")
+    ax2.set_title("cost")
+    ax2.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

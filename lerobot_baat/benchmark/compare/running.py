@@ -1,0 +1,147 @@
+"""Running the pipelines: `--jobs` at a time, one log per command, commands.txt, CPU and wall times."""
+
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import logging
+import os
+import re
+import shlex
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
+
+from lerobot_baat.benchmark.compare.commands import Pipeline, Stage
+from lerobot_baat.benchmark.compare.settings import AR_METHODS, LOG_NOISE, REPO_ROOT, SUBPROCESS_ENV, Settings
+
+logger = logging.getLogger("compare_metaworld")
+
+class CommandLog:
+    """commands.txt: every command, in launch order, with its working environment."""
+
+    def __init__(self, path: Path, env: dict[str, str]):
+        self.path = path
+        self.lock = threading.Lock()
+        header = " ".join(f"{k}={shlex.quote(v)}" for k, v in env.items())
+        path.write_text(f"# environment of every command: {header}\n# cwd: {REPO_ROOT}\n")
+
+    def add(self, cmd: list[str], note: str) -> None:
+        with self.lock, self.path.open("a") as f:
+            f.write(f"# {note}\n{shlex.join(cmd)}\n")
+
+
+def log_tail(path: Path, n: int = 40) -> str:
+    lines = [ln for ln in path.read_text(errors="replace").splitlines() if not any(x in ln for x in LOG_NOISE)]
+    return "\n".join(lines[-n:])
+
+
+def run_stage(stage: Stage, env: dict[str, str], commands: CommandLog, tag: str) -> tuple[float, float]:
+    """Run one command; (wall seconds, CPU seconds of the process).
+
+    The CPU time (user + system, from ``wait4``) does not grow when other work shares the machine, so it
+    is what budgets an idle machine; the wall time is what this run took."""
+    commands.add(stage.cmd, f"{tag} {stage.name} (log: {stage.log.name})")
+    start = time.perf_counter()
+    with stage.log.open("w") as f:
+        proc = subprocess.Popen(stage.cmd, cwd=REPO_ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise RuntimeError(f"{tag} {stage.name} failed (exit {proc.returncode}); log {stage.log}:\n{log_tail(stage.log)}")
+    return wall, usage.ru_utime + usage.ru_stime
+
+
+def parse_train_log(path: Path) -> dict:
+    """Parameters and the per-step timings lerobot-train logs (update and data loading, seconds)."""
+    text = path.read_text(errors="replace")
+    out: dict = {}
+    for key in ("num_learnable_params", "num_total_params"):
+        m = re.search(rf"{key}=(\d+)", text)
+        if m:
+            out[key] = int(m.group(1))
+    steps = [(float(u), float(d)) for u, d in re.findall(r"updt_s:([\d.]+) data_s:([\d.]+)", text)]
+    if len(steps) > 1:
+        steps = steps[1:]  # the first window includes the warm-up of the data pipeline
+    if steps:
+        out["update_s_per_step"] = sum(u for u, _ in steps) / len(steps)
+        out["data_s_per_step"] = sum(d for _, d in steps) / len(steps)
+    losses = re.findall(r" loss:([\d.eE+-]+)", text)
+    if losses:
+        out["last_logged_loss"] = float(losses[-1])
+    return out
+
+
+def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: CommandLog, bar: tqdm) -> Pipeline:
+    from lerobot_baat.benchmark.report import find_eval_info, load_eval_info
+
+    tag = p.label
+    walls: dict[str, float] = {}
+    cpus: dict[str, float] = {}
+    try:
+        p.run_dir.mkdir(parents=True, exist_ok=True)
+        for stage in p.stages:
+            logger.info("[%s] %s ...", tag, stage.name)
+            walls[stage.name], cpus[stage.name] = run_stage(stage, env, commands, tag)
+            logger.info("[%s] %s done in %.0f s (%.0f s CPU)", tag, stage.name, walls[stage.name], cpus[stage.name])
+            bar.update(1)
+        per_task = load_eval_info(p.run_dir / "eval", s.tasks, s.embodiment)
+        info = json.loads(find_eval_info(p.run_dir / "eval").read_text())["overall"]
+        rates = [v["success_rate"] for v in per_task.values()]
+        p.result = {
+            "mean_success": sum(rates) / len(rates),
+            "per_task": per_task,
+            "tokenizer_wall_s": walls.get("tokenizer", 0.0),
+            "policy_train_wall_s": walls["train"],
+            "train_wall_s": walls.get("tokenizer", 0.0) + walls["train"],
+            "eval_wall_s": walls["eval"],
+            "tokenizer_cpu_s": cpus.get("tokenizer", 0.0),
+            "policy_train_cpu_s": cpus["train"],
+            "eval_cpu_s": cpus["eval"],
+            "eval_rollout_s": info.get("eval_s"),
+            "eval_episodes_total": info.get("n_episodes"),
+            "eval_s_per_episode": info.get("eval_ep_s"),
+            **parse_train_log(next(st.log for st in p.stages if st.name == "train")),
+        }
+        if p.method in AR_METHODS:
+            tok_dir = s.tokenizers.get(p.method, p.run_dir / "tokenizer" / "tokenizer")
+            metrics = json.loads((tok_dir / "metrics.json").read_text())
+            p.result["tokenizer_recon_mse"] = metrics.get("recon_mse_normalized")
+            p.result["tokenizer_path"] = str(tok_dir)
+        logger.info("[%s] mean success %.1f%%", tag, 100 * p.result["mean_success"])
+    except Exception as err:  # noqa: BLE001  (keep the other pipelines going; reported in the table)
+        p.error = str(err)
+        logger.error("[%s] %s", tag, err)
+        bar.update(len(p.stages) - len(walls))
+    return p
+
+
+def start_output(out: Path) -> tuple[dict[str, str], CommandLog]:
+    """Create ``out`` and ``out/logs``; the subprocesses' environment and the commands.txt log."""
+    out.mkdir(parents=True)
+    (out / "logs").mkdir()
+    env = {**os.environ, **SUBPROCESS_ENV}
+    env.setdefault("MUJOCO_GL", "egl")
+    return env, CommandLog(out / "commands.txt", {**SUBPROCESS_ENV, "MUJOCO_GL": env["MUJOCO_GL"]})
+
+
+def run_pipelines(runs: list[tuple[Settings, Pipeline]], jobs: int, env: dict[str, str], commands: CommandLog,
+                  desc: str, dry_run: bool = False) -> None:
+    """Run every (settings, pipeline) pair, ``jobs`` at a time, with one progress bar over their commands;
+    with ``dry_run``, only write the commands to commands.txt."""
+    if dry_run:
+        for _, p in runs:
+            for st in p.stages:
+                commands.add(st.cmd, f"{p.label} {st.name} (dry run)")
+        logger.info("Dry run: commands in %s", commands.path)
+        return
+    bar = tqdm(total=sum(len(p.stages) for _, p in runs), desc=desc, unit="cmd", dynamic_ncols=True)
+    with logging_redirect_tqdm(), cf.ThreadPoolExecutor(max_workers=jobs) as pool:
+        list(pool.map(lambda sp: run_pipeline(sp[1], sp[0], env, commands, bar), runs))
+    bar.close()

@@ -1,0 +1,115 @@
+"""Per-task success tables from `lerobot-eval` results on `metaworld_state` or `aloha_state` (markdown, JSON, PNG).
+
+    python -m lerobot_baat.benchmark.report --eval_dir=OUT/eval --tasks=mt50 --out_dir=OUT --title="BAAT cpu"
+    python -m lerobot_baat.benchmark.report --embodiment=aloha --eval_dir=OUT/eval --tasks=transfer_cube --out_dir=OUT
+
+`lerobot-eval` writes `eval_info.json` with `per_task` entries keyed by (suite, task index); the index is
+the position of the task in the embodiment's `resolve_tasks(--env.task)`, which maps it back to the task
+name (MetaWorld: a group such as mt50 is one suite; ALOHA: the one task is its own suite, index 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_baat.benchmark.embodiments import Embodiment, get_embodiment
+
+logger = logging.getLogger(__name__)
+
+
+def find_eval_info(eval_dir: str | Path) -> Path:
+    path = Path(eval_dir)
+    if path.is_file():
+        return path
+    found = sorted(path.rglob("eval_info.json"))
+    if not found:
+        raise FileNotFoundError(f"No eval_info.json under {path}")
+    return found[-1]
+
+
+def load_eval_info(eval_dir: str | Path, tasks: str, embodiment: str | Embodiment = "metaworld") -> dict[str, dict]:
+    """task name -> {"success_rate": float in [0, 1], "n_episodes": int}; ``tasks`` is the evaluated
+    ``--env.task`` of ``embodiment`` (a name of lerobot_baat.benchmark.embodiments.EMBODIMENTS, or one of them)."""
+    if isinstance(embodiment, str):
+        embodiment = get_embodiment(embodiment)
+    info = json.loads(find_eval_info(eval_dir).read_text())
+    names = {suite: task_names for suite, task_names in embodiment.resolve_tasks(tasks, "task")}
+    out: dict[str, dict] = {}
+    for entry in info.get("per_task", []):
+        suite, tid = entry["task_group"], int(entry["task_id"])
+        name = names[suite][tid] if suite in names and tid < len(names[suite]) else f"{suite}/{tid}"
+        successes = [float(s) for s in entry["metrics"].get("successes", [])]
+        out[name] = {"success_rate": float(np.mean(successes)) if successes else float("nan"), "n_episodes": len(successes)}
+    if not out:
+        raise ValueError(f"{find_eval_info(eval_dir)} has no per-task results (was it written by lerobot-eval?)")
+    return out
+
+
+def mean_success(per_task: dict[str, dict]) -> float:
+    return float(np.mean([v["success_rate"] for v in per_task.values()]))
+
+
+def write_report(results: dict[str, dict[str, dict]], out_dir: str | Path, title: str, notes: list[str] | None = None) -> dict[str, Path]:
+    """results: method -> task -> {"success_rate", "n_episodes"}. Writes results.md/.json/.png into out_dir."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    methods = list(results)
+    tasks = sorted({t for r in results.values() for t in r})
+    lines = [f"## {title}", ""]
+    lines += [f"- {n}" for n in (notes or [])]
+    lines += ["", "| task | " + " | ".join(methods) + " |", "|---|" + "---:|" * len(methods)]
+    for t in tasks:
+        cells = [f"{100 * results[m][t]['success_rate']:.0f}" if t in results[m] else "-" for m in methods]
+        lines.append(f"| {t} | " + " | ".join(cells) + " |")
+    lines.append("| **mean** | " + " | ".join(f"**{100 * mean_success(results[m]):.1f}**" for m in methods) + " |")
+    md = out / "results.md"
+    md.write_text("\n".join(lines) + "\n")
+    js = out / "results.json"
+    js.write_text(json.dumps({"title": title, "notes": notes or [], "results": results,
+                              "mean_success": {m: mean_success(results[m]) for m in methods}}, indent=2))
+    png = out / "results.png"
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(max(6, 0.28 * len(tasks) * max(1, len(methods))), 4))
+    width = 0.8 / len(methods)
+    x = np.arange(len(tasks))
+    for i, m in enumerate(methods):
+        ax.bar(x + i * width, [100 * results[m].get(t, {"success_rate": 0})["success_rate"] for t in tasks], width, label=m)
+    ax.set_xticks(x + 0.4 - width / 2, tasks, rotation=90, fontsize=7)
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return {"markdown": md, "json": js, "png": png}
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.INFO, force=True)
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--eval_dir", required=True, help="lerobot-eval output dir (or its eval_info.json)")
+    p.add_argument("--tasks", required=True, help="the --env.task that was evaluated (e.g. mt50, transfer_cube)")
+    p.add_argument("--embodiment", default="metaworld", help="metaworld (metaworld_state) or aloha (aloha_state)")
+    p.add_argument("--out_dir", required=True)
+    p.add_argument("--title", default=None, help="default: BAAT on MetaWorld / BAAT on ALOHA")
+    p.add_argument("--method", default="baat")
+    p.add_argument("--note", action="append", default=[], help="a line of run information (repeatable)")
+    args = p.parse_args()
+    embodiment = get_embodiment(args.embodiment, "--embodiment")
+    title = args.title or f"BAAT on {embodiment.label}"
+    paths = write_report({args.method: load_eval_info(args.eval_dir, args.tasks, embodiment)}, args.out_dir, title, args.note)
+    logger.info("Wrote %s", ", ".join(str(v) for v in paths.values()))
+
+
+if __name__ == "__main__":
+    main()

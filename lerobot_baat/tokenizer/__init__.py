@@ -1,0 +1,22 @@
+"""The action tokenizer (paper §III-A..C): raw action chunks <-> integer labels, and its training CLI.
+
+Imports point one way: nothing here imports the policy or the benchmark.
+
+- `config`: `BAATTokenizerConfig`, every hyperparameter of every kind, and its fingerprint.
+- `base`: `ActionTokenizer`, what every kind shares (normalization, checks, artifact on disk / hub).
+- `baat_tokenizer`: `BAATTokenizer` (kind "baat") and the objective, eq. (6) = reconstruction + lambda * alignment.
+- `bin_tokenizer`: `BinTokenizer` (kind "bin"), the per-dim uniform bins baseline.
+- `encoder`, `fsq`, `decoder/`: the encoder, finite scalar quantization, the history-conditioned decoders.
+- `soft_dtw`, `alignment`: the Soft-DTW cost (fast kernel + readable reference) and the pair selection / loss.
+- `chunks`, `metrics`, `schedule`, `layers`: action windows from episodes, held-out metrics, the LR factor,
+  shared layers.
+- `train`: `lerobot-baat-train-tokenizer`.
+"""
+
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer.base import ActionTokenizer
+from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.fsq import FSQ
+
+__all__ = ["ActionTokenizer", "BAATTokenizer", "BAATTokenizerConfig", "BinTokenizer", "FSQ"]

@@ -1,0 +1,213 @@
+"""BAATTokenizer: the behaviour-aligned action tokenizer as one self-contained, shareable artifact.
+
+It composes the chunk encoder and projection (eq. 1), FSQ, the alignment loss on Soft-DTW pairs (eq. 3)
+and the history-conditioned decoder (eqs. 4-5) into the joint objective of eq. (6). It owns the action
+normalization it was trained with: every public method takes and returns raw action units, so a saved
+tokenizer can be used on its own or inside the BAAT policy without any other normalization of actions.
+Normalization buffers, checks, encode/decode, fingerprint and the saved artifact are the shared
+`ActionTokenizer`'s (tokenizer_base.py, which documents the layout on disk).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import torch
+from torch import Tensor, nn
+
+from lerobot_baat.tokenizer.alignment import alignment_loss, select_alignment_pairs
+from lerobot_baat.tokenizer.base import ActionTokenizer, normalization_from_actions, read_tokenizer_config
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.decoder import make_decoder
+from lerobot_baat.tokenizer.encoder import ENCODER_BACKBONES
+from lerobot_baat.tokenizer.fsq import FSQ
+
+__all__ = ["BAATTokenizer", "drop_history", "perturb_history", "normalization_from_actions", "read_tokenizer_config"]
+
+logger = logging.getLogger(__name__)
+
+
+def perturb_history(history: Tensor, std: float) -> Tensor:
+    """History noise: Gaussian noise of ``std`` (normalized units) on each training history (B, D)."""
+    if std <= 0.0:
+        return history
+    return history + std * torch.randn_like(history)
+
+
+def drop_history(history_mask: Tensor, p: float) -> Tensor:
+    """History dropout: each present history is flagged absent with probability p (B,) bool."""
+    if p <= 0.0:
+        return history_mask
+    return history_mask & (torch.rand(history_mask.shape, device=history_mask.device) >= p)
+
+
+class BAATTokenizer(ActionTokenizer, kind="baat"):
+    """Action chunk (B, H, D) in raw units <-> FSQ labels (B, L, M)."""
+
+    card_title = "BAAT action tokenizer"
+
+    def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
+        super().__init__(config, action_loc, action_scale)
+        d = config.action_dim
+        self.fsq = FSQ(config.fsq_levels)
+        self.encoder = ENCODER_BACKBONES[config.backbone](
+            action_dim=d,
+            horizon=config.horizon,
+            num_slots=config.num_slots,
+            code_dim=config.num_factors,
+            d_model=config.d_model,
+            n_layers=config.encoder_layers,
+            n_heads=config.n_heads,
+            dim_feedforward=config.ffn_dim,
+            dropout=config.dropout,
+        )
+        self.decoder = make_decoder(
+            kind=config.decoder,
+            action_dim=d,
+            horizon=config.horizon,
+            num_slots=config.num_slots,
+            code_dim=config.num_factors,
+            d_model=config.d_model,
+            n_layers=config.decoder_layers,
+            n_heads=config.n_heads,
+            dim_feedforward=config.ffn_dim,
+            dropout=config.dropout,
+            residual_dims=config.resolved_residual_dims(),
+            use_history=config.use_history,
+            num_train_timesteps=config.num_train_timesteps,
+            num_inference_steps=config.num_inference_steps,
+            smooth_l1_beta=config.smooth_l1_beta,
+            code_only_fraction=config.code_only_fraction,
+            backbone=config.backbone,
+        )
+
+    # ------------------------------------------------------------------ encode / decode
+    def quantize(self, actions_norm: Tensor) -> tuple[Tensor, Tensor]:
+        """Normalized chunk (B, H, D) -> (z_q (B, L, M) straight-through coordinates, labels (B, L, M))."""
+        return self.fsq(self.encoder(actions_norm))
+
+    def coords_from_labels(self, labels: Tensor) -> Tensor:
+        """Labels (B, L, M) -> FSQ coordinates Z_q (B, L, M); out-of-range labels raise."""
+        return self.fsq.labels_to_coords(labels)
+
+    def history_inputs(self, history: Tensor | None, batch: int, device) -> tuple[Tensor, Tensor]:
+        """Raw history (B, D) or None -> (normalized history (B, D), presence mask (B,))."""
+        if history is None:
+            return torch.zeros(batch, self.config.action_dim, device=device), torch.zeros(batch, dtype=torch.bool, device=device)
+        return self.normalize(history.float()), torch.ones(batch, dtype=torch.bool, device=device)
+
+    @torch.no_grad()
+    def decode_coords(
+        self,
+        z_q: Tensor,
+        history: Tensor | None = None,
+        history_mask: Tensor | None = None,
+        num_steps: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default."""
+        b = z_q.shape[0]
+        self.check_history(history, b)
+        hist, mask = self.history_inputs(history, b, z_q.device)
+        if history_mask is not None and history is not None:
+            mask = history_mask.to(torch.bool)
+        was_training = self.training
+        self.eval()
+        try:
+            out = self.decoder.sample(z_q.float(), hist, mask, num_steps=num_steps, generator=generator)
+        finally:
+            self.train(was_training)
+        return self.unnormalize(out)
+
+    # ------------------------------------------------------------------ training objective
+    def compute_loss(
+        self,
+        actions: Tensor,
+        history: Tensor,
+        history_mask: Tensor,
+        valid: Tensor | None = None,
+        groups: Tensor | None = None,
+        task_index: Tensor | None = None,
+        next_actions: Tensor | None = None,
+        next_valid: Tensor | None = None,
+    ) -> tuple[Tensor, dict[str, float]]:
+        """Joint objective, eq. (6): L_rec + lambda_align * L_align (+ optional continuity losses).
+
+        Args (raw units):
+            actions: (B, H, D) chunks; valid: (B, H) bool, False on padded steps.
+            history: (B, D) the action before each chunk; history_mask: (B,) bool, False when absent.
+            groups: (B,) pair-exclusion keys (episode or task index); task_index: (B,) for logging the
+                fraction of selected pairs that cross tasks.
+            next_actions / next_valid: the chunk `overlap_shift` steps later, for the overlap loss.
+        """
+        cfg = self.config
+        self.check_actions(actions)
+        a = self.normalize(actions.float())  # (B, H, D)
+        hist = self.normalize(history.float())  # (B, D)
+        hmask = drop_history(history_mask.to(torch.bool), cfg.history_dropout)
+        hist = perturb_history(hist, cfg.history_noise)
+        z_q, labels = self.quantize(a)  # (B, L, M) each
+        pred, rec = self.decoder.training_prediction(a, z_q, hist, hmask, valid)  # (B, H, D), scalar
+        loss = rec
+        stats: dict[str, float] = {"rec_loss": rec.item()}
+        if cfg.alignment_enabled:
+            pairs = select_alignment_pairs(a, valid, groups, cfg)  # (K, 2)
+            align = alignment_loss(z_q, pairs)
+            loss = loss + cfg.align_weight * align
+            stats["align_loss"] = align.item()
+            stats["num_pairs"] = float(pairs.shape[0])
+            if task_index is not None and pairs.numel():
+                stats["cross_task_pair_frac"] = (task_index[pairs[:, 0]] != task_index[pairs[:, 1]]).float().mean().item()
+        if cfg.boundary_weight > 0:
+            boundary = self._boundary_loss(pred, a, hist, hmask)
+            loss = loss + cfg.boundary_weight * boundary
+            stats["boundary_loss"] = boundary.item()
+        if cfg.overlap_weight > 0 and next_actions is not None:
+            overlap = self._overlap_loss(pred, a, next_actions, next_valid)
+            loss = loss + cfg.overlap_weight * overlap
+            stats["overlap_loss"] = overlap.item()
+        stats["loss"] = loss.item()
+        with torch.no_grad():
+            for m, k in enumerate(cfg.fsq_levels):
+                stats[f"usage_f{m}"] = labels[..., m].unique().numel() / k
+        return loss, stats
+
+    def _boundary_loss(self, pred: Tensor, a: Tensor, hist: Tensor, hmask: Tensor) -> Tensor:
+        """Smooth-L1 between the predicted and the true first increment a_t - a_{t-1} (history present)."""
+        if not hmask.any():
+            return pred.sum() * 0.0
+        pred_step = pred[hmask, 0] - hist[hmask]  # (B', D)
+        true_step = a[hmask, 0] - hist[hmask]
+        return nn.functional.smooth_l1_loss(pred_step, true_step, beta=self.config.smooth_l1_beta)
+
+    def _overlap_loss(self, pred: Tensor, a: Tensor, next_actions: Tensor, next_valid: Tensor | None) -> Tensor:
+        """Reconstructions of chunk t and chunk t+S agree on their H - S overlapping steps."""
+        s = self.config.overlap_shift
+        nxt = self.normalize(next_actions.float())  # (B, H, D)
+        z_next, _ = self.quantize(nxt)
+        hist_next = a[:, s - 1]  # the action before chunk t+S lies inside chunk t
+        ones = torch.ones(a.shape[0], dtype=torch.bool, device=a.device)
+        pred_next, _ = self.decoder.training_prediction(nxt, z_next, hist_next, ones, next_valid)
+        overlap_valid = None if next_valid is None else next_valid[:, : a.shape[1] - s]
+        diff = nn.functional.smooth_l1_loss(
+            pred[:, s:], pred_next[:, : a.shape[1] - s], beta=self.config.smooth_l1_beta, reduction="none"
+        )  # (B, H - S, D)
+        if overlap_valid is None:
+            return diff.mean()
+        w = overlap_valid.unsqueeze(-1).expand_as(diff).float()
+        return (diff * w).sum() / w.sum().clamp_min(1.0)
+
+    # ------------------------------------------------------------------ model card
+    def card_lines(self) -> list[str]:
+        c = self.config
+        return [
+            "Behavior-Aligned Action Tokenization: an FSQ action tokenizer trained jointly with Soft-DTW",
+            "behavioural alignment and a history-conditioned decoder. Load it with",
+            "`lerobot_baat.BAATTokenizer.from_pretrained(<this repo or dir>)`, or train a BAAT policy on it",
+            "with `lerobot-train --policy.type=baat --policy.tokenizer_path=<this repo or dir>`.",
+            "",
+            *super().card_lines(),
+            f"- FSQ levels {list(c.fsq_levels)}; decoder `{c.decoder}` with history={c.use_history}",
+            f"- alignment: pairing `{c.pairing}`, weight {c.align_weight}, K={c.num_pairs}, gamma={c.soft_dtw_gamma}",
+            f"- width {c.d_model}, encoder/decoder layers {c.encoder_layers}/{c.decoder_layers}",
+        ]

@@ -1,0 +1,84 @@
+"""Stateless pieces of the decoders: the eq. 5 loss, the noise schedule, the timestep embedding, and
+random draws from an optional generator (drawn on the generator's device, then moved)."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor
+
+REDUCTIONS = ("mean", "none")
+
+def masked_smooth_l1(
+    pred: Tensor, target: Tensor, valid_mask: Tensor | None, beta: float, reduction: str = "mean"
+) -> Tensor:
+    """Eq. 5: per sample, sum_{h,d} M_hd rho(pred - target) / sum_{h,d} M_hd, rho = Smooth-L1(beta).
+
+    Args:
+        pred, target: (B, H, D).
+        valid_mask: (B, H, D) bool (True = valid element) or None (all valid).
+        reduction: "none" -> (B,) per-sample losses; "mean" -> the mean over samples that have at least
+            one valid element (the expectation of eq. 5), 0 if none has.
+    """
+    rho = F.smooth_l1_loss(pred, target, reduction="none", beta=beta)  # (B, H, D)
+    if valid_mask is None:
+        per_sample = rho.flatten(1).mean(dim=1)  # (B,)
+        has_valid = torch.ones_like(per_sample, dtype=torch.bool)
+    else:
+        m = valid_mask.to(rho.dtype)
+        # where(), not rho * m: an invalid element may hold inf/NaN and 0 * NaN is NaN.
+        num = torch.where(valid_mask, rho, torch.zeros_like(rho)).flatten(1).sum(dim=1)  # (B,)
+        den = m.flatten(1).sum(dim=1)  # (B,)
+        per_sample = num / den.clamp(min=1.0)
+        has_valid = den > 0
+    if reduction == "none":
+        return per_sample
+    return per_sample.sum() / has_valid.sum().clamp(min=1)
+
+
+def cosine_alpha_bar(num_train_timesteps: int, s: float = 0.008, max_beta: float = 0.999) -> Tensor:
+    """Squared-cosine cumulative signal rate alpha_bar_t, t = 0..T-1 (Nichol & Dhariwal 2021, eq. 17).
+
+    beta_t = min(1 - f((t+1)/T) / f(t/T), max_beta) with f(u) = cos^2((u + s) / (1 + s) * pi / 2), and
+    alpha_bar_t = prod_{i <= t} (1 - beta_i). The clip makes alpha_bar_{T-1} ~ 0 (pure noise) but not 0.
+    Computed in float64, returned as float32 (T,).
+    """
+    u = torch.arange(num_train_timesteps + 1, dtype=torch.float64) / num_train_timesteps
+    f = torch.cos((u + s) / (1 + s) * math.pi / 2) ** 2  # (T+1,)
+    betas = (1 - f[1:] / f[:-1]).clamp(max=max_beta)  # (T,)
+    return torch.cumprod(1 - betas, dim=0).float()
+
+
+def sinusoidal_embedding(x: Tensor, dim: int, max_period: float = 10000.0) -> Tensor:
+    """(B,) floats -> (B, dim) [sin | cos] features at geometric frequencies (Vaswani et al. 2017)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, device=x.device, dtype=torch.float32) / half)
+    args = x.float()[:, None] * freqs[None]  # (B, half)
+    emb = torch.cat([torch.sin(args), torch.cos(args)], dim=-1)  # (B, 2 * half)
+    if dim % 2:
+        emb = F.pad(emb, (0, 1))
+    return emb
+
+
+
+def _device_of(generator: torch.Generator | None, like: Tensor) -> torch.device:
+    return like.device if generator is None else generator.device
+
+
+def _randn(shape, generator: torch.Generator | None, like: Tensor) -> Tensor:
+    out = torch.randn(shape, generator=generator, device=_device_of(generator, like), dtype=like.dtype)
+    return out.to(like.device)
+
+
+def _rand(n: int, generator: torch.Generator | None, like: Tensor) -> Tensor:
+    return torch.rand(n, generator=generator, device=_device_of(generator, like)).to(like.device)
+
+
+def _randint(high: int, n: int, generator: torch.Generator | None, like: Tensor) -> Tensor:
+    return torch.randint(high, (n,), generator=generator, device=_device_of(generator, like)).to(like.device)
+
+
+def _shape(x) -> str:
+    return f"shape {tuple(x.shape)}" if isinstance(x, Tensor) else f"{type(x).__name__}"

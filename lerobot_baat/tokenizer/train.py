@@ -1,0 +1,273 @@
+"""`lerobot-baat-train-tokenizer`: train a BAAT tokenizer on any LeRobotDataset (stage 1 of the paper).
+
+    lerobot-baat-train-tokenizer --dataset.repo_id=ID [--dataset.root=DIR] --output_dir=DIR \
+        [--config_path=configs/tokenizer_cpu.yaml] [--tokenizer.align_weight=0.1] [--steps=N] [--resume=true]
+    lerobot-baat-train-tokenizer --tokenizer.kind=bin [--tokenizer.num_bins=256] ...
+
+`--tokenizer.kind=bin` takes no gradient step: it fits the bin range on the training episodes' actions,
+then writes `tokenizer/` with the same held-out metrics (no checkpoints; --steps, --resume and the
+optimizer flags are unused).
+
+Output directory:
+    train_config.json                 the full run configuration
+    checkpoints/<step>/tokenizer/     a loadable tokenizer at that step
+    checkpoints/<step>/training_state/ optimizer, scheduler, RNG and sampler state, step
+    checkpoints/last -> <step>        the newest checkpoint (used by --resume=true)
+    tokenizer/                        the final tokenizer with its held-out metrics.json
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+import torch
+from safetensors.torch import load_file, save_file
+from tqdm import tqdm
+
+from lerobot_baat.tokenizer.alignment import pair_groups
+from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer.base import ActionTokenizer, make_tokenizer, normalization_from_actions
+from lerobot_baat.tokenizer.chunks import ChunkSampler, load_episode_actions, split_episodes
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.metrics import evaluate_tokenizer
+from lerobot_baat.tokenizer.schedule import warmup_cosine
+
+logger = logging.getLogger(__name__)
+
+TRAIN_CONFIG_NAME = "train_config.json"
+# Fields that may differ between a run and its resumption.
+RESUMABLE_FIELDS = {"resume", "output_dir", "steps", "log_freq", "save_freq", "push_to_hub", "hub_repo_id", "device"}
+
+
+@dataclass
+class TokenizerDatasetConfig:
+    # Hub id of the LeRobotDataset (also the local name when `root` is given).
+    repo_id: str = ""
+    # Local dataset directory; None = the hub cache ($HF_LEROBOT_HOME/<repo_id>).
+    root: str | None = None
+    # Episode indices to use; None = all.
+    episodes: list[int] | None = None
+
+
+@dataclass
+class TrainTokenizerConfig:
+    dataset: TokenizerDatasetConfig = field(default_factory=TokenizerDatasetConfig)
+    # Where checkpoints and the final tokenizer go. Required.
+    output_dir: str | None = None
+    # Tokenizer hyperparameters (paper sizes by default; configs/tokenizer_cpu.yaml for a CPU).
+    tokenizer: BAATTokenizerConfig = field(default_factory=BAATTokenizerConfig)
+    # Optimizer steps.
+    steps: int = 5000
+    # Chunks per mini-batch; Soft-DTW pairs are selected among them.
+    batch_size: int = 256
+    # AdamW peak learning rate, reached after `warmup_steps`, then cosine decay to `min_lr_ratio` of it.
+    lr: float = 3e-4
+    weight_decay: float = 1e-4
+    warmup_steps: int = 200
+    # Learning rate at the last step as a fraction of the peak (cosine floor), in [0, 1].
+    min_lr_ratio: float = 0.1
+    # Gradient-norm clip; 0 disables clipping.
+    grad_clip_norm: float = 1.0
+    seed: int = 1000
+    # "cuda", "cpu", "mps"...; None = auto-select.
+    device: str | None = None
+    # Fraction of episodes held out for metrics.json.
+    eval_fraction: float = 0.1
+    log_freq: int = 100
+    # Checkpoint every `save_freq` steps (and at the end); <= 0 only at the end.
+    save_freq: int = 1000
+    # Continue the run in `output_dir` from checkpoints/last.
+    resume: bool = False
+    # Publish the final tokenizer to the hub as `hub_repo_id`.
+    push_to_hub: bool = False
+    hub_repo_id: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.dataset.repo_id:
+            raise ValueError("--dataset.repo_id is required (a hub id, or any name with --dataset.root)")
+        if not self.output_dir:
+            raise ValueError("--output_dir is required")
+        for name in ("steps", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name} must be >= 1, got {getattr(self, name)}")
+        if self.batch_size < 2 and self.tokenizer.alignment_enabled:
+            raise ValueError(f"--batch_size must be >= 2 for pair selection, got {self.batch_size}")
+        if self.lr <= 0:
+            raise ValueError(f"--lr must be > 0, got {self.lr}")
+        if not 0.0 <= self.min_lr_ratio <= 1.0:
+            raise ValueError(f"--min_lr_ratio must be in [0, 1], got {self.min_lr_ratio}")
+        if not 0.0 <= self.eval_fraction < 1.0:
+            raise ValueError(f"--eval_fraction must be in [0, 1), got {self.eval_fraction}")
+        if self.resume and not self.tokenizer.trainable:
+            raise ValueError(f"--resume=true: a tokenizer of kind {self.tokenizer.kind!r} is fitted in one pass, not resumed")
+        if self.push_to_hub and not self.hub_repo_id:
+            raise ValueError("--push_to_hub=true needs --hub_repo_id=<user/name>")
+
+    def comparable(self) -> dict:
+        d = dataclasses.asdict(self)
+        return {k: v for k, v in d.items() if k not in RESUMABLE_FIELDS}
+
+
+def check_output_dir(cfg: TrainTokenizerConfig) -> Path:
+    """Refuse to mix two runs in one directory; with --resume, insist on the same run."""
+    out = Path(cfg.output_dir)
+    saved = out / TRAIN_CONFIG_NAME
+    if cfg.resume:
+        if not (out / "checkpoints" / "last").exists():
+            raise FileNotFoundError(f"--resume=true but {out}/checkpoints/last does not exist")
+        old = json.loads(saved.read_text())
+        new = json.loads(json.dumps(cfg.comparable(), default=str))
+        old_cmp = {k: v for k, v in old.items() if k not in RESUMABLE_FIELDS}
+        if old_cmp != new:
+            diff = sorted(k for k in set(old_cmp) | set(new) if old_cmp.get(k) != new.get(k))
+            raise ValueError(f"--resume=true with a different configuration than the run in {out}: fields {diff} differ")
+    elif out.exists() and any(out.iterdir()):
+        raise FileExistsError(
+            f"--output_dir={out} already holds files of another run; choose a new directory or pass --resume=true"
+        )
+    return out
+
+
+def resolve_device(name: str | None) -> torch.device:
+    if name:
+        return torch.device(name)
+    from lerobot.utils.device_utils import auto_select_torch_device
+
+    return auto_select_torch_device()
+
+
+def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, scheduler, generator) -> None:
+    from lerobot.common.train_utils import get_step_checkpoint_dir, update_last_checkpoint
+    from lerobot.optim.optimizers import save_optimizer_state
+    from lerobot.optim.schedulers import save_scheduler_state
+    from lerobot.utils.random_utils import save_rng_state
+
+    ckpt = get_step_checkpoint_dir(out, total, step)
+    tmp = ckpt.with_name(ckpt.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    state_dir = tmp / "training_state"
+    state_dir.mkdir(parents=True)
+    tokenizer.save_pretrained(tmp / "tokenizer")
+    save_optimizer_state(optimizer, state_dir)
+    save_scheduler_state(scheduler, state_dir)
+    save_rng_state(state_dir)
+    save_file({"sampler_generator": generator.get_state()}, str(state_dir / "sampler_state.safetensors"))
+    (state_dir / "training_step.json").write_text(json.dumps({"step": step}))
+    shutil.rmtree(ckpt, ignore_errors=True)
+    tmp.rename(ckpt)
+    update_last_checkpoint(ckpt)
+
+
+def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator) -> int:
+    from lerobot.optim.optimizers import load_optimizer_state
+    from lerobot.optim.schedulers import load_scheduler_state
+    from lerobot.utils.random_utils import load_rng_state
+
+    ckpt = (out / "checkpoints" / "last").resolve()
+    saved = BAATTokenizer.from_pretrained(ckpt / "tokenizer", map_location=str(tokenizer.action_loc.device))
+    tokenizer.load_state_dict(saved.state_dict())
+    state_dir = ckpt / "training_state"
+    load_optimizer_state(optimizer, state_dir)
+    load_scheduler_state(scheduler, state_dir)
+    load_rng_state(state_dir)
+    generator.set_state(load_file(str(state_dir / "sampler_state.safetensors"))["sampler_generator"])
+    return json.loads((state_dir / "training_step.json").read_text())["step"]
+
+
+def build_tokenizer(cfg: BAATTokenizerConfig, actions) -> ActionTokenizer:
+    """A fresh tokenizer of `cfg.kind` for data of this action dim, normalized with these actions'
+    statistics (for kind "bin", that is the whole fit: the bin range)."""
+    d = actions.shape[1]
+    if cfg.action_dim is not None and cfg.action_dim != d:
+        raise ValueError(f"tokenizer.action_dim={cfg.action_dim} does not match the dataset's action dim {d}")
+    cfg = dataclasses.replace(cfg, action_dim=d)
+    loc, scale = normalization_from_actions(actions, cfg.normalization, cfg.normalization_eps)
+    return make_tokenizer(cfg, loc, scale)
+
+
+def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
+    """Run (or resume) a tokenizer training; returns the final tokenizer, also saved under output_dir."""
+    out = check_output_dir(cfg)
+    from lerobot.utils.random_utils import set_seed
+
+    set_seed(cfg.seed)
+    device = resolve_device(cfg.device)
+    data = load_episode_actions(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.episodes)
+    all_eps = sorted(set(data.episode_index.tolist()))
+    train_eps, eval_eps = split_episodes(all_eps, cfg.eval_fraction, cfg.seed)
+    shift = cfg.tokenizer.overlap_shift if cfg.tokenizer.overlap_weight > 0 else 0
+    sampler = ChunkSampler(data, cfg.tokenizer.horizon, episodes=train_eps, shift=shift)
+    train_rows = torch.isin(torch.from_numpy(data.episode_index), torch.tensor(sampler.episodes))
+    tokenizer = build_tokenizer(cfg.tokenizer, data.actions[train_rows.numpy()]).to(device)
+    logger.info(
+        "Tokenizer: %d params; %d train chunks from %d episodes, %d held-out episodes; device %s",
+        sum(p.numel() for p in tokenizer.parameters()), len(sampler), len(sampler.episodes), len(eval_eps), device,
+    )
+    if not cfg.resume:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / TRAIN_CONFIG_NAME).write_text(json.dumps(cfg.comparable(), indent=2, default=str))
+    if not cfg.tokenizer.trainable:  # fitted by build_tokenizer: no gradient step
+        return finish(cfg, tokenizer.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=0)
+    optimizer = torch.optim.AdamW(tokenizer.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: warmup_cosine(s, 0, cfg.steps, cfg.warmup_steps, cfg.min_lr_ratio))
+    generator = torch.Generator().manual_seed(cfg.seed)
+    start = 0
+    if cfg.resume:
+        start = load_checkpoint(out, tokenizer, optimizer, scheduler, generator)
+        logger.info("Resumed from step %d", start)
+
+    tokenizer.train()
+    bar = tqdm(range(start, cfg.steps), desc="tokenizer", initial=start, total=cfg.steps, dynamic_ncols=True)
+    for step in bar:
+        window = {k: v.to(device) for k, v in sampler.sample(cfg.batch_size, generator).items()}
+        loss, stats = tokenizer.compute_loss(
+            window["actions"], window["history"], window["history_mask"],
+            groups=pair_groups(window, cfg.tokenizer.pair_exclusion), task_index=window["task_index"],
+            next_actions=window.get("next_actions"), next_valid=window.get("next_valid"),
+        )
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"Tokenizer loss became {loss.item()} at step {step}: {stats}")
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip_norm > 0:
+            torch.nn.utils.clip_grad_norm_(tokenizer.parameters(), cfg.grad_clip_norm)
+        optimizer.step()
+        scheduler.step()
+        done = step + 1
+        if done % cfg.log_freq == 0 or done == cfg.steps:
+            bar.set_postfix(loss=f"{stats['loss']:.4f}", rec=f"{stats['rec_loss']:.4f}")
+            logger.info("step %d %s", done, " ".join(f"{k}={v:.4g}" for k, v in stats.items()))
+        if (cfg.save_freq > 0 and done % cfg.save_freq == 0) or done == cfg.steps:
+            save_checkpoint(out, done, cfg.steps, tokenizer, optimizer, scheduler, generator)
+
+    return finish(cfg, tokenizer.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=cfg.steps)
+
+
+def finish(cfg: TrainTokenizerConfig, tokenizer: ActionTokenizer, data, eval_eps: list[int], held_out: bool, out: Path,
+           train_steps: int) -> ActionTokenizer:
+    """Held-out metrics, the final `tokenizer/` artifact, and the optional hub upload."""
+    metrics = evaluate_tokenizer(tokenizer, data, eval_eps)
+    metrics["evaluated_on"] = "held-out episodes" if held_out else "training episodes (no episode held out)"
+    metrics["train_steps"] = train_steps
+    tokenizer.save_pretrained(out / "tokenizer", metrics=metrics)
+    logger.info("Held-out metrics: %s", json.dumps(metrics))
+    if cfg.push_to_hub:
+        tokenizer.push_to_hub(cfg.hub_repo_id)
+    return tokenizer
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s", force=True)
+    cfg = draccus.parse(TrainTokenizerConfig)
+    train_tokenizer(cfg)
+    logger.info("Tokenizer written to %s/tokenizer", cfg.output_dir)
+
+
+if __name__ == "__main__":
+    main()
