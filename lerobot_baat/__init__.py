@@ -6,7 +6,7 @@ Importing this package registers, in LeRobot's registries:
 - the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
 - the environment types `metaworld_state` and `aloha_state`,
 - the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
-The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`) register under `ActionTokenizer` when imported here.
+The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`, `FastTokenizer`) register under `ActionTokenizer` when imported here.
 LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
 """
 
@@ -19,6 +19,7 @@ from lerobot_baat.bin_tokenizer import BinTokenizer
 from lerobot_baat.configuration_baat import BAATConfig
 from lerobot_baat.envs.aloha_state import AlohaStateEnvConfig
 from lerobot_baat.envs.metaworld_state import MetaworldStateEnvConfig
+from lerobot_baat.fast_tokenizer import FastTokenizer
 from lerobot_baat.fsq import FSQ
 from lerobot_baat.mlp_bc.configuration_mlp_bc import MLPBCConfig
 from lerobot_baat.processor_baat import BAATActionTokenizerStep, make_baat_pre_post_processors
@@ -48,6 +49,7 @@ __all__ = [
     "BAATTwoStageSchedulerConfig",
     "BinTokenizer",
     "FSQ",
+    "FastTokenizer",
     "MLPBCConfig",
     "MetaworldStateEnvConfig",
     "make_baat_pre_post_processors",

@@ -11,11 +11,15 @@ A decoder-only transformer reads a sequence [prefix tokens, slot tokens]:
 
 The output at slot token l predicts the M FSQ factors of slot l in parallel with one K_m-class linear
 head per factor, i.e. p(c_l^(m) | C^{<l}, o, g) of eq. (8). Training uses the factorized NLL averaged
-over the L * M factor labels.
+over the L * M factor labels, or over the slots a `mask` keeps (variable-length labels such as FAST's,
+whose slots after the end token are padding).
 
 Generation uses a key/value cache: the first pass processes the prefix and BOS, then one slot token per
 step. The cached and uncached paths run the same blocks with the same attention code; only the rows of
-the boolean mask and the source of the keys/values differ.
+the boolean mask and the source of the keys/values differ. An optional `constraint` (a tokenizer's
+`decoding_constraint`, e.g. `FastDecodingConstraint`) restricts the labels each slot may take
+(`allowed(slot)` -> M (B, K_m) bool masks or None), is told the labels picked (`update(labels)`), and ends
+generation early once `done`, filling the remaining slots with its `pad_label`.
 """
 
 from __future__ import annotations
@@ -295,7 +299,7 @@ class FactorizedARTransformer(nn.Module):
         return self._logits(h)
 
     def loss(
-        self, logits: list[Tensor], labels: Tensor, reduction: str = "mean"
+        self, logits: list[Tensor], labels: Tensor, reduction: str = "mean", mask: Tensor | None = None
     ) -> tuple[Tensor, list[float]]:
         """Factorized NLL of eq. (8): mean over the L * M factor labels of -log p(c_l^(m)).
 
@@ -303,6 +307,8 @@ class FactorizedARTransformer(nn.Module):
             logits: M tensors (B, L, K_m) from `forward`.
             labels: (B, L, M) integer targets.
             reduction: "mean" gives a scalar (also averaged over B); "none" gives (B,) per-sample losses.
+            mask: (B, L) bool, the slots that are targets (None = all): each sample's loss is the mean over
+                its kept slots' factors, and the accuracy counts kept slots only.
         Returns:
             loss: scalar or (B,).
             per_factor_accuracy: M floats, the argmax accuracy of each factor over B * L.
@@ -325,21 +331,37 @@ class FactorizedARTransformer(nn.Module):
             ],
             dim=-1,
         )  # (B, L, M)
-        per_sample = nll.mean(dim=(1, 2))  # (B,)
+        if mask is None:
+            per_sample = nll.mean(dim=(1, 2))  # (B,)
+            with torch.no_grad():
+                acc = torch.stack(
+                    [(lg.argmax(-1) == labels[..., m]).float().mean() for m, lg in enumerate(logits)]
+                ).tolist()
+            return (per_sample.mean() if reduction == "mean" else per_sample), acc
+        if mask.shape != labels.shape[:2] or mask.dtype != torch.bool:
+            raise ValueError(f"mask must be a bool tensor of shape (B, L)={tuple(labels.shape[:2])}, got "
+                             f"{mask.dtype} {tuple(mask.shape)}")
+        w = mask.to(nll.dtype)  # (B, L)
+        per_sample = (nll * w[..., None]).sum(dim=(1, 2)) / (w.sum(dim=1) * nll.shape[-1]).clamp_min(1)  # (B,)
         with torch.no_grad():
+            kept = w.sum().clamp_min(1)
             acc = torch.stack(
-                [(lg.argmax(-1) == labels[..., m]).float().mean() for m, lg in enumerate(logits)]
+                [((lg.argmax(-1) == labels[..., m]).float() * w).sum() / kept for m, lg in enumerate(logits)]
             ).tolist()
         return (per_sample.mean() if reduction == "mean" else per_sample), acc
 
     # ------------------------------------------------------------------------------------- generation
     def _pick(
-        self, h: Tensor, temperature: float, top_k: int | None, generator: torch.Generator | None
+        self, h: Tensor, temperature: float, top_k: int | None, generator: torch.Generator | None,
+        allowed: list[Tensor] | None = None,
     ) -> Tensor:
-        """(B, d) slot output -> (B, M) labels, each factor chosen independently from its head."""
+        """(B, d) slot output -> (B, M) labels, each factor chosen independently from its head (among the
+        `allowed` (B, K_m) labels of each factor when given)."""
         out = []
-        for lg in self._logits(h):  # (B, K_m)
+        for m, lg in enumerate(self._logits(h)):  # (B, K_m)
             lg = lg.float()
+            if allowed is not None:
+                lg = lg.masked_fill(~allowed[m], float("-inf"))
             if temperature == 0.0:
                 out.append(lg.argmax(-1))
                 continue
@@ -358,6 +380,7 @@ class FactorizedARTransformer(nn.Module):
         temperature: float = 0.0,
         top_k: int | None = None,
         generator: torch.Generator | None = None,
+        constraint=None,
     ) -> Tensor:
         """Autoregressively generate all L slots with a KV cache.
 
@@ -370,6 +393,7 @@ class FactorizedARTransformer(nn.Module):
             temperature: 0 = greedy argmax per factor; > 0 = sample from softmax(logits / temperature).
             top_k: when sampling, keep only the top_k logits of each factor (ties with the k-th kept).
             generator: torch.Generator (on prefix's device) for reproducible sampling.
+            constraint: None, or a tokenizer's `decoding_constraint` for this batch (module docstring).
         Returns:
             labels: (B, L, M) int64 with labels[..., m] in [0, K_m).
         """
@@ -385,7 +409,13 @@ class FactorizedARTransformer(nn.Module):
         x = torch.cat([prefix + self.prefix_pos[:p], bos], dim=1)  # (B, P + 1, d)
         h = self._run(x, start=0, prefix_len=p, cache=cache)[:, -1]  # (B, d)
         for slot in range(self.num_slots):
-            labels[:, slot] = self._pick(h, temperature, top_k, generator)  # (B, M)
+            allowed = constraint.allowed(slot) if constraint is not None else None
+            labels[:, slot] = self._pick(h, temperature, top_k, generator, allowed)  # (B, M)
+            if constraint is not None:
+                constraint.update(labels[:, slot])
+                if constraint.done:  # every row has ended: the rest is padding
+                    labels[:, slot + 1 :] = constraint.pad_label
+                    break
             if slot + 1 < self.num_slots:
                 x = (self._embed_labels(labels[:, slot]).to(prefix.dtype) + self.slot_pos[slot + 1])[:, None]
                 # x: (B, 1, d), the token at position P + slot + 1

@@ -78,6 +78,11 @@ class BAATConfig(PreTrainedConfig):
     top_k: int | None = None
     # Decoder denoising steps at inference; None = the tokenizer's num_inference_steps.
     decoder_inference_steps: int | None = None
+    # Variable-length tokenizer kinds ("fast"): true = the AR sampler may only emit label sequences that
+    # decode to exactly H x D values (and stops at the end token); false = free decoding, where a sequence
+    # that does not decode is counted (tokenizer.num_malformed) and decoded by the kind's fallback. Unused
+    # by "baat" and "bin".
+    constrained_decoding: bool = True
 
     # ---- normalization ----
     # LeRobot's normalizer: observations only. ACTION must be IDENTITY (the tokenizer normalizes actions).

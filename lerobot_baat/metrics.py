@@ -107,7 +107,7 @@ def evaluate_tokenizer(
     mse, labels = reconstruction_mse(tokenizer, sampler, max_chunks=max_chunks)
     dims = tokenizer.config.resolved_residual_dims() or list(range(tokenizer.config.action_dim))
     stride = min(stride, tokenizer.config.horizon)
-    return {
+    metrics = {
         "num_eval_episodes": len(sampler.episodes),
         "num_eval_chunks": int(labels.shape[0]),
         "recon_mse_normalized": mse,
@@ -115,3 +115,5 @@ def evaluate_tokenizer(
         "boundary_dims": dims,
         "code_usage": code_usage(labels, tokenizer.config.fsq_levels),
     }
+    metrics.update(tokenizer.kind_metrics(labels))  # e.g. "fast": tokens per chunk, malformed decodes
+    return metrics

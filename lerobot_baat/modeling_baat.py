@@ -3,7 +3,10 @@
 The policy class orchestrates; the math lives in named modules:
 - the tokenizer of `tokenizer.kind` (tokenizer_base.py `make_tokenizer`): `BAATTokenizer` (tokenizer.py:
   encoder + FSQ + history-conditioned decoder, trained in stage 1) or `BinTokenizer` (bin_tokenizer.py:
-  per-dim uniform bins, L = H slots x M = D factors, fitted from the dataset's statistics: no stage 1);
+  per-dim uniform bins, L = H slots x M = D factors, fitted from the dataset's statistics: no stage 1) or
+  `FastTokenizer` (fast_tokenizer.py: DCT + BPE, variable length, fitted offline: needs tokenizer_path; its
+  AR loss skips the slots after the end token (`label_mask`) and decoding is constrained to decodable
+  sequences (`decoding_constraint`, `BAATConfig.constrained_decoding`));
 - `ObservationEncoder` (observation_encoder.py): state / environment state / cameras / task -> tokens;
 - `FactorizedARTransformer` (ar_transformer.py): eq. (8), L slots x M parallel factor heads, KV cache.
 
@@ -103,6 +106,11 @@ class BAATPolicy(PreTrainedPolicy):
         if artifact is not None:
             self.tokenizer.load_state_dict(artifact.state_dict())
             self.tokenizer.metrics = artifact.metrics
+        elif not from_checkpoint and not self.tokenizer.is_fitted:
+            raise ValueError(
+                f"BAATConfig.tokenizer_path is required for tokenizer.kind={tcfg.kind!r} (fitted offline on the dataset's "
+                f"chunks: lerobot-baat-train-tokenizer --tokenizer.kind={tcfg.kind}), got None"
+            )
         self.obs_encoder = ObservationEncoder(
             d_model=config.dim_model,
             state_dim=config.robot_state_feature.shape[0] if config.robot_state_feature else None,
@@ -312,8 +320,9 @@ class BAATPolicy(PreTrainedPolicy):
         if labels is None:
             labels = self.labeler.labels(chunk, batch.get("index"))
         prefix = self._encode_observation(batch)  # (B, P, d)
-        logits = self.ar(prefix, labels.to(prefix.device))  # M x (B, L, K_m)
-        loss, acc = self.ar.loss(logits, labels.to(prefix.device), reduction=reduction)
+        labels = labels.to(prefix.device)
+        logits = self.ar(prefix, labels)  # M x (B, L, K_m)
+        loss, acc = self.ar.loss(logits, labels, reduction=reduction, mask=self.tokenizer.label_mask(labels))
         stats = {"ar_loss": float(loss.detach().mean()), "stage": 2}
         stats.update({f"acc_f{m}": a for m, a in enumerate(acc)})
         return loss, stats
@@ -331,9 +340,10 @@ class BAATPolicy(PreTrainedPolicy):
         self._check_observation(batch)
         prefix = self._encode_observation(batch)
         greedy = self.config.decoding == "greedy"
+        constraint = self.tokenizer.decoding_constraint(prefix.shape[0], prefix.device, self.config.constrained_decoding)
         return self.ar.generate(
             prefix, temperature=0.0 if greedy else self.config.temperature,
-            top_k=None if greedy else self.config.top_k, generator=generator,
+            top_k=None if greedy else self.config.top_k, generator=generator, constraint=constraint,
         )
 
     @torch.no_grad()

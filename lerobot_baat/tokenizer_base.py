@@ -1,4 +1,5 @@
-"""ActionTokenizer: what every tokenizer kind shares (`BAATTokenizer`, tokenizer.py; `BinTokenizer`, bin_tokenizer.py).
+"""ActionTokenizer: what every tokenizer kind shares (`BAATTokenizer`, tokenizer.py; `BinTokenizer`, bin_tokenizer.py;
+`FastTokenizer`, fast_tokenizer.py).
 
 A tokenizer maps a raw action chunk (B, H, D) to integer labels (B, L, M), label m of a slot in
 [0, K_m) for the levels K = `config.fsq_levels`, and labels back to a raw chunk. This base owns what does
@@ -197,6 +198,25 @@ class ActionTokenizer(nn.Module):
         """Labels (B, L, M) and the raw action executed before the chunk (B, D), or None when there is
         none (an episode's first chunk) -> raw chunk (B, H, D). `history_mask` (B,) marks per-row absence."""
         return self.decode_coords(self.labels_to_coords(labels), history, history_mask, num_steps, generator)
+
+    # ------------------------------------------------------------------ what the AR policy asks of a kind
+    # Fixed-length kinds ("baat", "bin") keep these defaults; a variable-length kind ("fast") overrides them.
+    @property
+    def is_fitted(self) -> bool:
+        """Whether the tokenizer can encode (a kind fitted on data, like "fast", is not until then)."""
+        return True
+
+    def label_mask(self, labels: Tensor) -> Tensor | None:
+        """(B, L) bool of the label slots the AR loss trains; None = all of them."""
+        return None
+
+    def decoding_constraint(self, batch: int, device, constrained: bool = True):
+        """Per-generation state that restricts and ends AR decoding (FactorizedARTransformer.generate); None = none."""
+        return None
+
+    def kind_metrics(self, labels: Tensor) -> dict:
+        """The kind's own held-out metrics of these labels, merged into metrics.json."""
+        return {}
 
     # ------------------------------------------------------------------ identity
     def fingerprint(self) -> str:

@@ -1,8 +1,9 @@
 """Configuration of the action tokenizer (paper Sections III-A to III-C, and the Bin baseline).
 
 The same dataclass is used by `lerobot-baat-train-tokenizer` (`--tokenizer.*`) and nested in the policy
-config (`--policy.tokenizer.*`). `kind` chooses the tokenizer: "baat" (the paper's, learned) or "bin"
-(per-dimension uniform bins, fitted from the dataset's actions). Defaults are the paper's sizes;
+config (`--policy.tokenizer.*`). `kind` chooses the tokenizer: "baat" (the paper's, learned), "bin"
+(per-dimension uniform bins, fitted from the dataset's actions) or "fast" (FAST: DCT + BPE, fitted from
+the dataset's chunks; fast_tokenizer.py). Defaults are the paper's sizes;
 `configs/tokenizer_cpu.yaml` holds the sizes we use on a 2-core CPU (`tokenizer_config_from_yaml` reads a
 preset file; README for the measured step times).
 """
@@ -13,7 +14,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-TOKENIZER_KINDS = ("baat", "bin")
+TOKENIZER_KINDS = ("baat", "bin", "fast")
 DECODER_KINDS = ("diffusion", "flow", "transformer")
 BACKBONES = ("attention", "mlp")
 PAIRINGS = ("soft_dtw", "l2", "none")
@@ -27,9 +28,14 @@ RANGE_NORMALIZATIONS = ("q01_q99", "min_max")
 # the fields its kind reads, so a baat tokenizer saved before `kind` existed keeps its fingerprint.
 BIN_ONLY_FIELDS = ("num_bins",)
 BIN_FIELDS = ("kind", "horizon", "action_dim", "num_slots", "fsq_levels", "num_bins", "normalization", "normalization_eps")
+# Fields only kind "fast" reads, and every field it reads (its identity; `fast_max_tokens_quantile` only
+# chooses the cap at fit time, and the fitted cap is `fast_max_tokens`).
+FAST_ONLY_FIELDS = ("fast_scale", "fast_vocab_size", "fast_max_tokens", "fast_max_tokens_quantile")
+FAST_FIELDS = ("kind", "horizon", "action_dim", "num_slots", "fsq_levels", "fast_scale", "fast_vocab_size",
+               "fast_max_tokens", "normalization", "normalization_eps")
 DEFAULT_NUM_SLOTS = 16
 DEFAULT_FSQ_LEVELS = (8, 5, 5, 5)
-DEFAULT_NORMALIZATION = {"baat": "mean_std", "bin": "q01_q99"}
+DEFAULT_NORMALIZATION = {"baat": "mean_std", "bin": "q01_q99", "fast": "q01_q99"}
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
@@ -56,7 +62,10 @@ class BAATTokenizerConfig:
     # baseline): L = horizon slots (one per step) x M = action_dim factors (one per dim), `num_bins`
     # levels each, over the per-dim `normalization` range fitted on the dataset's actions; decoding gives
     # the bin centres and ignores history. It reads only horizon, action_dim, num_bins, normalization and
-    # normalization_eps; nothing is trained.
+    # normalization_eps; nothing is trained. "fast": FAST (Pertsch et al. 2025): a per-dim DCT over the chunk,
+    # scaled by `fast_scale` and rounded, then BPE over the coefficient stream (`fast_vocab_size` tokens),
+    # fitted on the dataset's chunks by lerobot-baat-train-tokenizer: L = fast_max_tokens + 1 slots (BPE
+    # tokens, then an end token) x M = 1 factor of fast_vocab_size + 1 levels (the last is the end token).
     kind: str = "baat"
 
     # ---- chunking (eq. 1) ----
@@ -167,10 +176,28 @@ class BAATTokenizerConfig:
     # 256 = RT-2 (the token cache stores labels as uint8 up to 256 bins, int32 above).
     num_bins: int = 256
 
+    # ---- kind "fast" only (fast_tokenizer.py; README "Tokenizer kinds") ----
+    # DCT coefficients (normalized units, orthonormal DCT-II over the H steps of each dim) are multiplied by
+    # this and rounded to integers: a coefficient is kept to within 0.5 / fast_scale, so a chunk decodes
+    # with an MSE of at most 0.25 / fast_scale^2 in normalized units. 10 = FAST's default.
+    fast_scale: float = 10.0
+    # BPE vocabulary size, single-coefficient tokens (one per rounded value seen at fit time) included.
+    # Token id fast_vocab_size is the end token, so the AR policy has fast_vocab_size + 1 levels.
+    fast_vocab_size: int = 1024
+    # Most BPE tokens per chunk (the AR policy's L is this + 1, for the end token). Longer chunks are
+    # truncated when encoded (their labels decode with the missing high-frequency coefficients at zero; the
+    # fit counts them). None = fitted: the fast_max_tokens_quantile quantile of the training chunks' counts.
+    fast_max_tokens: int | None = None
+    # Quantile of the training chunks' token counts that sets fast_max_tokens when it is None (1.0 = the
+    # longest training chunk: nothing truncated).
+    fast_max_tokens_quantile: float = 0.995
+
     def __post_init__(self) -> None:
         _check_choice("kind", self.kind, TOKENIZER_KINDS)
         if self.kind == "bin":
             self._resolve_bin_fields()
+        elif self.kind == "fast":
+            self._resolve_fast_fields()
         else:
             self.num_slots = DEFAULT_NUM_SLOTS if self.num_slots is None else self.num_slots
             self.fsq_levels = DEFAULT_FSQ_LEVELS if self.fsq_levels is None else self.fsq_levels
@@ -181,6 +208,8 @@ class BAATTokenizerConfig:
         for name in ("horizon", "num_slots", "d_model", "encoder_layers", "decoder_layers", "n_heads",
                      "num_train_timesteps", "num_inference_steps", "num_pairs", "overlap_shift"):
             value = getattr(self, name)
+            if name == "num_slots" and value is None and self.kind == "fast":
+                continue  # not fitted yet: L = fast_max_tokens + 1
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"BAATTokenizerConfig.{name} must be an integer >= 1, got {value!r}")
         if self.horizon < 2:
@@ -247,6 +276,39 @@ class BAATTokenizerConfig:
                 f"{list(RANGE_NORMALIZATIONS)}, got {self.normalization!r}"
             )
 
+    def _resolve_fast_fields(self) -> None:
+        """kind "fast": L = fast_max_tokens + 1 (None until fitted), levels = (fast_vocab_size + 1,)."""
+        scale = self.fast_scale
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (math.isfinite(scale) and scale > 0):
+            raise ValueError(f"BAATTokenizerConfig.fast_scale must be a finite number > 0 for kind='fast', got {scale!r}")
+        self.fast_scale = float(scale)
+        if isinstance(self.fast_vocab_size, bool) or not isinstance(self.fast_vocab_size, int) or self.fast_vocab_size < 2:
+            raise ValueError(
+                f"BAATTokenizerConfig.fast_vocab_size must be an integer >= 2 for kind='fast', got {self.fast_vocab_size!r}"
+            )
+        cap = self.fast_max_tokens
+        if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
+            raise ValueError(
+                f"BAATTokenizerConfig.fast_max_tokens must be an integer >= 1 or None (fitted) for kind='fast', got {cap!r}"
+            )
+        q = self.fast_max_tokens_quantile
+        if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 < q <= 1.0:
+            raise ValueError(f"BAATTokenizerConfig.fast_max_tokens_quantile must be in (0, 1] for kind='fast', got {q!r}")
+        slots = None if cap is None else cap + 1
+        if self.num_slots is not None and self.num_slots != slots:
+            raise ValueError(
+                f"BAATTokenizerConfig.num_slots is derived for kind='fast' as fast_max_tokens + 1 = {slots} (one slot "
+                f"per BPE token, then the end token; set fast_max_tokens instead), got {self.num_slots}"
+            )
+        self.num_slots = slots
+        levels = (self.fast_vocab_size + 1,)
+        if self.fsq_levels is not None and tuple(int(k) for k in self.fsq_levels) != levels:
+            raise ValueError(
+                f"BAATTokenizerConfig.fsq_levels is derived for kind='fast' as (fast_vocab_size + 1,) = {levels} "
+                f"(set fast_vocab_size instead), got {tuple(self.fsq_levels)}"
+            )
+        self.fsq_levels = levels
+
     # ---- derived values ----
     @property
     def ffn_dim(self) -> int:
@@ -254,14 +316,14 @@ class BAATTokenizerConfig:
 
     @property
     def num_factors(self) -> int:
-        """M, the factors per slot (FSQ factors for "baat", action dims for "bin")."""
+        """M, the factors per slot (FSQ factors for "baat", action dims for "bin", 1 for "fast")."""
         if self.fsq_levels is None:
             raise ValueError("BAATTokenizerConfig.fsq_levels of kind='bin' is derived from action_dim, which is not set yet")
         return len(self.fsq_levels)
 
     @property
     def trainable(self) -> bool:
-        """Whether the kind is trained by gradient steps ("baat"), not fitted from action statistics ("bin")."""
+        """Whether the kind is trained by gradient steps ("baat"), not fitted from the actions ("bin", "fast")."""
         return self.kind == "baat"
 
     @property
@@ -294,13 +356,15 @@ class BAATTokenizerConfig:
         return dataclasses.asdict(self)
 
     def identity_dict(self) -> dict:
-        """The fields this kind reads (what a fingerprint hashes): "baat" all but `kind` and the bin-only
-        fields (as before `kind` existed), "bin" `BIN_FIELDS`."""
+        """The fields this kind reads (what a fingerprint hashes): "baat" all but `kind` and the bin-only and
+        fast-only fields (as before `kind` existed), "bin" `BIN_FIELDS`, "fast" `FAST_FIELDS`."""
         d = self.to_dict()
         if self.kind == "bin":
             return {k: d[k] for k in BIN_FIELDS}
+        if self.kind == "fast":
+            return {k: d[k] for k in FAST_FIELDS}
         later = {k for k, default in ADDED_LATER.items() if d[k] == default}  # hashed only when set
-        return {k: v for k, v in d.items() if k not in ("kind", *BIN_ONLY_FIELDS, *later)}
+        return {k: v for k, v in d.items() if k not in ("kind", *BIN_ONLY_FIELDS, *FAST_ONLY_FIELDS, *later)}
 
     @classmethod
     def from_dict(cls, data: dict) -> BAATTokenizerConfig:

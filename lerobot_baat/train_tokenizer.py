@@ -3,10 +3,14 @@
     lerobot-baat-train-tokenizer --dataset.repo_id=ID [--dataset.root=DIR] --output_dir=DIR \
         [--config_path=configs/tokenizer_cpu.yaml] [--tokenizer.align_weight=0.1] [--steps=N] [--resume=true]
     lerobot-baat-train-tokenizer --tokenizer.kind=bin [--tokenizer.num_bins=256] ...
+    lerobot-baat-train-tokenizer --tokenizer.kind=fast [--tokenizer.fast_scale=10] [--tokenizer.fast_vocab_size=1024] ...
 
-`--tokenizer.kind=bin` takes no gradient step: it fits the bin range on the training episodes' actions,
-then writes `tokenizer/` with the same held-out metrics (no checkpoints; --steps, --resume and the
-optimizer flags are unused).
+`--tokenizer.kind=bin` and `--tokenizer.kind=fast` take no gradient step: bin fits the bin range on the
+training episodes' actions, fast its normalization on them and its BPE (and token cap) on the chunk of
+every training frame (padded past an episode's end as LeRobot pads, as the policy's labels are), then
+both write `tokenizer/` with the same held-out metrics (no checkpoints; --steps, --resume and the
+optimizer flags are unused). metrics.json of a fast tokenizer also has "fast": tokens per chunk,
+malformed decodes, and the fit's counts.
 
 Output directory:
     train_config.json                 the full run configuration
@@ -26,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import draccus
+import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
@@ -180,15 +185,31 @@ def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator) -> in
     return json.loads((state_dir / "training_step.json").read_text())["step"]
 
 
-def build_tokenizer(cfg: BAATTokenizerConfig, actions) -> ActionTokenizer:
+def build_tokenizer(cfg: BAATTokenizerConfig, actions, chunks=None) -> ActionTokenizer:
     """A fresh tokenizer of `cfg.kind` for data of this action dim, normalized with these actions'
-    statistics (for kind "bin", that is the whole fit: the bin range)."""
+    statistics (for kind "bin", that is the whole fit: the bin range). Kind "fast" is also fitted on
+    `chunks` (N, H, D), the raw training chunks (its BPE and token cap)."""
     d = actions.shape[1]
     if cfg.action_dim is not None and cfg.action_dim != d:
         raise ValueError(f"tokenizer.action_dim={cfg.action_dim} does not match the dataset's action dim {d}")
     cfg = dataclasses.replace(cfg, action_dim=d)
     loc, scale = normalization_from_actions(actions, cfg.normalization, cfg.normalization_eps)
+    if cfg.kind == "fast":
+        from lerobot_baat.fast_tokenizer import FastTokenizer
+
+        if chunks is None:
+            raise ValueError("tokenizer.kind='fast' is fitted on the training chunks: pass chunks (N, H, D)")
+        return FastTokenizer.fit(cfg, chunks, loc, scale)
     return make_tokenizer(cfg, loc, scale)
+
+
+def training_chunks(data, episodes: list[int], horizon: int):
+    """(N, H, D) raw chunk of every frame of these episodes, padded past an episode's end as LeRobot pads
+    (the last action repeated): exactly the chunks the policy is trained to predict."""
+    from lerobot_baat.token_cache import padded_chunk_rows
+
+    rows = padded_chunk_rows(data, horizon)[np.isin(data.episode_index, episodes)]
+    return data.actions[rows]
 
 
 def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
@@ -204,7 +225,8 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
     shift = cfg.tokenizer.overlap_shift if cfg.tokenizer.overlap_weight > 0 else 0
     sampler = ChunkSampler(data, cfg.tokenizer.horizon, episodes=train_eps, shift=shift)
     train_rows = torch.isin(torch.from_numpy(data.episode_index), torch.tensor(sampler.episodes))
-    tokenizer = build_tokenizer(cfg.tokenizer, data.actions[train_rows.numpy()]).to(device)
+    chunks = training_chunks(data, sampler.episodes, cfg.tokenizer.horizon) if cfg.tokenizer.kind == "fast" else None
+    tokenizer = build_tokenizer(cfg.tokenizer, data.actions[train_rows.numpy()], chunks).to(device)
     logger.info(
         "Tokenizer: %d params; %d train chunks from %d episodes, %d held-out episodes; device %s",
         sum(p.numel() for p in tokenizer.parameters()), len(sampler), len(sampler.episodes), len(eval_eps), device,
