@@ -32,6 +32,10 @@ method and training seed the script runs LeRobot's own command-line tools as sub
 * ``baat_bin`` (issue 9, opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
   tokenizer (``lerobot-baat-train-tokenizer --tokenizer.kind=bin``: 256 uniform bins per dim over the
   dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).
+* ``baat_fast`` (issue 9, opt-in): the same on the FAST tokenizer (``--tokenizer.kind=fast``: a per-dim DCT
+  over the chunk, scale 10 and round, BPE with 1024 tokens over the coefficient stream, fitted without a
+  gradient step; variable length, decoded under the constraint that the sequence decodes). Its held-out
+  tokens per chunk and malformed decodes (metrics.json "fast") are reported beside the tokenizer's MSE.
 
 BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``
@@ -100,14 +104,14 @@ from lerobot_baat.embodiments import Embodiment, get_embodiment, recorded_embodi
 logger = logging.getLogger("compare_metaworld")
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin")
-# What `--methods` runs when not given (baat_bin is opt-in).
-DEFAULT_METHODS = tuple(m for m in METHODS if m != "baat_bin")
+METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast")
+# What `--methods` runs when not given (baat_bin and baat_fast are opt-in).
+DEFAULT_METHODS = tuple(m for m in METHODS if m not in ("baat_bin", "baat_fast"))
 # Longest first, so that `--jobs 2` packs the pipelines well.
-RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "baat_bin", "act", "act_exec8", "mlp_bc")
+RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
 ALIGN_WEIGHT = {"baat": 0.1, "baat_noalign": 0.0, "baat_exec8": 0.1}
 # BAAT's AR policy on another tokenizer kind: the tokenizer is fitted by that kind (no preset, no steps).
-TOKENIZER_KIND = {"baat_bin": "bin"}
+TOKENIZER_KIND = {"baat_bin": "bin", "baat_fast": "fast"}
 # Every method that is BAAT's AR policy on a tokenizer of its own (a tokenizer stage, baat's recipe).
 AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND)
 # Our replanning rows: the same policy executing 8 of its 20 steps before replanning (twice as often).
@@ -577,8 +581,7 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
         }
         if p.method in AR_METHODS:
             tok_dir = s.tokenizers.get(p.method, p.run_dir / "tokenizer" / "tokenizer")
-            metrics = json.loads((tok_dir / "metrics.json").read_text())
-            p.result["tokenizer_recon_mse"] = metrics.get("recon_mse_normalized")
+            p.result.update(tokenizer_result_fields(json.loads((tok_dir / "metrics.json").read_text())))
             p.result["tokenizer_path"] = str(tok_dir)
         logger.info("[%s] mean success %.1f%%", tag, 100 * p.result["mean_success"])
     except Exception as err:  # noqa: BLE001  (keep the other pipelines going; reported in the table)
@@ -586,6 +589,18 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
         logger.error("[%s] %s", tag, err)
         bar.update(len(p.stages) - len(walls))
     return p
+
+
+def tokenizer_result_fields(metrics: dict) -> dict:
+    """The tokenizer's held-out numbers a result row keeps: its MSE and, for a FAST tokenizer, its mean and
+    p99 tokens per chunk and its share of malformed decodes (metrics.json "fast")."""
+    out = {"tokenizer_recon_mse": metrics.get("recon_mse_normalized")}
+    fast = metrics.get("fast")
+    if fast:
+        out["tokenizer_tokens_per_chunk"] = fast["tokens_per_chunk"]["mean"]
+        out["tokenizer_tokens_p99"] = fast["tokens_per_chunk"]["p99"]
+        out["tokenizer_malformed_rate"] = fast["malformed_rate"]
+    return out
 
 
 def start_output(out: Path) -> tuple[dict[str, str], CommandLog]:
@@ -708,8 +723,14 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     if meta["reused_tokenizers"]:
         lines.append(f"- reused tokenizers (not trained here, their cost not counted): {meta['reused_tokenizers']}")
     for method in (m for m in s.methods if m in TOKENIZER_KIND):
-        lines.append(f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
-                     "with its defaults (no BAAT preset, no tokenizer steps)")
+        line = (f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
+                "with its defaults (no BAAT preset, no tokenizer steps)")
+        rows = [r for r in methods.get(method, {}).get("per_seed", {}).values() if r.get("tokenizer_tokens_per_chunk")]
+        if rows:
+            line += "; held-out " + ", ".join(
+                f"{r['tokenizer_tokens_per_chunk']:.1f} tokens per chunk (p99 {r['tokenizer_tokens_p99']:g}), "
+                f"{100 * r['tokenizer_malformed_rate']:.2f} percent malformed decodes" for r in rows)
+        lines.append(line)
     if meta["tokenizer_config"]:
         lines.append(f"- BAAT tokenizer: {meta['tokenizer_config']}"
                      + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")

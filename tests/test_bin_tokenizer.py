@@ -26,7 +26,7 @@ from lerobot_baat.bin_tokenizer import BinTokenizer
 from lerobot_baat.chunks import load_episode_actions, split_episodes
 from lerobot_baat.tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer_base import ActionTokenizer, make_tokenizer
-from lerobot_baat.tokenizer_config import ADDED_LATER, BAATTokenizerConfig
+from lerobot_baat.tokenizer_config import ADDED_LATER, FAST_ONLY_FIELDS, BAATTokenizerConfig
 from lerobot_baat.train_tokenizer import TokenizerDatasetConfig, TrainTokenizerConfig, build_tokenizer, train_tokenizer
 
 H, D = 8, 4
@@ -138,7 +138,7 @@ def test_baat_artifact_saved_before_kind_existed_loads_as_baat(tmp_path):
     path = tmp_path / "t" / "config.json"
     meta = json.loads(path.read_text())
     assert meta["config"]["kind"] == "baat"
-    for field in ("kind", "num_bins", *ADDED_LATER):  # a config.json written before these fields existed
+    for field in ("kind", "num_bins", *FAST_ONLY_FIELDS, *ADDED_LATER):  # a config.json written before these fields existed
         del meta["config"][field]
     path.write_text(json.dumps(meta))
     again = ActionTokenizer.from_pretrained(tmp_path / "t")
@@ -159,7 +159,7 @@ def test_baat_artifact_saved_before_kind_existed_loads_as_baat(tmp_path):
         ({"num_slots": 5}, r"num_slots must equal horizon=8 for kind='bin' .*got 5"),
         ({"fsq_levels": (8, 5, 5, 5)}, r"fsq_levels is derived for kind='bin' as .* = \(256, 256, 256, 256\) .*got \(8, 5, 5, 5\)"),
         ({"normalization": "mean_std"}, r"normalization is the bin range .*\['q01_q99', 'min_max'\], got 'mean_std'"),
-        ({"kind": "fast"}, r"kind must be one of \['baat', 'bin'\], got 'fast'"),
+        ({"kind": "vq"}, r"kind must be one of \['baat', 'bin', 'fast'\], got 'vq'"),
     ],
 )
 def test_bad_config_is_refused_naming_the_field(overrides, message):
