@@ -351,8 +351,18 @@ def test_policy_trains_on_fast_labels_and_acts_in_raw_units(tiny_dataset, fitted
     assert o["stage"] == 2 and np.isfinite(o["ar_loss"]) and o["ar_loss"] < first
     assert policy.labeler.num_lookups >= 7 and policy.labeler.num_encoded <= 1  # the offline table
     batch = pre(next(it))
-    assert torch.equal(batch["action.baat_labels"], policy.tokenizer.encode(batch["action"][:, 1:]))
+    labels = batch["action.baat_labels"]
+    assert torch.equal(labels, policy.tokenizer.encode(batch["action"][:, 1:]))
+    # The policy's loss skips the padding after the first END: other padding, same loss.
     policy.eval()
+    with torch.no_grad():
+        loss, _ = policy.forward(batch)
+        after = ~policy.tokenizer.label_mask(labels)
+        assert after.any()
+        repadded = labels.clone()
+        repadded[..., 0][after] = 0
+        loss_repadded, _ = policy.forward({**batch, "action.baat_labels": repadded})
+    torch.testing.assert_close(loss_repadded, loss, rtol=0, atol=1e-6)
     policy.reset()
     obs = {"observation.state": torch.randn(2, 4), "observation.environment_state": torch.randn(2, 6), "task": ["a", "b"]}
     before = policy.tokenizer.num_malformed
