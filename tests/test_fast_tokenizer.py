@@ -118,10 +118,15 @@ def test_malformed_sequences_are_counted_and_decoded_by_zero_padding():
     unused = [i for i in range(tok.vocab_size) if tok._token_len[i] < 0]
     assert unused  # the fit learned fewer merges than the vocabulary: those ids decode to nothing
     bad[3, 1, 0] = unused[0]  # an id the BPE never learned replaces the second token
+    inserted = torch.cat([labels[:1, :1], torch.full((1, 1, 1), unused[0]), labels[:1, 1:-1]], dim=1)
     before = tok.num_malformed, tok.num_decoded
     recon = tok.decode(bad)
     assert tok.num_malformed - before[0] == 4 and tok.num_decoded - before[1] == 4
     assert tok.last_malformed.tolist() == [True, True, True, True]
+    # An unknown id is malformed even where the rest of the stream has the right length (it is skipped).
+    got_inserted, flagged = tok.values_from_labels(inserted)
+    assert flagged.tolist() == [True]
+    np.testing.assert_array_equal(got_inserted[0], values[0])
     chunk, mask = tok.decode_with_mask(torch.cat([labels[:1], bad[:1]]))
     assert mask.tolist() == [False, True]
     # The fallback: the coefficient stream truncated or padded with zeros to H * D, then decoded as usual.
@@ -270,6 +275,19 @@ def test_fit_refuses_a_vocabulary_smaller_than_the_coefficient_range():
         build_tokenizer(fast_config(fast_vocab_size=8), chunks.reshape(-1, D), chunks)
     with pytest.raises(ValueError, match=r"fast_max_tokens=1 is too small"):
         build_tokenizer(fast_config(fast_max_tokens=1), chunks.reshape(-1, D), chunks)
+
+
+def test_the_cap_is_the_configured_quantile_of_the_training_token_counts():
+    chunks = smooth_chunks(800)
+    full = build_tokenizer(fast_config(fast_vocab_size=256, fast_max_tokens_quantile=1.0), chunks.reshape(-1, D), chunks)
+    counts = full.token_counts(full.encode(torch.from_numpy(chunks))).numpy()  # nothing truncated at the max
+    assert full.config.fast_max_tokens == counts.max()
+    tok = build_tokenizer(fast_config(fast_vocab_size=256, fast_max_tokens_quantile=0.9), chunks.reshape(-1, D), chunks)
+    assert tok.bpe_json.numpy().tobytes() == full.bpe_json.numpy().tobytes()  # the same BPE, a lower cap
+    assert tok.config.fast_max_tokens == int(np.ceil(np.quantile(counts, 0.9))) < counts.max()
+    assert tok.fit_stats["share_above_cap"] == pytest.approx(float((counts > tok.config.fast_max_tokens).mean()))
+    assert 0 < tok.fit_stats["share_above_cap"] <= 0.1
+    assert tok.fit_stats["tokens_per_chunk"]["max"] == counts.max()
 
 
 def test_an_explicit_cap_truncates_and_is_counted():
