@@ -225,7 +225,7 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
     shift = cfg.tokenizer.overlap_shift if cfg.tokenizer.overlap_weight > 0 else 0
     sampler = ChunkSampler(data, cfg.tokenizer.horizon, episodes=train_eps, shift=shift)
     train_rows = torch.isin(torch.from_numpy(data.episode_index), torch.tensor(sampler.episodes))
-    chunks = training_chunks(data, sampler.episodes, cfg.tokenizer.horizon) if cfg.tokenizer.kind == "fast" else None
+    chunks = training_chunks(data, train_eps, cfg.tokenizer.horizon) if cfg.tokenizer.kind == "fast" else None
     tokenizer = build_tokenizer(cfg.tokenizer, data.actions[train_rows.numpy()], chunks).to(device)
     logger.info(
         "Tokenizer: %d params; %d train chunks from %d episodes, %d held-out episodes; device %s",
