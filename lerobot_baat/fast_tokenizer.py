@@ -280,7 +280,7 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
         counts = np.array([len(e.ids) for e in bpe.encode_batch(texts)], dtype=np.int64)
         cap = config.fast_max_tokens
         if cap is None:
-            cap = max(1, int(math.ceil(np.quantile(counts, config.fast_max_tokens_quantile))))
+            cap = max(1, math.ceil(np.quantile(counts, config.fast_max_tokens_quantile)))
         fitted = dataclasses.replace(config, fast_max_tokens=cap, num_slots=None, fsq_levels=None)
         tok = cls(fitted, action_loc, action_scale)
         tok.set_bpe(bpe.to_str(), lo, hi)
@@ -439,8 +439,8 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
             "BAAT policy on it with `lerobot-train --policy.type=baat --policy.tokenizer_path=<this repo or dir>`.",
             "",
             *super().card_lines(),
-            f"- DCT scale {c.fast_scale:g}, BPE vocabulary {c.fast_vocab_size} (+ the end token {self.end_id}), at most "
-            f"{c.fast_max_tokens} tokens per chunk; the BPE is `{BPE_NAME}` (tokenizers JSON)",
+            (f"- DCT scale {c.fast_scale:g}, BPE vocabulary {c.fast_vocab_size} (+ the end token {self.end_id}), at most "
+             f"{c.fast_max_tokens} tokens per chunk; the BPE is `{BPE_NAME}` (tokenizers JSON)"),
             f"- `{c.normalization}` normalization (normalization.json)",
         ]
         if tpc:
