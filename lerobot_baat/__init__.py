@@ -6,7 +6,7 @@ Importing this package registers, in LeRobot's registries:
 - the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
 - the environment types `metaworld_state` and `aloha_state`,
 - the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
-The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`) register under `ActionTokenizer` when imported here.
+The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`, `FastTokenizer`) register under `ActionTokenizer` when imported here.
 LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
 """
 
@@ -25,6 +25,7 @@ from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer.base import ActionTokenizer
 from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.fast_tokenizer import FastTokenizer
 from lerobot_baat.tokenizer.fsq import FSQ
 
 
@@ -48,6 +49,7 @@ __all__ = [
     "BAATTwoStageSchedulerConfig",
     "BinTokenizer",
     "FSQ",
+    "FastTokenizer",
     "MLPBCConfig",
     "MetaworldStateEnvConfig",
     "make_baat_pre_post_processors",

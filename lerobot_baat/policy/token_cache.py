@@ -32,7 +32,7 @@ from safetensors.torch import load_file, save_file
 from torch import Tensor
 from tqdm import tqdm
 
-from lerobot_baat.tokenizer.chunks import EpisodeActions, load_episode_actions
+from lerobot_baat.tokenizer.chunks import EpisodeActions, load_episode_actions, padded_chunk_rows
 
 # The batch key under which the processor step puts a chunk's labels (B, L, M) and the policy reads them.
 LABELS_KEY = "action.baat_labels"
@@ -55,16 +55,6 @@ def register_labeler(key: str, labeler: TokenLabeler) -> None:
 def get_labeler(key: str) -> TokenLabeler | None:
     ref = _LABELERS.get(key)
     return ref() if ref is not None else None
-
-
-def padded_chunk_rows(data: EpisodeActions, horizon: int) -> np.ndarray:
-    """(N, H) row indices of the chunk starting at every frame, clamped to its episode's last frame."""
-    rows = np.empty((len(data.actions), horizon), dtype=np.int64)
-    steps = np.arange(horizon)
-    for _, s, e in data.episode_bounds():
-        t = np.arange(s, e)[:, None] + steps  # (T, H)
-        rows[s:e] = np.minimum(t, e - 1)
-    return rows
 
 
 def label_dtype(levels: tuple[int, ...]) -> torch.dtype:

@@ -144,6 +144,16 @@ class ChunkSampler:
         return self.windows(ids)
 
 
+def padded_chunk_rows(data: EpisodeActions, horizon: int) -> np.ndarray:
+    """(N, H) row indices of the chunk starting at every frame, clamped to its episode's last frame."""
+    rows = np.empty((len(data.actions), horizon), dtype=np.int64)
+    steps = np.arange(horizon)
+    for _, s, e in data.episode_bounds():
+        t = np.arange(s, e)[:, None] + steps  # (T, H)
+        rows[s:e] = np.minimum(t, e - 1)
+    return rows
+
+
 def split_episodes(episodes: list[int], eval_fraction: float, seed: int) -> tuple[list[int], list[int]]:
     """Hold out a seeded fraction of episodes (at least one when there are two or more)."""
     if not 0.0 <= eval_fraction < 1.0:

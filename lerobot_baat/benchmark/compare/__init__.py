@@ -32,6 +32,10 @@ method and training seed the script runs LeRobot's own command-line tools as sub
 * ``baat_bin`` (issue 9, opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
   tokenizer (``lerobot-baat-train-tokenizer --tokenizer.kind=bin``: 256 uniform bins per dim over the
   dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).
+* ``baat_fast`` (issue 9, opt-in): the same on the FAST tokenizer (``--tokenizer.kind=fast``: a per-dim DCT
+  over the chunk, scale 10 and round, BPE with 1024 tokens over the coefficient stream, fitted without a
+  gradient step; variable length, decoded under the constraint that the sequence decodes). Its held-out
+  tokens per chunk and malformed decodes (metrics.json "fast") are reported beside the tokenizer's MSE.
 
 BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``

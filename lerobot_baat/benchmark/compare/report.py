@@ -107,8 +107,14 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     if meta["reused_tokenizers"]:
         lines.append(f"- reused tokenizers (not trained here, their cost not counted): {meta['reused_tokenizers']}")
     for method in (m for m in s.methods if m in TOKENIZER_KIND):
-        lines.append(f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
-                     "with its defaults (no BAAT preset, no tokenizer steps)")
+        line = (f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
+                "with its defaults (no BAAT preset, no tokenizer steps)")
+        rows = [r for r in methods.get(method, {}).get("per_seed", {}).values() if r.get("tokenizer_tokens_per_chunk")]
+        if rows:
+            line += "; held-out " + ", ".join(
+                f"{r['tokenizer_tokens_per_chunk']:.1f} tokens per chunk (p99 {r['tokenizer_tokens_p99']:g}), "
+                f"{100 * r['tokenizer_malformed_rate']:.2f} percent malformed decodes" for r in rows)
+        lines.append(line)
     if meta["tokenizer_config"]:
         lines.append(f"- BAAT tokenizer: {meta['tokenizer_config']}"
                      + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")

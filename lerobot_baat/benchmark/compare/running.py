@@ -111,8 +111,7 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
         }
         if p.method in AR_METHODS:
             tok_dir = s.tokenizers.get(p.method, p.run_dir / "tokenizer" / "tokenizer")
-            metrics = json.loads((tok_dir / "metrics.json").read_text())
-            p.result["tokenizer_recon_mse"] = metrics.get("recon_mse_normalized")
+            p.result.update(tokenizer_result_fields(json.loads((tok_dir / "metrics.json").read_text())))
             p.result["tokenizer_path"] = str(tok_dir)
         logger.info("[%s] mean success %.1f%%", tag, 100 * p.result["mean_success"])
     except Exception as err:  # noqa: BLE001  (keep the other pipelines going; reported in the table)
@@ -120,6 +119,18 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
         logger.error("[%s] %s", tag, err)
         bar.update(len(p.stages) - len(walls))
     return p
+
+
+def tokenizer_result_fields(metrics: dict) -> dict:
+    """The tokenizer's held-out numbers a result row keeps: its MSE and, for a FAST tokenizer, its mean and
+    p99 tokens per chunk and its share of malformed decodes (metrics.json "fast")."""
+    out = {"tokenizer_recon_mse": metrics.get("recon_mse_normalized")}
+    fast = metrics.get("fast")
+    if fast:
+        out["tokenizer_tokens_per_chunk"] = fast["tokens_per_chunk"]["mean"]
+        out["tokenizer_tokens_p99"] = fast["tokens_per_chunk"]["p99"]
+        out["tokenizer_malformed_rate"] = fast["malformed_rate"]
+    return out
 
 
 def start_output(out: Path) -> tuple[dict[str, str], CommandLog]:

@@ -14,14 +14,14 @@ from lerobot_baat.benchmark.embodiments import Embodiment, get_embodiment, recor
 logger = logging.getLogger("compare_metaworld")
 
 REPO_ROOT = Path(__file__).resolve().parents[3]  # the checkout: configs/ and the working directory of every command
-METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin")
-# What `--methods` runs when not given (baat_bin is opt-in).
-DEFAULT_METHODS = tuple(m for m in METHODS if m != "baat_bin")
+METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast")
+# What `--methods` runs when not given (baat_bin and baat_fast are opt-in).
+DEFAULT_METHODS = tuple(m for m in METHODS if m not in ("baat_bin", "baat_fast"))
 # Longest first, so that `--jobs 2` packs the pipelines well.
-RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "baat_bin", "act", "act_exec8", "mlp_bc")
+RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
 ALIGN_WEIGHT = {"baat": 0.1, "baat_noalign": 0.0, "baat_exec8": 0.1}
 # BAAT's AR policy on another tokenizer kind: the tokenizer is fitted by that kind (no preset, no steps).
-TOKENIZER_KIND = {"baat_bin": "bin"}
+TOKENIZER_KIND = {"baat_bin": "bin", "baat_fast": "fast"}
 # Every method that is BAAT's AR policy on a tokenizer of its own (a tokenizer stage, baat's recipe).
 AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND)
 # Our replanning rows: the same policy executing 8 of its 20 steps before replanning (twice as often).
