@@ -11,7 +11,6 @@ from pathlib import Path
 
 from lerobot_baat.benchmark.compare.settings import (
     ACT_FLAGS,
-    ALIGN_WEIGHT,
     AR_METHODS,
     DEFAULT_WARMUP,
     DIFFUSION_FLAGS,
@@ -20,6 +19,7 @@ from lerobot_baat.benchmark.compare.settings import (
     RUN_ORDER,
     TOKENIZER_KIND,
     Settings,
+    tokenizer_overrides,
 )
 
 logger = logging.getLogger("compare_metaworld")
@@ -87,7 +87,7 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
     if method in TOKENIZER_KIND:  # fitted, not trained: the BAAT preset, steps and lr do not apply
         return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={TOKENIZER_KIND[method]}"],
                      logs / f"{method}_s{seed}_tokenizer.log")
-    cmd += [f"--config_path={s.tokenizer_config}", *run, f"--tokenizer.align_weight={ALIGN_WEIGHT[method]}"]
+    cmd += [f"--config_path={s.tokenizer_config}", *run, *tokenizer_overrides(method)]
     if s.tokenizer_steps is not None:
         cmd += [f"--steps={s.tokenizer_steps}", f"--save_freq={s.tokenizer_steps}"]
     if s.lr_tokenizer is not None:
@@ -95,12 +95,27 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
     return Stage("tokenizer", cmd, logs / f"{method}_s{seed}_tokenizer.log")
 
 
+def tokenizer_dir(s: Settings, method: str, run_dir: Path) -> Path:
+    """The tokenizer an AR method's policy uses: the reused one, or the one its tokenizer stage trains."""
+    return s.tokenizers.get(method, run_dir / "tokenizer" / "tokenizer")
+
+
+def replay_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path, episodes_per_task: int) -> Stage:
+    """The tokenizer's replay success rate (lerobot_baat.benchmark.replay_sr: up to `episodes_per_task`
+    recorded demonstrations per task, decoded with the executed history and replayed from their seeds) into
+    ``run_dir/replay_sr.json``, which `run_pipeline` reads into the row."""
+    cmd = [sys.executable, "-m", "lerobot_baat.benchmark.replay_sr", f"--tokenizer={tokenizer_dir(s, method, run_dir)}",
+           f"--dataset_root={s.dataset_root}", f"--repo_id={s.repo_id}",
+           f"--max_episodes_per_task={episodes_per_task}", f"--out={run_dir / 'replay_sr.json'}"]
+    return Stage("replay", cmd, logs / f"{method}_s{seed}_replay.log")
+
+
 def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
     cmd = [cli("lerobot-train")]
     lr_key = recipe(method)
     if method in AR_METHODS:
         cmd.append(f"--config_path={s.baat_config}")
-        cmd.append(f"--policy.tokenizer_path={s.tokenizers.get(method, run_dir / 'tokenizer' / 'tokenizer')}")
+        cmd.append(f"--policy.tokenizer_path={tokenizer_dir(s, method, run_dir)}")
         # Its own label cache, so that labelling the dataset with the tokenizer is always in its train time.
         cmd.append(f"--policy.token_cache_dir={run_dir / 'token_cache'}")
     elif lr_key == "act":

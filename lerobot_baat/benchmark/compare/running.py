@@ -17,7 +17,7 @@ from pathlib import Path
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-from lerobot_baat.benchmark.compare.commands import Pipeline, Stage
+from lerobot_baat.benchmark.compare.commands import Pipeline, Stage, tokenizer_dir
 from lerobot_baat.benchmark.compare.settings import AR_METHODS, LOG_NOISE, REPO_ROOT, SUBPROCESS_ENV, Settings
 
 logger = logging.getLogger("compare_metaworld")
@@ -110,9 +110,14 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
             **parse_train_log(next(st.log for st in p.stages if st.name == "train")),
         }
         if p.method in AR_METHODS:
-            tok_dir = s.tokenizers.get(p.method, p.run_dir / "tokenizer" / "tokenizer")
+            tok_dir = tokenizer_dir(s, p.method, p.run_dir)
             p.result.update(tokenizer_result_fields(json.loads((tok_dir / "metrics.json").read_text())))
             p.result["tokenizer_path"] = str(tok_dir)
+        if any(st.name == "replay" for st in p.stages):  # replay_stage's output
+            replay = json.loads((p.run_dir / "replay_sr.json").read_text())
+            p.result["replay_success_rate"] = replay["replay_success_rate"]
+            p.result["replay_episodes"] = replay["n_episodes"]
+            p.result["replay_ground_truth_success_rate"] = replay["ground_truth_replay_success_rate"]
         logger.info("[%s] mean success %.1f%%", tag, 100 * p.result["mean_success"])
     except Exception as err:  # noqa: BLE001  (keep the other pipelines going; reported in the table)
         p.error = str(err)
@@ -125,6 +130,12 @@ def tokenizer_result_fields(metrics: dict) -> dict:
     """The tokenizer's held-out numbers a result row keeps: its MSE and, for a FAST tokenizer, its mean and
     p99 tokens per chunk and its share of malformed decodes (metrics.json "fast")."""
     out = {"tokenizer_recon_mse": metrics.get("recon_mse_normalized")}
+    boundary = metrics.get("boundary") or {}
+    # Offline boundary jumps (eq. 7, raw units, held-out episodes, ground-truth history) and the arm MAE.
+    for key in ("boundary_jump_p50", "boundary_jump_p95", "boundary_jump_p99", "boundary_jump_gt_p95",
+                "mae_residual_dims", "num_boundaries"):
+        if boundary.get(key) is not None:
+            out[f"tokenizer_{key}"] = boundary[key]
     fast = metrics.get("fast")
     if fast:
         out["tokenizer_tokens_per_chunk"] = fast["tokens_per_chunk"]["mean"]

@@ -14,12 +14,50 @@ from lerobot_baat.benchmark.embodiments import Embodiment, get_embodiment, recor
 logger = logging.getLogger("compare_metaworld")
 
 REPO_ROOT = Path(__file__).resolve().parents[3]  # the checkout: configs/ and the working directory of every command
-METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast")
-# What `--methods` runs when not given (baat_bin and baat_fast are opt-in).
-DEFAULT_METHODS = tuple(m for m in METHODS if m not in ("baat_bin", "baat_fast"))
+# BAAT's recipe (its tokenizer preset, then its AR policy) with tokenizer overrides: method -> {field of
+# BAATTokenizerConfig: value}, each given to lerobot-baat-train-tokenizer as `--tokenizer.<field>=<value>` on
+# top of the preset and of `--tokenizer.align_weight=` (DEFAULT_ALIGN_WEIGHT unless overridden). One entry
+# declares a variant: `baat_noalign` is `{"align_weight": 0.0}`. The ablation rows (opt-in, never in the
+# default `--methods`; lerobot_baat.benchmark.ablations builds the paper's Tables V-VIII from them) change one
+# field each from `baat`.
+DEFAULT_ALIGN_WEIGHT = 0.1
+BAAT_VARIANTS: dict[str, dict[str, object]] = {
+    "baat": {}, "baat_noalign": {"align_weight": 0.0}, "baat_exec8": {},
+}
+ABLATION_VARIANTS: dict[str, dict[str, object]] = {
+    "baat_align0p03": {"align_weight": 0.03},  # Table V: lambda_align
+    "baat_align0p3": {"align_weight": 0.3},
+    "baat_pair_l2": {"pairing": "l2"},  # Table VI: pointwise L2 pairs instead of Soft-DTW
+    "baat_pair_cross_task": {"pair_exclusion": "task"},  # our row: only cross-task pairs
+    "baat_pair_divergence": {"pair_cost": "divergence"},  # our row: Soft-DTW divergence as the pair cost
+    "baat_dec_flow": {"decoder": "flow"},  # Table VII: decoder
+    "baat_dec_transformer": {"decoder": "transformer"},
+    "baat_nohistory": {"use_history": False},  # Table VIII: decoder without a_{t-1}
+}
+BAAT_VARIANTS.update(ABLATION_VARIANTS)
+METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast",
+           *ABLATION_VARIANTS)
+# What `--methods` runs when not given (baat_bin, baat_fast and the ablation rows are opt-in).
+DEFAULT_METHODS = tuple(m for m in METHODS if m not in ("baat_bin", "baat_fast", *ABLATION_VARIANTS))
 # Longest first, so that `--jobs 2` packs the pipelines well.
-RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
-ALIGN_WEIGHT = {"baat": 0.1, "baat_noalign": 0.0, "baat_exec8": 0.1}
+RUN_ORDER = ("diffusion", "baat", "baat_noalign", *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast", "act",
+             "act_exec8", "mlp_bc")
+# The lambda_align of every method that trains a BAAT tokenizer.
+ALIGN_WEIGHT = {m: float(o.get("align_weight", DEFAULT_ALIGN_WEIGHT)) for m, o in BAAT_VARIANTS.items()}
+
+
+def flag_value(value: object) -> str:
+    """A value as draccus reads it on the command line (booleans lower case, None as null)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    return "null" if value is None else str(value)
+
+
+def tokenizer_overrides(method: str) -> list[str]:
+    """The `--tokenizer.*` flags of a BAAT variant: align_weight first (where the harness always put it), then
+    its other overrides in declaration order."""
+    fields = {"align_weight": ALIGN_WEIGHT[method], **BAAT_VARIANTS[method]}
+    return [f"--tokenizer.{k}={flag_value(v)}" for k, v in fields.items()]
 # BAAT's AR policy on another tokenizer kind: the tokenizer is fitted by that kind (no preset, no steps).
 TOKENIZER_KIND = {"baat_bin": "bin", "baat_fast": "fast"}
 # Every method that is BAAT's AR policy on a tokenizer of its own (a tokenizer stage, baat's recipe).
@@ -120,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--lr-{method.replace('_', '-')}", type=float,
                        help=f"{method} peak learning rate (default: {defaults}; see DEFAULT_LRS)")
     p.add_argument("--lr-tokenizer", type=float, help="BAAT tokenizer learning rate (default: tokenizer yaml)")
-    for method in AR_METHODS:
+    for method in (m for m in AR_METHODS if m not in ABLATION_VARIANTS):
         p.add_argument(f"--{method.replace('_', '-')}-tokenizer", type=Path,
                        help=f"reuse this trained tokenizer for {method} (skips its tokenizer training and its cost)")
     p.add_argument("--dry-run", action="store_true", help="check inputs and write commands.txt without running")
@@ -218,7 +256,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         raise FileExistsError(f"--out: expected a folder that does not exist yet, got existing {str(args.out)!r}")
     tokenizers = {}
     for method in AR_METHODS:
-        path = getattr(args, f"{method}_tokenizer")
+        path = getattr(args, f"{method}_tokenizer", None)
         if path is not None:
             if not (path / "config.json").is_file():
                 raise FileNotFoundError(
