@@ -40,7 +40,11 @@ def synthetic_chunks(n_per_task=30, tasks=("a", "b", "c"), seed=0):
 @pytest.fixture(scope="module")
 def tokenizer():
     torch.manual_seed(0)
-    return make_tokenizer(tiny_tokenizer_config(horizon=H, action_dim=D)).eval()
+    tok = make_tokenizer(tiny_tokenizer_config(horizon=H, action_dim=D, backbone="mlp")).eval()
+    last = [m for m in tok.encoder.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():  # an untrained encoder maps every chunk near 0: spread its outputs over the FSQ levels
+        last.weight.mul_(30.0)
+    return tok
 
 
 def test_chunk_set_cuts_windows_inside_episodes():
@@ -55,6 +59,8 @@ def test_chunk_set_cuts_windows_inside_episodes():
 
 def test_neighbours_are_the_true_nearest_in_zq_from_other_tasks(tokenizer):
     chunks, _ = synthetic_chunks()
+    flat = torch.from_numpy(chunks.actions.reshape(-1, D))
+    tokenizer.set_normalization(flat.mean(0), flat.std(0) + 1e-3)  # the data's scale: codes that vary
     codes = retrieval.zq_codes(tokenizer, chunks.actions)
     with torch.no_grad():  # brute force: the tokenizer's own quantized coordinates, all pairwise distances
         z_q, _ = tokenizer.quantize(tokenizer.normalize(torch.from_numpy(chunks.actions)))
@@ -65,6 +71,7 @@ def test_neighbours_are_the_true_nearest_in_zq_from_other_tasks(tokenizer):
         for res in retrieval.retrieve(codes, chunks, queries, k=2, distinct_tasks=distinct):
             q = res["query"]["index"]
             other = np.flatnonzero(chunks.tasks != chunks.tasks[q])
+            assert len(np.unique(full[q, other].round(6))) > 10  # not a degenerate code: the check means something
             got = [nb["index"] for nb in res["neighbours"]]
             assert all(chunks.tasks[i] != chunks.tasks[q] for i in got)  # never the query's own task
             if distinct:  # the nearest chunk of each other task, nearest task first
@@ -90,11 +97,11 @@ def test_summary_tells_an_aligned_code_from_a_shuffled_one():
 
 
 def test_ties_at_the_nearest_distance_count_as_their_mean():
-    chunks, _ = synthetic_chunks(n_per_task=4, tasks=("a", "b"))
+    chunks, _ = synthetic_chunks(n_per_task=8, tasks=("a", "b"))  # task a: episodes 0 and 1, task b: 100, 101
     codes = np.zeros((len(chunks), 2))  # every chunk ties: the share is the other-task share of other episodes
     s = retrieval.summary(codes, chunks, np.array([0]), 5, np.random.default_rng(0))
     others = chunks.episodes != chunks.episodes[0]
-    assert s["cross_task_nn_share"] == pytest.approx((chunks.tasks[others] != "a").mean())
+    assert s["cross_task_nn_share"] == pytest.approx((chunks.tasks[others] != "a").mean()) == pytest.approx(8 / 12)
 
 
 def test_dtw_is_zero_for_a_time_shifted_copy_and_l2_is_not():
