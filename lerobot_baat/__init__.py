@@ -6,7 +6,7 @@ Importing this package registers, in LeRobot's registries:
 - the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
 - the environment types `metaworld_state` and `aloha_state`,
 - the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
-The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`, `FastTokenizer`) register under `ActionTokenizer` when imported here.
+The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`, `FastTokenizer`, `OATTokenizer`) register under `ActionTokenizer` when imported here.
 LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
 """
 
@@ -27,6 +27,7 @@ from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
 from lerobot_baat.tokenizer.fast_tokenizer import FastTokenizer
 from lerobot_baat.tokenizer.fsq import FSQ
+from lerobot_baat.tokenizer.oat_tokenizer import OATTokenizer
 
 
 def __getattr__(name: str):
@@ -50,6 +51,7 @@ __all__ = [
     "BinTokenizer",
     "FSQ",
     "FastTokenizer",
+    "OATTokenizer",
     "MLPBCConfig",
     "MetaworldStateEnvConfig",
     "make_baat_pre_post_processors",

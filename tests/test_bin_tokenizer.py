@@ -164,7 +164,7 @@ def test_baat_artifact_saved_before_kind_existed_loads_as_baat(tmp_path):
         ({"num_slots": 5}, r"num_slots must equal horizon=8 for kind='bin' .*got 5"),
         ({"fsq_levels": (8, 5, 5, 5)}, r"fsq_levels is derived for kind='bin' as .* = \(256, 256, 256, 256\) .*got \(8, 5, 5, 5\)"),
         ({"normalization": "mean_std"}, r"normalization is the bin range .*\['q01_q99', 'min_max'\], got 'mean_std'"),
-        ({"kind": "vq"}, r"kind must be one of \['baat', 'bin', 'fast'\], got 'vq'"),
+        ({"kind": "vq"}, r"kind must be one of \['baat', 'bin', 'fast', 'oat'\], got 'vq'"),
     ],
 )
 def test_bad_config_is_refused_naming_the_field(overrides, message):

@@ -261,7 +261,7 @@ def test_fingerprint_covers_the_bpe_and_the_fast_fields(tok10):
         ({"fast_max_tokens_quantile": 1.5}, r"fast_max_tokens_quantile must be in \(0, 1\] for kind='fast', got 1.5"),
         ({"fast_max_tokens": 9, "num_slots": 9}, r"num_slots is derived for kind='fast' as fast_max_tokens \+ 1 = 10 .*got 9"),
         ({"fsq_levels": (8, 5)}, r"fsq_levels is derived for kind='fast' as \(fast_vocab_size \+ 1,\) = \(1025,\) .*got \(8, 5\)"),
-        ({"kind": "vq"}, r"kind must be one of \['baat', 'bin', 'fast'\], got 'vq'"),
+        ({"kind": "vq"}, r"kind must be one of \['baat', 'bin', 'fast', 'oat'\], got 'vq'"),
     ],
 )
 def test_bad_config_is_refused_naming_the_field(overrides, message):

@@ -6,6 +6,7 @@ Imports point one way: nothing here imports the policy or the benchmark.
 - `base`: `ActionTokenizer`, what every kind shares (normalization, checks, artifact on disk / hub).
 - `baat_tokenizer`: `BAATTokenizer` (kind "baat") and the objective, eq. (6) = reconstruction + lambda * alignment.
 - `bin_tokenizer`: `BinTokenizer` (kind "bin"), the per-dim uniform bins baseline.
+- `oat_tokenizer`: `OATTokenizer` (kind "oat"), `BAATTokenizer` under OAT's recipe (ordered slots, nested dropout).
 - `encoder`, `fsq`, `decoder/`: the encoder, finite scalar quantization, the history-conditioned decoders.
 - `soft_dtw`, `alignment`: the Soft-DTW cost (fast kernel + readable reference) and the pair selection / loss.
 - `chunks`, `metrics`, `schedule`, `layers`: action windows from episodes, held-out metrics, the LR factor,
@@ -18,5 +19,6 @@ from lerobot_baat.tokenizer.base import ActionTokenizer
 from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
 from lerobot_baat.tokenizer.fsq import FSQ
+from lerobot_baat.tokenizer.oat_tokenizer import OATTokenizer
 
-__all__ = ["ActionTokenizer", "BAATTokenizer", "BAATTokenizerConfig", "BinTokenizer", "FSQ"]
+__all__ = ["ActionTokenizer", "BAATTokenizer", "BAATTokenizerConfig", "BinTokenizer", "FSQ", "OATTokenizer"]

@@ -34,6 +34,19 @@ def perturb_history(history: Tensor, std: float) -> Tensor:
     return history + std * torch.randn_like(history)
 
 
+def nested_keep(batch: int, num_slots: int, mode: str, device) -> Tensor:
+    """Nested dropout's prefix lengths k (B,) int64 in [1, L]: "uniform" k ~ U{1..L}, "pow2" k uniform over
+    the powers of two <= L, "none" k = L (every slot kept)."""
+    if mode == "none":
+        return torch.full((batch,), num_slots, dtype=torch.long, device=device)
+    if mode == "uniform":
+        return torch.randint(1, num_slots + 1, (batch,), device=device)
+    if mode == "pow2":
+        powers = 2 ** torch.arange(num_slots.bit_length(), device=device)
+        return powers[torch.randint(len(powers), (batch,), device=device)]
+    raise ValueError(f"nested_keep expects mode in ['none', 'uniform', 'pow2'], got {mode!r}")
+
+
 def drop_history(history_mask: Tensor, p: float) -> Tensor:
     """History dropout: each present history is flagged absent with probability p (B,) bool."""
     if p <= 0.0:
@@ -42,7 +55,11 @@ def drop_history(history_mask: Tensor, p: float) -> Tensor:
 
 
 class BAATTokenizer(ActionTokenizer, kind="baat"):
-    """Action chunk (B, H, D) in raw units <-> FSQ labels (B, L, M)."""
+    """Action chunk (B, H, D) in raw units <-> FSQ labels (B, L, M).
+
+    With `config.nested_dropout` other than "none" the decoder reads each slot as its coordinates and a
+    presence flag, (B, L, M + 1) (`decoder_codes`): training keeps a random prefix of slots per chunk,
+    decoding keeps all L or the first `num_present` (`decode_coords`)."""
 
     card_title = "BAAT action tokenizer"
 
@@ -60,13 +77,14 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             n_heads=config.n_heads,
             dim_feedforward=config.ffn_dim,
             dropout=config.dropout,
+            register_attention=config.register_attention,
         )
         self.decoder = make_decoder(
             kind=config.decoder,
             action_dim=d,
             horizon=config.horizon,
             num_slots=config.num_slots,
-            code_dim=config.num_factors,
+            code_dim=config.num_factors + int(self.slots_can_be_absent),
             d_model=config.d_model,
             n_layers=config.decoder_layers,
             n_heads=config.n_heads,
@@ -79,12 +97,34 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             smooth_l1_beta=config.smooth_l1_beta,
             code_only_fraction=config.code_only_fraction,
             backbone=config.backbone,
+            rec_loss=config.rec_loss,
         )
 
     # ------------------------------------------------------------------ encode / decode
     def quantize(self, actions_norm: Tensor) -> tuple[Tensor, Tensor]:
         """Normalized chunk (B, H, D) -> (z_q (B, L, M) straight-through coordinates, labels (B, L, M))."""
         return self.fsq(self.encoder(actions_norm))
+
+    @property
+    def slots_can_be_absent(self) -> bool:
+        """Whether the decoder reads a presence flag per slot (trained with nested dropout)."""
+        return self.config.nested_dropout != "none"
+
+    def decoder_codes(self, z_q: Tensor, num_present: Tensor | int | None = None) -> Tensor:
+        """What the decoder reads: z_q (B, L, M) with slots past `num_present` (B,) or int (None = all L)
+        absent. Absent slots are zeros; with nested dropout a presence flag is appended, (B, L, M + 1), so
+        that the decoder tells an absent slot from a code (the flag's weights act as OAT's mask token)."""
+        if num_present is None and not self.slots_can_be_absent:
+            return z_q
+        b, L = z_q.shape[:2]
+        k = torch.as_tensor(L if num_present is None else num_present, device=z_q.device).expand(b)
+        if bool(((k < 1) | (k > L)).any()):
+            raise ValueError(f"num_present must be in [1, L={L}], got {k.tolist()}")
+        present = torch.arange(L, device=z_q.device)[None, :] < k[:, None]  # (B, L)
+        codes = torch.where(present[..., None], z_q, torch.zeros_like(z_q))
+        if self.slots_can_be_absent:
+            codes = torch.cat([codes, present[..., None].to(z_q.dtype)], dim=-1)
+        return codes
 
     def coords_from_labels(self, labels: Tensor) -> Tensor:
         """Labels (B, L, M) -> FSQ coordinates Z_q (B, L, M); out-of-range labels raise."""
@@ -104,8 +144,11 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         history_mask: Tensor | None = None,
         num_steps: int | None = None,
         generator: torch.Generator | None = None,
+        num_present: Tensor | int | None = None,
     ) -> Tensor:
-        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default."""
+        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default.
+        `num_present` (int or (B,)): decode from the first k slots only, the rest absent (a prefix of an
+        ordered code; meaningful for a tokenizer trained with nested dropout). None = every slot."""
         b = z_q.shape[0]
         self.check_history(history, b)
         hist, mask = self.history_inputs(history, b, z_q.device)
@@ -114,10 +157,15 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         was_training = self.training
         self.eval()
         try:
-            out = self.decoder.sample(z_q.float(), hist, mask, num_steps=num_steps, generator=generator)
+            codes = self.decoder_codes(z_q.float(), num_present)
+            out = self.decoder.sample(codes, hist, mask, num_steps=num_steps, generator=generator)
         finally:
             self.train(was_training)
         return self.unnormalize(out)
+
+    def decode_prefix(self, labels: Tensor, num_present: Tensor | int, history: Tensor | None = None) -> Tensor:
+        """Labels (B, L, M) -> raw chunk (B, H, D) decoded from the first `num_present` slots only."""
+        return self.decode_coords(self.labels_to_coords(labels), history, num_present=num_present)
 
     # ------------------------------------------------------------------ training objective
     def compute_loss(
@@ -147,7 +195,9 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         hmask = drop_history(history_mask.to(torch.bool), cfg.history_dropout)
         hist = perturb_history(hist, cfg.history_noise)
         z_q, labels = self.quantize(a)  # (B, L, M) each
-        pred, rec = self.decoder.training_prediction(a, z_q, hist, hmask, valid)  # (B, H, D), scalar
+        keep = nested_keep(a.shape[0], cfg.num_slots, cfg.nested_dropout, a.device) if self.slots_can_be_absent else None
+        codes = self.decoder_codes(z_q, keep)  # (B, L, M) or, with nested dropout, (B, L, M + 1)
+        pred, rec = self.decoder.training_prediction(a, codes, hist, hmask, valid)  # (B, H, D), scalar
         loss = rec
         stats: dict[str, float] = {"rec_loss": rec.item()}
         if cfg.alignment_enabled:
@@ -187,7 +237,7 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         z_next, _ = self.quantize(nxt)
         hist_next = a[:, s - 1]  # the action before chunk t+S lies inside chunk t
         ones = torch.ones(a.shape[0], dtype=torch.bool, device=a.device)
-        pred_next, _ = self.decoder.training_prediction(nxt, z_next, hist_next, ones, next_valid)
+        pred_next, _ = self.decoder.training_prediction(nxt, self.decoder_codes(z_next), hist_next, ones, next_valid)
         overlap_valid = None if next_valid is None else next_valid[:, : a.shape[1] - s]
         diff = nn.functional.smooth_l1_loss(
             pred[:, s:], pred_next[:, : a.shape[1] - s], beta=self.config.smooth_l1_beta, reduction="none"

@@ -2,8 +2,9 @@
 
 The same dataclass is used by `lerobot-baat-train-tokenizer` (`--tokenizer.*`) and nested in the policy
 config (`--policy.tokenizer.*`). `kind` chooses the tokenizer: "baat" (the paper's, learned), "bin"
-(per-dimension uniform bins, fitted from the dataset's actions) or "fast" (FAST: DCT + BPE, fitted from
-the dataset's chunks; fast_tokenizer.py). Defaults are the paper's sizes;
+(per-dimension uniform bins, fitted from the dataset's actions), "fast" (FAST: DCT + BPE, fitted from
+the dataset's chunks; fast_tokenizer.py) or "oat" (OAT's recipe on BAAT's machinery, learned;
+oat_tokenizer.py documents its defaults and their sources). Defaults are the paper's sizes;
 `configs/tokenizer_cpu.yaml` holds the sizes we use on a 2-core CPU (`tokenizer_config_from_yaml` reads a
 preset file; README for the measured step times).
 """
@@ -14,7 +15,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-TOKENIZER_KINDS = ("baat", "bin", "fast")
+TOKENIZER_KINDS = ("baat", "bin", "fast", "oat")
 DECODER_KINDS = ("diffusion", "flow", "transformer")
 BACKBONES = ("attention", "mlp")
 PAIRINGS = ("soft_dtw", "l2", "none")
@@ -35,7 +36,20 @@ FAST_FIELDS = ("kind", "horizon", "action_dim", "num_slots", "fsq_levels", "fast
                "fast_max_tokens", "normalization", "normalization_eps")
 DEFAULT_NUM_SLOTS = 16
 DEFAULT_FSQ_LEVELS = (8, 5, 5, 5)
-DEFAULT_NORMALIZATION = {"baat": "mean_std", "bin": "q01_q99", "fast": "q01_q99"}
+DEFAULT_NORMALIZATION = {"baat": "mean_std", "bin": "q01_q99", "fast": "q01_q99", "oat": "min_max"}
+REGISTER_ATTENTIONS = ("bidirectional", "causal")
+NESTED_DROPOUTS = ("none", "uniform", "pow2")
+REC_LOSSES = ("smooth_l1", "mse")
+# The options OAT's recipe sets, None = the kind's: (BAAT's, OAT's) value (oat_tokenizer.py for the sources).
+KIND_OPTIONS = {
+    "register_attention": ("bidirectional", "causal"),
+    "nested_dropout": ("none", "uniform"),
+    "rec_loss": ("smooth_l1", "mse"),
+}
+# Fields OAT's recipe fixes for kind "oat": BAAT's default is replaced by OAT's value, any other value is
+# refused (OAT has no diffusion decoder, no history conditioning and no alignment).
+OAT_FIXED = {"decoder": ("diffusion", "transformer"), "use_history": (True, False), "pairing": ("soft_dtw", "none"),
+             "align_weight": (0.1, 0.0)}
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
@@ -51,7 +65,7 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
 
 # Fields added after tokenizers were first saved, with their defaults: a fingerprint hashes them only when
 # they are set away from the default, so every earlier artifact keeps its fingerprint (and its label cache).
-ADDED_LATER = {"history_noise": 0.0}
+ADDED_LATER = {"history_noise": 0.0, **{k: baat for k, (baat, _) in KIND_OPTIONS.items()}}
 
 
 @dataclass
@@ -66,6 +80,10 @@ class BAATTokenizerConfig:
     # scaled by `fast_scale` and rounded, then BPE over the coefficient stream (`fast_vocab_size` tokens),
     # fitted on the dataset's chunks by lerobot-baat-train-tokenizer: L = fast_max_tokens + 1 slots (BPE
     # tokens, then an end token) x M = 1 factor of fast_vocab_size + 1 levels (the last is the end token).
+    # "oat": OAT (Liu et al. 2026, Ordered Action Tokenization): BAAT's encoder, FSQ and single-pass decoder
+    # with causal attention among the slot (register) tokens, nested dropout over the slots and an MSE loss,
+    # no history and no alignment (register_attention, nested_dropout, rec_loss default to OAT's values;
+    # decoder, use_history, pairing and align_weight are fixed, see OAT_FIXED); min-max normalization.
     kind: str = "baat"
 
     # ---- chunking (eq. 1) ----
@@ -192,6 +210,23 @@ class BAATTokenizerConfig:
     # longest training chunk: nothing truncated).
     fast_max_tokens_quantile: float = 0.995
 
+    # ---- ordered-tokenization options (kind "oat" turns them on; usable by "baat" too) ----
+    # Attention among the L slot ("register") tokens of the attention encoder: "bidirectional" (BAAT: every
+    # token attends to every token) or "causal" (OAT: slot l attends to the H step tokens and to slots <= l;
+    # step tokens attend to step tokens only), so the code of slot l depends on no later slot.
+    # None = the kind's: "causal" for "oat", "bidirectional" for "baat". "causal" needs backbone="attention".
+    register_attention: str | None = None
+    # Nested dropout over the slots in training (Rippel et al. 2014; OAT): each training chunk keeps a
+    # random prefix of k slots and the decoder sees slots k+1..L as absent (zeroed, with a presence flag
+    # appended to each slot's coordinates so that absent differs from any code). "uniform": k ~ U{1..L}
+    # (every prefix is trained, so every prefix reconstructs); "pow2": k uniform over the powers of two
+    # <= L (OAT's public config, `token_dropout_mode: pow2`; needs L a power of two); "none": every slot
+    # always present (BAAT). None = the kind's: "uniform" for "oat", "none" for "baat".
+    nested_dropout: str | None = None
+    # Reconstruction loss of the decoder over the valid elements: "smooth_l1" (eq. 5, `smooth_l1_beta`) or
+    # "mse" (OAT). None = the kind's: "mse" for "oat", "smooth_l1" for "baat".
+    rec_loss: str | None = None
+
     def __post_init__(self) -> None:
         _check_choice("kind", self.kind, TOKENIZER_KINDS)
         if self.kind == "bin":
@@ -199,10 +234,15 @@ class BAATTokenizerConfig:
         elif self.kind == "fast":
             self._resolve_fast_fields()
         else:
+            if self.kind == "oat":
+                self._resolve_oat_fields()
             self.num_slots = DEFAULT_NUM_SLOTS if self.num_slots is None else self.num_slots
             self.fsq_levels = DEFAULT_FSQ_LEVELS if self.fsq_levels is None else self.fsq_levels
         if self.normalization is None:
             self.normalization = DEFAULT_NORMALIZATION[self.kind]
+        for name, (baat_value, oat_value) in KIND_OPTIONS.items():
+            if getattr(self, name) is None:
+                setattr(self, name, oat_value if self.kind == "oat" else baat_value)
         if self.fsq_levels is not None:
             self.fsq_levels = tuple(int(k) for k in self.fsq_levels)
         for name in ("horizon", "num_slots", "d_model", "encoder_layers", "decoder_layers", "n_heads",
@@ -239,6 +279,18 @@ class BAATTokenizerConfig:
         _check_choice("pair_exclusion", self.pair_exclusion, PAIR_EXCLUSIONS)
         _check_choice("matching_normalization", self.matching_normalization, MATCHING_NORMALIZATIONS)
         _check_choice("normalization", self.normalization, ACTION_NORMALIZATIONS)
+        _check_choice("register_attention", self.register_attention, REGISTER_ATTENTIONS)
+        _check_choice("nested_dropout", self.nested_dropout, NESTED_DROPOUTS)
+        _check_choice("rec_loss", self.rec_loss, REC_LOSSES)
+        if self.register_attention == "causal" and self.backbone != "attention":
+            raise ValueError(
+                f"BAATTokenizerConfig.register_attention='causal' needs backbone='attention' (an MLP encoder has no "
+                f"register tokens), got backbone={self.backbone!r}"
+            )
+        if self.nested_dropout == "pow2" and self.num_slots is not None and self.num_slots & (self.num_slots - 1):
+            raise ValueError(
+                f"BAATTokenizerConfig.nested_dropout='pow2' needs num_slots to be a power of two, got {self.num_slots}"
+            )
         for name in ("align_weight", "boundary_weight", "overlap_weight"):
             _check_positive(name, getattr(self, name), allow_zero=True)
         for name in ("soft_dtw_gamma", "smooth_l1_beta", "matching_eps", "normalization_eps"):
@@ -275,6 +327,17 @@ class BAATTokenizerConfig:
                 f"BAATTokenizerConfig.normalization is the bin range for kind='bin' and must be one of "
                 f"{list(RANGE_NORMALIZATIONS)}, got {self.normalization!r}"
             )
+
+    def _resolve_oat_fields(self) -> None:
+        """kind "oat": the fields of OAT_FIXED at BAAT's default take OAT's value; any other value is refused."""
+        for name, (baat_value, oat_value) in OAT_FIXED.items():
+            value = getattr(self, name)
+            if value == baat_value:
+                setattr(self, name, oat_value)
+            elif value != oat_value:
+                raise ValueError(
+                    f"BAATTokenizerConfig.{name} is fixed to {oat_value!r} for kind='oat' (OAT's recipe), got {value!r}"
+                )
 
     def _resolve_fast_fields(self) -> None:
         """kind "fast": L = fast_max_tokens + 1 (None until fitted), levels = (fast_vocab_size + 1,)."""
@@ -323,8 +386,8 @@ class BAATTokenizerConfig:
 
     @property
     def trainable(self) -> bool:
-        """Whether the kind is trained by gradient steps ("baat"), not fitted from the actions ("bin", "fast")."""
-        return self.kind == "baat"
+        """Whether the kind is trained by gradient steps ("baat", "oat"), not fitted from the actions ("bin", "fast")."""
+        return self.kind in ("baat", "oat")
 
     @property
     def alignment_enabled(self) -> bool:
@@ -357,14 +420,18 @@ class BAATTokenizerConfig:
 
     def identity_dict(self) -> dict:
         """The fields this kind reads (what a fingerprint hashes): "baat" all but `kind` and the bin-only and
-        fast-only fields (as before `kind` existed), "bin" `BIN_FIELDS`, "fast" `FAST_FIELDS`."""
+        fast-only fields (as before `kind` existed), "bin" `BIN_FIELDS`, "fast" `FAST_FIELDS`, "oat" the
+        fields of "baat" and `kind` (the ADDED_LATER fields are hashed for "baat" only when set)."""
         d = self.to_dict()
         if self.kind == "bin":
             return {k: d[k] for k in BIN_FIELDS}
         if self.kind == "fast":
             return {k: d[k] for k in FAST_FIELDS}
         later = {k for k, default in ADDED_LATER.items() if d[k] == default}  # hashed only when set
-        return {k: v for k, v in d.items() if k not in ("kind", *BIN_ONLY_FIELDS, *FAST_ONLY_FIELDS, *later)}
+        dropped = ("kind", *BIN_ONLY_FIELDS, *FAST_ONLY_FIELDS, *later)
+        if self.kind == "oat":
+            dropped = (*BIN_ONLY_FIELDS, *FAST_ONLY_FIELDS)
+        return {k: v for k, v in d.items() if k not in dropped}
 
     @classmethod
     def from_dict(cls, data: dict) -> BAATTokenizerConfig:

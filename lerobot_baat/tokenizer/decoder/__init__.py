@@ -45,8 +45,10 @@ from lerobot_baat.tokenizer.decoder.base import ChunkDecoder
 from lerobot_baat.tokenizer.decoder.diffusion import DiffusionChunkDecoder
 from lerobot_baat.tokenizer.decoder.flow import FlowChunkDecoder
 from lerobot_baat.tokenizer.decoder.functional import (
+    REC_LOSSES,
     REDUCTIONS,
     cosine_alpha_bar,
+    masked_reconstruction_loss,
     masked_smooth_l1,
     sinusoidal_embedding,
 )
@@ -80,6 +82,7 @@ def make_decoder(
     smooth_l1_beta: float = 0.1,
     code_only_fraction: float = 0.0,
     backbone: str = "attention",
+    rec_loss: str = "smooth_l1",
 ) -> ChunkDecoder:
     """Build the decoder variant `kind`.
 
@@ -99,6 +102,7 @@ def make_decoder(
             code-only regime where decoding starts gets its share of the gradient. 0 = uniform levels.
         backbone: "attention" (H query tokens cross-attending to L slot tokens) or "mlp" (one token per
             chunk, residual FiLM MLP blocks; ~10x cheaper per step on a CPU).
+        rec_loss: the reconstruction loss, "smooth_l1" (eq. 5) or "mse" (OAT's).
     """
     if kind not in _DECODER_CLASSES:
         raise ValueError(f"make_decoder expects kind in {DECODER_KINDS}, got kind={kind!r}")
@@ -118,6 +122,7 @@ def make_decoder(
         "smooth_l1_beta": smooth_l1_beta,
         "code_only_fraction": code_only_fraction,
         "backbone": backbone,
+        "rec_loss": rec_loss,
     }
     if kind == "diffusion":
         kwargs["num_train_timesteps"] = num_train_timesteps
@@ -129,6 +134,7 @@ def make_decoder(
 __all__ = [
     "DECODER_BACKBONES",
     "DECODER_KINDS",
+    "REC_LOSSES",
     "REDUCTIONS",
     "ChunkDecoder",
     "ChunkDecoderBackbone",
@@ -140,6 +146,7 @@ __all__ = [
     "TransformerChunkDecoder",
     "cosine_alpha_bar",
     "make_decoder",
+    "masked_reconstruction_loss",
     "masked_smooth_l1",
     "sinusoidal_embedding",
 ]

@@ -14,7 +14,8 @@ from lerobot_baat.tokenizer.decoder.functional import (
     _rand,
     _randn,
     _shape,
-    masked_smooth_l1,
+    REC_LOSSES,
+    masked_reconstruction_loss,
 )
 
 
@@ -50,6 +51,7 @@ class ChunkDecoder(nn.Module):
         smooth_l1_beta: float,
         code_only_fraction: float = 0.0,
         backbone: str = "attention",
+        rec_loss: str = "smooth_l1",
     ):
         # Defaults and argument docs live in `make_decoder`, the one public constructor.
         super().__init__()
@@ -74,6 +76,8 @@ class ChunkDecoder(nn.Module):
             raise ValueError(f"ChunkDecoder expects dropout in [0, 1), got dropout={dropout}")
         if not smooth_l1_beta > 0:
             raise ValueError(f"ChunkDecoder expects smooth_l1_beta > 0, got smooth_l1_beta={smooth_l1_beta}")
+        if rec_loss not in REC_LOSSES:
+            raise ValueError(f"ChunkDecoder expects rec_loss in {list(REC_LOSSES)}, got rec_loss={rec_loss!r}")
         if backbone not in DECODER_BACKBONES:
             raise ValueError(f"ChunkDecoder expects backbone in {list(DECODER_BACKBONES)}, got backbone={backbone!r}")
         if not 0.0 <= code_only_fraction <= 1.0:
@@ -96,6 +100,7 @@ class ChunkDecoder(nn.Module):
         self.residual_dims = residual_dims
         self.num_inference_steps = num_inference_steps
         self.smooth_l1_beta = smooth_l1_beta
+        self.rec_loss = rec_loss
         self.code_only_fraction = float(code_only_fraction)
         mask = torch.zeros(action_dim)
         mask[residual_dims] = 1.0
@@ -205,7 +210,7 @@ class ChunkDecoder(nn.Module):
         clean = actions if valid is None else torch.where(valid, actions, torch.zeros_like(actions))
         x_t, t = self.corrupt(clean, generator)
         pred = self.predict_clean(x_t, t, z_q, history, history_mask)  # (B, H, D)
-        return pred, masked_smooth_l1(pred, clean, valid, self.smooth_l1_beta, reduction)
+        return pred, masked_reconstruction_loss(pred, clean, valid, self.rec_loss, self.smooth_l1_beta, reduction)
 
     def corrupt(
         self, clean: Tensor, generator: torch.Generator | None = None

@@ -10,11 +10,21 @@ import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 
 REDUCTIONS = ("mean", "none")
+REC_LOSSES = ("smooth_l1", "mse")
+
 
 def masked_smooth_l1(
     pred: Tensor, target: Tensor, valid_mask: Tensor | None, beta: float, reduction: str = "mean"
 ) -> Tensor:
-    """Eq. 5: per sample, sum_{h,d} M_hd rho(pred - target) / sum_{h,d} M_hd, rho = Smooth-L1(beta).
+    """Eq. 5: per sample, sum_{h,d} M_hd rho(pred - target) / sum_{h,d} M_hd, rho = Smooth-L1(beta)."""
+    return masked_reconstruction_loss(pred, target, valid_mask, "smooth_l1", beta, reduction)
+
+
+def masked_reconstruction_loss(
+    pred: Tensor, target: Tensor, valid_mask: Tensor | None, loss: str, beta: float, reduction: str = "mean"
+) -> Tensor:
+    """Per sample, sum_{h,d} M_hd rho(pred - target) / sum_{h,d} M_hd, rho = Smooth-L1(beta) (eq. 5,
+    loss="smooth_l1") or the squared error (loss="mse", OAT's; beta unused).
 
     Args:
         pred, target: (B, H, D).
@@ -22,7 +32,12 @@ def masked_smooth_l1(
         reduction: "none" -> (B,) per-sample losses; "mean" -> the mean over samples that have at least
             one valid element (the expectation of eq. 5), 0 if none has.
     """
-    rho = F.smooth_l1_loss(pred, target, reduction="none", beta=beta)  # (B, H, D)
+    if loss == "smooth_l1":
+        rho = F.smooth_l1_loss(pred, target, reduction="none", beta=beta)  # (B, H, D)
+    elif loss == "mse":
+        rho = F.mse_loss(pred, target, reduction="none")  # (B, H, D)
+    else:
+        raise ValueError(f"masked_reconstruction_loss expects loss in {REC_LOSSES}, got loss={loss!r}")
     if valid_mask is None:
         per_sample = rho.flatten(1).mean(dim=1)  # (B,)
         has_valid = torch.ones_like(per_sample, dtype=torch.bool)
