@@ -7,6 +7,8 @@
   pooled over episodes, reported as p50/p95/p99 in raw units, next to the ground-truth reference and the
   per-dim-group MAE of the same windows.
 - `code_usage`: per-factor fraction of levels used and perplexity exp(H(labels)).
+- `prefix_mse_normalized` (tokenizers trained with nested dropout, kind "oat"): the same MSE decoded from
+  the first k slots only, k = 1, 2, 4, ... and L.
 """
 
 from __future__ import annotations
@@ -26,8 +28,11 @@ def _batched(n: int, batch_size: int):
 
 
 @torch.no_grad()
-def reconstruction_mse(tokenizer, sampler: ChunkSampler, max_chunks: int = 2048, batch_size: int = 256) -> tuple[float, Tensor]:
-    """Mean squared reconstruction error in normalized units over up to `max_chunks` chunks, and their labels."""
+def reconstruction_mse(
+    tokenizer, sampler: ChunkSampler, max_chunks: int = 2048, batch_size: int = 256, num_present: int | None = None
+) -> tuple[float, Tensor]:
+    """Mean squared reconstruction error in normalized units over up to `max_chunks` chunks, and their labels.
+    `num_present`: decode from the first k slots only (`decode_prefix`); None = every slot."""
     n = min(len(sampler), max_chunks)
     ids = torch.linspace(0, len(sampler) - 1, n).round().long()
     device = tokenizer.action_loc.device
@@ -37,7 +42,10 @@ def reconstruction_mse(tokenizer, sampler: ChunkSampler, max_chunks: int = 2048,
         actions = w["actions"].to(device)
         labels = tokenizer.encode(actions)
         hist = w["history"].to(device)
-        recon = tokenizer.decode(labels, hist, history_mask=w["history_mask"].to(device))
+        if num_present is None:
+            recon = tokenizer.decode(labels, hist, history_mask=w["history_mask"].to(device))
+        else:
+            recon = tokenizer.decode_prefix(labels, num_present, hist)
         err = tokenizer.normalize(recon) - tokenizer.normalize(actions)  # (b, H, D)
         sq += float(err.pow(2).sum())
         count += err.numel()
@@ -115,5 +123,11 @@ def evaluate_tokenizer(
         "boundary_dims": dims,
         "code_usage": code_usage(labels, tokenizer.config.fsq_levels),
     }
+    if getattr(tokenizer, "slots_can_be_absent", False):
+        num_slots = tokenizer.config.num_slots
+        ks = sorted({*(2**i for i in range(num_slots.bit_length()) if 2**i <= num_slots), num_slots})
+        metrics["prefix_mse_normalized"] = {
+            str(k): reconstruction_mse(tokenizer, sampler, max_chunks=max_chunks, num_present=k)[0] for k in ks
+        }
     metrics.update(tokenizer.kind_metrics(labels))  # e.g. "fast": tokens per chunk, malformed decodes
     return metrics

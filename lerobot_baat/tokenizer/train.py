@@ -4,6 +4,10 @@
         [--config_path=configs/tokenizer_cpu.yaml] [--tokenizer.align_weight=0.1] [--steps=N] [--resume=true]
     lerobot-baat-train-tokenizer --tokenizer.kind=bin [--tokenizer.num_bins=256] ...
     lerobot-baat-train-tokenizer --tokenizer.kind=fast [--tokenizer.fast_scale=10] [--tokenizer.fast_vocab_size=1024] ...
+    lerobot-baat-train-tokenizer --tokenizer.kind=oat [--config_path=configs/tokenizer_oat_cpu.yaml] ...
+
+`--tokenizer.kind=oat` trains like baat (OAT's recipe: oat_tokenizer.py); its metrics.json also has
+"prefix_mse_normalized", the held-out MSE decoded from the first k slots only.
 
 `--tokenizer.kind=bin` and `--tokenizer.kind=fast` take no gradient step: bin fits the bin range on the
 training episodes' actions, fast its normalization on them and its BPE (and token cap) on the chunk of

@@ -36,6 +36,10 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   over the chunk, scale 10 and round, BPE with 1024 tokens over the coefficient stream, fitted without a
   gradient step; variable length, decoded under the constraint that the sequence decodes). Its held-out
   tokens per chunk and malformed decodes (metrics.json "fast") are reported beside the tokenizer's MSE.
+* ``baat_oat`` (issue 9, opt-in): the same on an OAT tokenizer, trained (``--tokenizer.kind=oat``: causal
+  register tokens, nested dropout, single-pass decoder, MSE; no history, no alignment) from
+  ``configs/tokenizer_oat_<preset>.yaml``, BAAT's tokenizer preset with the attention backbone;
+  ``--tokenizer-steps`` and ``--lr-tokenizer`` apply to it as to baat's.
 
 BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``
@@ -128,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
             "embodiment": s.embodiment.name, "preset": s.preset, "repo_id": s.repo_id, "dataset_root": str(s.dataset_root), "tasks": s.tasks,
             "task_names": s.task_names, "seeds": s.seeds, "steps": s.steps, "batch_size": s.batch_size,
             "tokenizer_steps": s.tokenizer_steps, "tokenizer_config": str(s.tokenizer_config) if s.tokenizer_config else None,
+            "kind_tokenizer_configs": {k: str(v) for k, v in s.kind_tokenizer_configs.items()},
             "baat_config": str(s.baat_config) if s.baat_config else None,
             "reused_tokenizers": {m: str(t) for m, t in s.tokenizers.items()}, "eval_episodes": s.eval_episodes,
             "eval_batch_size": s.eval_batch_size, "eval_seed": s.eval_seed, "eval_seeds": s.eval_seeds,

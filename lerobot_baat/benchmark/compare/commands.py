@@ -19,6 +19,7 @@ from lerobot_baat.benchmark.compare.settings import (
     MLP_BC_FLAGS,
     RUN_ORDER,
     TOKENIZER_KIND,
+    TRAINED_KIND,
     Settings,
 )
 
@@ -87,7 +88,10 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
     if method in TOKENIZER_KIND:  # fitted, not trained: the BAAT preset, steps and lr do not apply
         return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={TOKENIZER_KIND[method]}"],
                      logs / f"{method}_s{seed}_tokenizer.log")
-    cmd += [f"--config_path={s.tokenizer_config}", *run, f"--tokenizer.align_weight={ALIGN_WEIGHT[method]}"]
+    if method in TRAINED_KIND:  # trained from its kind's preset (which sets the kind): no alignment weight
+        cmd += [f"--config_path={s.kind_tokenizer_configs[TRAINED_KIND[method]]}", *run]
+    else:
+        cmd += [f"--config_path={s.tokenizer_config}", *run, f"--tokenizer.align_weight={ALIGN_WEIGHT[method]}"]
     if s.tokenizer_steps is not None:
         cmd += [f"--steps={s.tokenizer_steps}", f"--save_freq={s.tokenizer_steps}"]
     if s.lr_tokenizer is not None:

@@ -14,16 +14,21 @@ from lerobot_baat.benchmark.embodiments import Embodiment, get_embodiment, recor
 logger = logging.getLogger("compare_metaworld")
 
 REPO_ROOT = Path(__file__).resolve().parents[3]  # the checkout: configs/ and the working directory of every command
-METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast")
-# What `--methods` runs when not given (baat_bin and baat_fast are opt-in).
-DEFAULT_METHODS = tuple(m for m in METHODS if m not in ("baat_bin", "baat_fast"))
+METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast",
+           "baat_oat")
+# What `--methods` runs when not given (baat_bin, baat_fast and baat_oat are opt-in).
+DEFAULT_METHODS = tuple(m for m in METHODS if m not in ("baat_bin", "baat_fast", "baat_oat"))
 # Longest first, so that `--jobs 2` packs the pipelines well.
-RUN_ORDER = ("diffusion", "baat", "baat_noalign", "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
+RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8",
+             "mlp_bc")
 ALIGN_WEIGHT = {"baat": 0.1, "baat_noalign": 0.0, "baat_exec8": 0.1}
 # BAAT's AR policy on another tokenizer kind: the tokenizer is fitted by that kind (no preset, no steps).
 TOKENIZER_KIND = {"baat_bin": "bin", "baat_fast": "fast"}
+# BAAT's AR policy on another *trained* tokenizer kind: trained from that kind's preset file
+# (Embodiment.tokenizer_config(kind=...): configs/tokenizer_oat_<preset>.yaml), same steps flags as baat's.
+TRAINED_KIND = {"baat_oat": "oat"}
 # Every method that is BAAT's AR policy on a tokenizer of its own (a tokenizer stage, baat's recipe).
-AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND)
+AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND, *TRAINED_KIND)
 # Our replanning rows: the same policy executing 8 of its 20 steps before replanning (twice as often).
 EXEC_STEPS = {"baat_exec8": 8, "act_exec8": 8}
 # The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
@@ -152,6 +157,8 @@ class Settings:
     tokenizer_config: Path | None  # None when no method trains a BAAT tokenizer
     baat_config: Path | None  # None when no method is BAAT's AR policy
     tokenizers: dict[str, Path] = field(default_factory=dict)  # method -> pre-trained tokenizer to reuse
+    # kind -> its tokenizer preset file, for the TRAINED_KIND methods that train one here
+    kind_tokenizer_configs: dict[str, Path] = field(default_factory=dict)
     dry_run: bool = False
 
     @property
@@ -230,6 +237,8 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     # The presets are files only (configs/): a missing one is an error, not a fallback.
     trains_tokenizer = any(m in ALIGN_WEIGHT and m not in tokenizers for m in methods)
     tok_cfg = emb.tokenizer_config(CONFIGS_DIR, args.preset) if trains_tokenizer else None
+    kind_cfgs = {TRAINED_KIND[m]: emb.tokenizer_config(CONFIGS_DIR, args.preset, kind=TRAINED_KIND[m])
+                 for m in methods if m in TRAINED_KIND and m not in tokenizers}
     baat_cfg = None
     if any(m in AR_METHODS for m in methods):
         baat_cfg = emb.policy_config(CONFIGS_DIR, args.preset)
@@ -240,7 +249,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         eval_episodes=episodes, eval_batch_size=eval_batch, eval_seed=args.eval_seed,
         episode_length=episode_length, num_workers=num_workers, jobs=args.jobs, lrs=lrs,
         lr_tokenizer=args.lr_tokenizer, tokenizer_config=tok_cfg, baat_config=baat_cfg, tokenizers=tokenizers,
-        dry_run=args.dry_run,
+        kind_tokenizer_configs=kind_cfgs, dry_run=args.dry_run,
     )
 
 
