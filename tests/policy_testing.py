@@ -61,3 +61,52 @@ def train_steps(policy, pre, optimizer, scheduler, it, n):
         scheduler.step()
         policy.update()
     return out
+
+
+# ------------------------------------------------------------------ lerobot-train on a saved tokenizer of any kind
+TINY_POLICY_FLAGS = ["--policy.n_action_steps=6", "--policy.dim_model=32", "--policy.n_layers=1", "--policy.n_heads=2",
+                     "--policy.dim_feedforward=64", "--policy.device=cpu", "--policy.push_to_hub=false",
+                     "--policy.scheduler_warmup_steps=2"]
+
+
+def lerobot_train_on_tokenizer(tokenizer_dir, dataset: tuple[str, object], out, kind: str):
+    """`lerobot-train --policy.type=baat` for 4 steps on a saved tokenizer; checks the run trained the AR policy and
+    that the checkpoint's policy and tokenizer configs record `kind`. Returns the checkpoint's pretrained_model dir."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo_id, root = dataset
+    cmd = [str(Path(sys.executable).parent / "lerobot-train"), "--policy.type=baat", *TINY_POLICY_FLAGS,
+           f"--policy.tokenizer_path={tokenizer_dir}", f"--dataset.repo_id={repo_id}", f"--dataset.root={root}",
+           "--batch_size=16", "--num_workers=0", "--steps=4", "--save_freq=4", "--log_freq=2", f"--output_dir={out}"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "TOKENIZERS_PARALLELISM": "false"}
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
+    assert "ar_loss" in proc.stdout + proc.stderr
+    model = Path(out) / "checkpoints" / "000004" / "pretrained_model"
+    assert json.loads((model / "config.json").read_text())["tokenizer"]["kind"] == kind
+    assert json.loads((model / "tokenizer" / "config.json").read_text())["config"]["kind"] == kind
+    return model
+
+
+def reload_and_act(model_dir, horizon: int, action_dim: int):
+    """Reload a trained policy with its processors from disk, predict one chunk, then run `select_action` past one
+    replanning: checks shapes, finiteness and that the greedy chunk is executed in order. Returns
+    (policy, chunk (1, H, D) in raw units)."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_baat.policy.modeling_baat import BAATPolicy
+
+    policy = BAATPolicy.from_pretrained(model_dir)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model_dir))
+    obs = {"observation.state": torch.randn(4), "observation.environment_state": torch.randn(6), "task": "reach"}
+    chunk = policy.predict_action_chunk(pre(obs))  # what LeRobot's async server calls
+    assert chunk.shape == (1, horizon, action_dim) and torch.isfinite(chunk).all()
+    policy.reset()
+    actions = [post(policy.select_action(pre(obs))) for _ in range(7)]  # replans after n_action_steps=6
+    assert all(a.shape == (1, action_dim) for a in actions)
+    assert torch.equal(torch.cat(actions[:6]), chunk[0, :6])  # greedy: the same chunk, executed in order
+    return policy, chunk

@@ -12,16 +12,20 @@ acts in raw units, and `lerobot-train` saves and reloads it.
 """
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import draccus
 import numpy as np
 import pytest
 import torch
-from policy_testing import batches, build, make_optim, tiny_policy_config, train_steps
+from policy_testing import (
+    batches,
+    build,
+    lerobot_train_on_tokenizer,
+    make_optim,
+    reload_and_act,
+    tiny_policy_config,
+    train_steps,
+)
 from scipy.fft import dct, idct
 
 import lerobot_baat  # noqa: F401  (registers the tokenizer kinds and the policy)
@@ -413,42 +417,13 @@ def test_fast_policy_without_a_tokenizer_path_is_refused():
         BAATPolicy(cfg)
 
 
-BIN = Path(sys.executable).parent
-POLICY = ["--policy.n_action_steps=6", "--policy.dim_model=32", "--policy.n_layers=1", "--policy.n_heads=2",
-          "--policy.dim_feedforward=64", "--policy.device=cpu", "--policy.push_to_hub=false",
-          "--policy.scheduler_warmup_steps=2"]
-
-
 def test_lerobot_train_on_fast_tokens_saves_reloads_and_predicts(tiny_dataset, fitted, tmp_path):
-    from lerobot.policies.factory import make_pre_post_processors
-
-    from lerobot_baat.policy.modeling_baat import BAATPolicy
-
     tok, fit_out = fitted
-    repo_id, root = tiny_dataset
-    out = tmp_path / "train"
-    cmd = [str(BIN / "lerobot-train"), "--policy.type=baat", *POLICY, f"--policy.tokenizer_path={fit_out / 'tokenizer'}",
-           f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", "--batch_size=16", "--num_workers=0",
-           "--steps=4", "--save_freq=4", "--log_freq=2", f"--output_dir={out}"]
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "TOKENIZERS_PARALLELISM": "false"}
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
-    assert "ar_loss" in proc.stdout + proc.stderr
-    model = out / "checkpoints" / "000004" / "pretrained_model"
-    assert json.loads((model / "config.json").read_text())["tokenizer"]["kind"] == "fast"
-    assert json.loads((model / "tokenizer" / "config.json").read_text())["config"]["kind"] == "fast"
+    model = lerobot_train_on_tokenizer(fit_out / "tokenizer", tiny_dataset, tmp_path / "train", "fast")
     assert (model / "tokenizer" / BPE_NAME).read_bytes() == (fit_out / "tokenizer" / BPE_NAME).read_bytes()
-    policy = BAATPolicy.from_pretrained(model)  # the BPE comes back from the policy's own weights
+    policy, _ = reload_and_act(model, FH, tok.config.action_dim)  # the BPE comes back from the policy's own weights
     assert isinstance(policy.tokenizer, FastTokenizer) and policy.tokenizer.fingerprint() == tok.fingerprint()
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model))
-    obs = {"observation.state": torch.randn(4), "observation.environment_state": torch.randn(6), "task": "reach"}
-    chunk = policy.predict_action_chunk(pre(obs))
-    assert chunk.shape == (1, FH, tok.config.action_dim) and torch.isfinite(chunk).all()
     assert policy.tokenizer.num_malformed == 0
-    policy.reset()
-    actions = [post(policy.select_action(pre(obs))) for _ in range(7)]  # replans after n_action_steps=6
-    assert all(a.shape == (1, tok.config.action_dim) for a in actions)
-    assert torch.equal(torch.cat(actions[:6]), chunk[0, :6])  # greedy: the same chunk, executed in order
 
 
 # ---------------------------------------------------------------- scripts/compare_metaworld.py: the baat_fast row

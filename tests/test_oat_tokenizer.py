@@ -11,16 +11,21 @@ policy on oat labels (`lerobot-train --policy.tokenizer_path`, select_action) an
 """
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import draccus
 import numpy as np
 import pytest
 import torch
-from policy_testing import batches, build, make_optim, tiny_policy_config, train_steps
+from policy_testing import (
+    batches,
+    build,
+    lerobot_train_on_tokenizer,
+    make_optim,
+    reload_and_act,
+    tiny_policy_config,
+    train_steps,
+)
 
 import lerobot_baat  # noqa: F401  (registers the tokenizer kinds and the policy)
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer, nested_keep
@@ -284,39 +289,11 @@ def test_policy_trains_an_oat_tokenizer_then_the_ar_and_acts(tiny_dataset):
     assert policy.select_action(pre(obs)).shape == (2, D)
 
 
-BIN = Path(sys.executable).parent
-POLICY = ["--policy.n_action_steps=6", "--policy.dim_model=32", "--policy.n_layers=1", "--policy.n_heads=2",
-          "--policy.dim_feedforward=64", "--policy.device=cpu", "--policy.push_to_hub=false",
-          "--policy.scheduler_warmup_steps=2"]
-
-
 def test_lerobot_train_on_oat_tokens_saves_reloads_and_predicts(tiny_dataset, trained, tmp_path):
-    from lerobot.policies.factory import make_pre_post_processors
-
-    from lerobot_baat.policy.modeling_baat import BAATPolicy
-
     tok, fit_out = trained
-    repo_id, root = tiny_dataset
-    out = tmp_path / "train"
-    cmd = [str(BIN / "lerobot-train"), "--policy.type=baat", *POLICY, f"--policy.tokenizer_path={fit_out / 'tokenizer'}",
-           f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", "--batch_size=16", "--num_workers=0",
-           "--steps=4", "--save_freq=4", "--log_freq=2", f"--output_dir={out}"]
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
-    assert "ar_loss" in proc.stdout + proc.stderr
-    model = out / "checkpoints" / "000004" / "pretrained_model"
-    assert json.loads((model / "tokenizer" / "config.json").read_text())["config"]["kind"] == "oat"
-    policy = BAATPolicy.from_pretrained(model)
+    model = lerobot_train_on_tokenizer(fit_out / "tokenizer", tiny_dataset, tmp_path / "train", "oat")
+    policy, _ = reload_and_act(model, H, D)
     assert isinstance(policy.tokenizer, OATTokenizer) and policy.tokenizer.fingerprint() == tok.fingerprint()
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(model))
-    obs = {"observation.state": torch.randn(4), "observation.environment_state": torch.randn(6), "task": "reach"}
-    chunk = policy.predict_action_chunk(pre(obs))
-    assert chunk.shape == (1, H, D) and torch.isfinite(chunk).all()
-    policy.reset()
-    actions = [post(policy.select_action(pre(obs))) for _ in range(7)]  # replans after n_action_steps=6
-    assert all(a.shape == (1, D) for a in actions)
-    assert torch.equal(torch.cat(actions[:6]), chunk[0, :6])  # greedy: the same chunk, executed in order
 
 
 # ---------------------------------------------------------------- the harness: the baat_oat row
