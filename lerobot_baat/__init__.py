@@ -40,6 +40,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "FSQ",
     "ActionTokenizer",
     "AlohaStateEnvConfig",
     "BAATActionTokenizerStep",
@@ -49,10 +50,9 @@ __all__ = [
     "BAATTokenizerConfig",
     "BAATTwoStageSchedulerConfig",
     "BinTokenizer",
-    "FSQ",
     "FastTokenizer",
-    "OATTokenizer",
     "MLPBCConfig",
     "MetaworldStateEnvConfig",
+    "OATTokenizer",
     "make_baat_pre_post_processors",
 ]

@@ -183,7 +183,7 @@ def main() -> None:
     table = "\n".join(lines) + "\n"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(table)
-    print(table)  # noqa: T201 - the script's result
+    print(table)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ def _seed():
 def _lerobot_home(tmp_path_factory):
     home = tmp_path_factory.mktemp("hf_lerobot_home")
     os.environ["HF_LEROBOT_HOME"] = str(home)
-    import lerobot.utils.constants as constants
+    from lerobot.utils import constants
 
     constants.HF_LEROBOT_HOME = home
     yield home

@@ -5,18 +5,18 @@ import os
 os.environ["HF_HUB_OFFLINE"] = "1"
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering on this headless machine
 
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass
 
-import draccus  # noqa: E402
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from lerobot.envs.configs import EnvConfig  # noqa: E402
-from lerobot.envs.factory import make_env, make_env_config  # noqa: E402
-from lerobot.envs.utils import NEW_ROLLOUT_OPTION, close_envs, preprocess_observation  # noqa: E402
-from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE  # noqa: E402
+import draccus
+import gymnasium as gym
+import numpy as np
+import pytest
+from lerobot.envs.configs import EnvConfig
+from lerobot.envs.factory import make_env, make_env_config
+from lerobot.envs.utils import NEW_ROLLOUT_OPTION, close_envs, preprocess_observation
+from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
-from lerobot_baat.benchmark.envs.metaworld_state import (  # noqa: E402
+from lerobot_baat.benchmark.envs.metaworld_state import (
     GYM_ID,
     TASK_DESCRIPTIONS,
     MetaworldStateEnv,
@@ -24,7 +24,7 @@ from lerobot_baat.benchmark.envs.metaworld_state import (  # noqa: E402
     resolve_tasks,
     task_list,
 )
-from lerobot_baat.benchmark.metaworld_experts import make_expert_policy, replay_success, run_expert_episode  # noqa: E402
+from lerobot_baat.benchmark.metaworld_experts import make_expert_policy, replay_success, run_expert_episode
 
 
 @pytest.fixture(scope="module")

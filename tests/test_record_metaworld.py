@@ -4,19 +4,19 @@ import os
 
 os.environ["HF_HUB_OFFLINE"] = "1"
 
-import json  # noqa: E402
-import math  # noqa: E402
+import json
+import math
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from lerobot.datasets import LeRobotDataset  # noqa: E402
+import numpy as np
+import pytest
+from lerobot.datasets import LeRobotDataset
 
-from lerobot_baat.benchmark.envs.metaworld_state import (  # noqa: E402
+from lerobot_baat.benchmark.envs.metaworld_state import (
     TASK_DESCRIPTIONS,
     MetaworldStateEnv,
 )
-from lerobot_baat.benchmark.metaworld_experts import replay_success  # noqa: E402
-from lerobot_baat.benchmark.record_metaworld import (  # noqa: E402
+from lerobot_baat.benchmark.metaworld_experts import replay_success
+from lerobot_baat.benchmark.record_metaworld import (
     SEEDS_FILE,
     HumanLikePerturbation,
     PerturbationConfig,

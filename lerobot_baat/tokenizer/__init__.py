@@ -21,4 +21,4 @@ from lerobot_baat.tokenizer.config import BAATTokenizerConfig
 from lerobot_baat.tokenizer.fsq import FSQ
 from lerobot_baat.tokenizer.oat_tokenizer import OATTokenizer
 
-__all__ = ["ActionTokenizer", "BAATTokenizer", "BAATTokenizerConfig", "BinTokenizer", "FSQ", "OATTokenizer"]
+__all__ = ["FSQ", "ActionTokenizer", "BAATTokenizer", "BAATTokenizerConfig", "BinTokenizer", "OATTokenizer"]

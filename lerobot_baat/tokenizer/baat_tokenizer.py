@@ -22,7 +22,7 @@ from lerobot_baat.tokenizer.decoder import make_decoder
 from lerobot_baat.tokenizer.encoder import ENCODER_BACKBONES
 from lerobot_baat.tokenizer.fsq import FSQ
 
-__all__ = ["BAATTokenizer", "drop_history", "perturb_history", "normalization_from_actions", "read_tokenizer_config"]
+__all__ = ["BAATTokenizer", "drop_history", "normalization_from_actions", "perturb_history", "read_tokenizer_config"]
 
 logger = logging.getLogger(__name__)
 

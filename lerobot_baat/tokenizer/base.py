@@ -212,7 +212,7 @@ class ActionTokenizer(nn.Module):
 
     def decoding_constraint(self, batch: int, device, constrained: bool = True):
         """Per-generation state that restricts and ends AR decoding (FactorizedARTransformer.generate); None = none."""
-        return None
+        return
 
     def kind_metrics(self, labels: Tensor) -> dict:
         """The kind's own held-out metrics of these labels, merged into metrics.json."""

@@ -11,7 +11,7 @@ __init__>)``, so the annotation must be the class itself, not a string.
 import logging
 
 import torch
-import torch.nn.functional as F  # noqa: N812
+import torch.nn.functional as F
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
