@@ -14,6 +14,16 @@ policy's ``n_action_steps``). At every replanning but an episode's first chunk i
 and in the tokenizer's normalized units (its per-dim ``(a - loc) / scale``); next to it, the executed
 step-to-step changes inside chunks, and the demonstrations' step-to-step changes ``|a_{t+1} - a_t|`` of
 the same tasks, from the dataset. Reports p50 / p95 / p99 in ``jumps.md`` and ``jumps.json``.
+
+Real-time chunking: ``--delay D`` (1 <= D <= H - replan) simulates an inference delay of D control steps
+as LeRobot's RTC engine lives it (``closed_loop.run_episode_delayed``): while a chunk is computed the robot
+executes D more actions of the previous chunk, and the new chunk takes over from its row D. The variants
+are then ``--delay-variants`` (``off``: decoded as if there were no delay, history = the last executed
+action; ``rtc``: LeRobot's call ``predict_action_chunk(obs, inference_delay=D, prev_chunk_left_over=P)``;
+``rtc_executed``: the same with the last executed action as history), and the jump is
+|a_first(new executed) - a_last(previous executed)| at every switch of chunk. ``--rtc-schedule``,
+``--execution-horizon`` (LeRobot's ``RTCConfig``), ``--rtc-history`` and ``--decoder-steps`` set the
+policy's RTC settings and decoder steps for the run.
 """
 
 from __future__ import annotations
@@ -28,7 +38,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_baat.benchmark.closed_loop import load_policy, parse_variants, run_episode
+from lerobot_baat.benchmark.closed_loop import (
+    DELAY_VARIANTS,
+    load_policy,
+    parse_variants,
+    run_episode,
+    run_episode_delayed,
+)
+from lerobot_baat.policy.configuration_baat import RTC_HISTORY_MODES
 
 logger = logging.getLogger("benchmark_boundary_jumps")
 QUANTILES = (50, 95, 99)
@@ -46,13 +63,27 @@ def parse_args(argv=None):
     p.add_argument("--variants", default="executed,none")
     p.add_argument("--replan", type=int, default=None, help="steps executed per chunk (default n_action_steps)")
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--delay", type=int, default=0, help="simulated inference delay in steps (0 = none)")
+    p.add_argument("--delay-variants", default="off,rtc", help=f"with --delay: a comma list of {list(DELAY_VARIANTS)}")
+    p.add_argument("--execution-horizon", type=int, default=10, help="LeRobot's RTCConfig.execution_horizon")
+    p.add_argument("--rtc-schedule", default="LINEAR", help="LeRobot's RTCConfig.prefix_attention_schedule")
+    p.add_argument("--rtc-history", default=None, choices=RTC_HISTORY_MODES,
+                   help="the policy's rtc_history (default: the checkpoint's)")
+    p.add_argument("--decoder-steps", type=int, default=None, help="decoder sampler steps (default: the checkpoint's)")
     args = p.parse_args(argv)
     try:
-        args.variants = parse_variants(args.variants)
+        if args.delay:
+            args.variants = parse_variants(args.delay_variants, DELAY_VARIANTS, "--delay-variants")
+        else:
+            args.variants = parse_variants(args.variants)
     except ValueError as err:
         p.error(str(err))
     if args.episodes < 1 or (args.episode_length is not None and args.episode_length < 1):
         p.error("--episodes and --episode-length must be >= 1")
+    if args.delay < 0 or args.execution_horizon < 1:
+        p.error("--delay must be >= 0 and --execution-horizon >= 1")
+    if args.rtc_schedule not in ("ZEROS", "ONES", "LINEAR", "EXP"):
+        p.error(f"--rtc-schedule: expected ZEROS, ONES, LINEAR or EXP, got {args.rtc_schedule!r}")
     return args
 
 
@@ -109,6 +140,47 @@ def rollout_jumps(env, policy, pre, seeds: list[int], variant: str, replan: int)
             "inside_norm": np.concatenate(inside_norm).tolist(), "successes": int(successes), "episodes": len(seeds)}
 
 
+def rollout_jumps_delayed(env, policy, pre, seeds: list[int], variant: str, replan: int, delay: int,
+                          execution_horizon: int = 10) -> dict:
+    """`rollout_jumps` under a simulated inference delay (`run_episode_delayed`): the jump at each switch
+    of chunk is |first new executed - last previous executed|."""
+    tok = policy.tokenizer
+    jumps_raw, jumps_norm, successes = [], [], 0
+
+    def on_junction(new, last):
+        new = new.to(last)
+        jumps_raw.append(float(torch.linalg.vector_norm(new - last)))
+        jumps_norm.append(float(torch.linalg.vector_norm(tok.normalize(new) - tok.normalize(last))))
+
+    inside_raw, inside_norm = [], []
+    scale = tok.action_scale.cpu().numpy()
+    for seed in seeds:
+        r = run_episode_delayed(env, policy, pre, seed, variant, replan, delay, execution_horizon, on_junction)
+        successes += r["success"]
+        steps = np.diff(r["executed"], axis=0)  # step i-1 -> i is row i-1
+        inside = np.ones(len(steps), dtype=bool)
+        inside[[b - 1 for b in r["boundaries"]]] = False
+        inside_raw.append(np.linalg.norm(steps[inside], axis=1))
+        inside_norm.append(np.linalg.norm(steps[inside] / scale, axis=1))
+    return {"jumps_raw": jumps_raw, "jumps_norm": jumps_norm, "inside_raw": np.concatenate(inside_raw).tolist(),
+            "inside_norm": np.concatenate(inside_norm).tolist(), "successes": int(successes), "episodes": len(seeds)}
+
+
+def configure_rtc(policy, args) -> dict:
+    """Put the run's RTC settings on the policy (as lerobot-rollout does) -> what was set, for the report."""
+    from lerobot.configs import RTCAttentionSchedule
+    from lerobot.policies.rtc.configuration_rtc import RTCConfig
+
+    policy.config.rtc_config = RTCConfig(execution_horizon=args.execution_horizon,
+                                         prefix_attention_schedule=RTCAttentionSchedule(args.rtc_schedule))
+    if args.rtc_history is not None:
+        policy.config.rtc_history = args.rtc_history
+    if args.decoder_steps is not None:
+        policy.config.decoder_inference_steps = args.decoder_steps
+    return {"delay": args.delay, "execution_horizon": args.execution_horizon, "schedule": args.rtc_schedule,
+            "rtc_history": policy.config.rtc_history, "decoder_steps": policy.config.decoder_inference_steps}
+
+
 def fmt(q: dict) -> str:
     return " | ".join("-" if q[f"p{p}"] is None else f"{q[f'p{p}']:.3g}" for p in QUANTILES)
 
@@ -129,6 +201,10 @@ def main(argv=None) -> int:
         return 2
     policy, pre = load_policy(args.policy_path)
     replan = args.replan or policy.config.n_action_steps
+    rtc = configure_rtc(policy, args)
+    if args.delay and not 1 <= args.delay <= policy.config.chunk_size - replan:
+        print(f"--delay must be in [1, H - replan = {policy.config.chunk_size - replan}]", file=sys.stderr)
+        return 2
     episode_length = args.episode_length or emb.episode_length
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -140,7 +216,11 @@ def main(argv=None) -> int:
         descriptions.add(env.task_description)
         for variant in args.variants:
             t = time.perf_counter()
-            res = rollout_jumps(env, policy, pre, seeds, variant, replan)
+            if args.delay:
+                res = rollout_jumps_delayed(env, policy, pre, seeds, variant, replan, args.delay,
+                                            args.execution_horizon)
+            else:
+                res = rollout_jumps(env, policy, pre, seeds, variant, replan)
             for k, v in res.items():
                 pooled[variant][k] += v
             logger.info("%s %s: %d/%d, %d replannings (%.0fs)", task, variant, res["successes"], res["episodes"],
@@ -152,6 +232,7 @@ def main(argv=None) -> int:
     report = {
         "date": time.strftime("%Y-%m-%d"), "policy_path": str(args.policy_path), "embodiment": emb.name,
         "tasks": tasks, "seeds": [seeds[0], seeds[-1]], "episode_length": episode_length, "replan": replan,
+        "rtc": rtc,
         "norm": "Euclidean norm over the action dims; normalized = the tokenizer's (a - loc) / scale",
         "variants": {v: {"successes": r["successes"], "episodes": r["episodes"],
                          **{k: quantiles(r[k]) for k in ("jumps_raw", "jumps_norm", "inside_raw", "inside_norm")}}
@@ -161,10 +242,15 @@ def main(argv=None) -> int:
     report["wall_s"] = round(time.perf_counter() - t0, 1)
     (args.out / "jumps.json").write_text(json.dumps(report, indent=1))
     name = {"executed": "history on (executed)", "none": "history off", "state_first": "state first",
-            "state_all": "state as history"}
+            "state_all": "state as history", "off": f"delay {args.delay}, RTC off (history executed)",
+            "rtc": f"delay {args.delay}, RTC on (LeRobot's call, history {rtc['rtc_history']})",
+            "rtc_executed": f"delay {args.delay}, RTC on, history executed"}
     lines = [f"# Closed-loop boundary jumps ({report['date']})", "", f"policy: `{args.policy_path}`", "",
              f"{emb.title}: {', '.join(tasks)}; seeds {seeds[0]}-{seeds[-1]} per task and variant, "
-             f"{episode_length}-step limit, replan every {replan} steps; {report['norm']}.", "",
+             f"{episode_length}-step limit, replan every {replan} steps; {report['norm']}."
+             + (f" Simulated inference delay {args.delay} steps; RTC schedule {rtc['schedule']}, execution "
+                f"horizon {rtc['execution_horizon']}, decoder steps {rtc['decoder_steps'] or 'default'}."
+                if args.delay else ""), "",
              "| what | n | raw p50 | raw p95 | raw p99 | norm p50 | norm p95 | norm p99 | success |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for v, r in report["variants"].items():

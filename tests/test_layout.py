@@ -35,7 +35,7 @@ def imported_modules(path: Path) -> set[str]:
 def violations(sub: str, forbidden: tuple[str, ...]) -> list[str]:
     bad = []
     for path in sorted((PACKAGE / sub).rglob("*.py")):
-        for mod in imported_modules(path):
+        for mod in sorted(imported_modules(path)):
             parts = mod.split(".")
             if len(parts) == 1 or parts[1] in forbidden:
                 bad.append(f"{path.relative_to(PACKAGE.parent)} imports {mod}")

@@ -26,14 +26,18 @@ import numpy as np
 import torch
 
 VARIANTS = ("executed", "state_first", "none", "state_all")
+# With a simulated inference delay (`run_episode_delayed`): the chunk decoded as if there were no delay,
+# with the last executed action as history ("off"); LeRobot's RTC call, which gives no history
+# ("rtc": the policy's `rtc_history` of the leftover); the RTC call plus the last executed action ("rtc_executed").
+DELAY_VARIANTS = ("off", "rtc", "rtc_executed")
 
 
-def parse_variants(text: str) -> list[str]:
-    """A comma list of history variants (``--variants``) -> names; ValueError naming the flag if invalid."""
+def parse_variants(text: str, allowed: tuple[str, ...] = VARIANTS, flag: str = "--variants") -> list[str]:
+    """A comma list of variants (``--variants``) -> names; ValueError naming the flag if invalid."""
     variants = [v.strip() for v in str(text).split(",") if v.strip()]
-    bad = [v for v in variants if v not in VARIANTS]
+    bad = [v for v in variants if v not in allowed]
     if bad or not variants:
-        raise ValueError(f"--variants: expected a comma list of {list(VARIANTS)}, got {bad or variants}")
+        raise ValueError(f"{flag}: expected a comma list of {list(allowed)}, got {bad or variants}")
     return variants
 
 
@@ -104,3 +108,81 @@ def run_episode(env, policy, pre, seed: int, variant: str, replan: int, on_chunk
             break
     return {"seed": seed, "success": bool(info["is_success"]), "max_reward": int(info.get("max_reward", 0)),
             "steps": steps, "executed": np.stack(executed)}
+
+
+def pad_leftover(leftover: torch.Tensor, steps: int) -> torch.Tensor:
+    """(n, A) -> (steps, A): truncated or right-padded with zero rows, as LeRobot's RTC engine pads
+    ``prev_chunk_left_over`` to its execution horizon (``_normalize_prev_actions_length`` in
+    lerobot/rollout/inference/rtc.py)."""
+    if leftover.shape[0] >= steps:
+        return leftover[:steps]
+    return torch.cat([leftover, leftover.new_zeros(steps - leftover.shape[0], leftover.shape[1])])
+
+
+JunctionHook = Callable[[torch.Tensor, torch.Tensor], None]
+
+
+@torch.no_grad()
+def run_episode_delayed(env, policy, pre, seed: int, variant: str, replan: int, delay: int,
+                        execution_horizon: int = 10, on_junction: JunctionHook | None = None) -> dict:
+    """One episode with a simulated inference delay of ``delay`` control steps, replanning every ``replan``.
+
+    LeRobot's RTC engine, made deterministic: the observation of step t is taken when the steps to execute
+    run out; while its chunk C is computed, the robot executes the first ``delay`` actions of the previous
+    chunk's leftover P (its rows after the ``replan`` steps executed), then C from row ``delay`` (LeRobot's
+    queue drops the first d rows of a new chunk) up to row ``replan``, when the next observation is taken.
+    So every chunk still covers ``replan`` steps, and P has H - replan rows (>= ``delay``). An episode's
+    first chunk has no leftover and no delay (LeRobot's first call: d = 0, P = None; the robot waits).
+    ``variant`` (``DELAY_VARIANTS``) says how the later chunks are computed: "off" =
+    ``predict_action_chunk(obs, history=a_{t-1})``; "rtc" = LeRobot's RTC call
+    ``predict_action_chunk(obs, inference_delay=delay, prev_chunk_left_over=P)`` with P padded or
+    truncated to ``execution_horizon`` rows as LeRobot pads it; "rtc_executed" = the same plus
+    ``history=a_{t-1}``. a_{t-1} is the action executed just before the observation.
+    ``on_junction(first new executed (1, A), last previous executed (1, A))`` at every switch of chunk.
+
+    Returns ``{"seed", "success", "max_reward", "steps", "executed", "boundaries"}``; ``boundaries`` are
+    the executed indices i whose step i-1 -> i crosses from one chunk to the next."""
+    from lerobot.envs.utils import preprocess_observation
+
+    if variant not in DELAY_VARIANTS:
+        raise ValueError(f"delay variant: expected one of {list(DELAY_VARIANTS)}, got {variant!r}")
+    horizon = policy.config.chunk_size
+    if not 1 <= delay <= horizon - replan:
+        raise ValueError(f"delay must be in [1, H - replan = {horizon - replan}], got delay={delay}")
+    obs, _ = env.reset(seed=seed)
+    queue: list[torch.Tensor] = []
+    leftover: torch.Tensor | None = None  # (1, H - replan, A)
+    last: torch.Tensor | None = None
+    executed: list[np.ndarray] = []
+    boundaries: list[int] = []
+    info, steps = {"is_success": False, "max_reward": 0}, 0
+    while True:
+        if not queue:
+            batch = preprocess_observation({k: v[None] for k, v in obs.items()})
+            batch["task"] = [env.task_description]
+            batch = pre(batch)
+            if leftover is None:  # the episode's first chunk
+                chunk = policy.predict_action_chunk(batch)  # (1, H, A)
+                queue = list(chunk[0, :replan])
+            else:
+                kwargs = {}
+                if variant != "off":
+                    kwargs = {"inference_delay": delay,
+                              "prev_chunk_left_over": pad_leftover(leftover[0], execution_horizon)}
+                if variant != "rtc":
+                    kwargs["history"] = last
+                chunk = policy.predict_action_chunk(batch, **kwargs)  # (1, H, A)
+                if on_junction is not None:
+                    on_junction(chunk[:, delay], leftover[:, delay - 1])
+                boundaries.append(steps + delay)
+                queue = list(leftover[0, :delay]) + list(chunk[0, delay:replan])
+            leftover = chunk[:, replan:]
+        action = queue.pop(0)
+        last = action.unsqueeze(0)
+        executed.append(action.cpu().numpy())
+        obs, _, terminated, truncated, info = env.step(action.cpu().numpy())
+        steps += 1
+        if terminated or truncated:
+            break
+    return {"seed": seed, "success": bool(info["is_success"]), "max_reward": int(info.get("max_reward", 0)),
+            "steps": steps, "executed": np.stack(executed), "boundaries": [b for b in boundaries if b < steps]}

@@ -29,6 +29,7 @@ from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig, reconcile_tokenizer_config
 
 DECODING_MODES = ("greedy", "sample")
+RTC_HISTORY_MODES = ("first_leftover", "junction", "none")
 
 
 @PreTrainedConfig.register_subclass("baat")
@@ -79,6 +80,15 @@ class BAATConfig(PreTrainedConfig):
     # Decoder denoising steps at inference; None = the tokenizer's num_inference_steps.
     decoder_inference_steps: int | None = None
 
+    # ---- real-time chunking (`lerobot-rollout --inference.type=rtc`; README "Real-time chunking") ----
+    # The decoder history of a chunk steered onto the previous chunk's leftover P, when the caller passes
+    # none (LeRobot's RTC engine never does): "first_leftover" = P[0], the action executed at the
+    # observation's own step (one step after the a_{t-1} of training); "junction" = P[d-1], the last
+    # leftover action executed before the new chunk takes over; "none" = absent. The schedule itself
+    # (execution_horizon, prefix_attention_schedule) is LeRobot's `RTCConfig`, which lerobot-rollout puts
+    # on `config.rtc_config` at run time (not a field here: importing it costs every CLI start ~2 s).
+    rtc_history: str = "first_leftover"
+
     # ---- normalization ----
     # LeRobot's normalizer: observations only. ACTION must be IDENTITY (the tokenizer normalizes actions).
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -124,6 +134,10 @@ class BAATConfig(PreTrainedConfig):
         if self.decoder_inference_steps is not None and self.decoder_inference_steps < 1:
             raise ValueError(
                 f"BAATConfig.decoder_inference_steps must be >= 1 or None, got {self.decoder_inference_steps}"
+            )
+        if self.rtc_history not in RTC_HISTORY_MODES:
+            raise ValueError(
+                f"BAATConfig.rtc_history must be one of {list(RTC_HISTORY_MODES)}, got {self.rtc_history!r}"
             )
         if self.dim_model % self.n_heads != 0:
             raise ValueError(

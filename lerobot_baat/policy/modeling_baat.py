@@ -335,18 +335,107 @@ class BAATPolicy(PreTrainedPolicy):
             top_k=None if greedy else self.config.top_k, generator=generator,
         )
 
+    def supports_rtc(self) -> bool:
+        """Real-time chunking needs a tokenizer whose decoding takes a prefix (`supports_prefix`): every
+        kind here ("baat": inpainting in the decoder's sampler; "bin": a blend of the bin centres)."""
+        return bool(getattr(self.tokenizer, "supports_prefix", False))
+
+    def rtc_prefix(
+        self, prev_chunk_left_over: Tensor | None, inference_delay: int | None, batch_size: int,
+        execution_horizon: int | None = None,
+    ) -> tuple[Tensor, Tensor, int] | None:
+        """LeRobot's RTC arguments -> (prefix (B, H, A) raw, weights (H,), d) for the decoder, or None
+        (un-steered: no leftover, d = 0, RTC disabled on `config.rtc_config`, or nothing but padding).
+
+        P is the previous chunk's unexecuted rest, as `predict_action_chunk` returned it (raw units: the
+        `baat` post-processor does not change actions), (T, A) or (B, T, A). LeRobot's engine truncates it
+        to `execution_horizon` and right-pads it with exact zero rows; trailing all-zero rows are taken for
+        that padding (GR00T's rule in LeRobot), so d and the schedule's end are capped by the real rows.
+        Weights: LeRobot's `RTCProcessor.get_prefix_weights(d, end, H)` for `prefix_attention_schedule`
+        (LINEAR, the default: 1 on the first d steps, then linearly down to 0 at end = min(execution
+        horizon, real rows); ZEROS: the first d steps only)."""
+        rtc = getattr(self.config, "rtc_config", None)
+        if rtc is not None and not rtc.enabled:
+            return None  # LeRobot's queue then appends chunks: the new one starts after the leftover
+        if prev_chunk_left_over is None or inference_delay is None or int(inference_delay) <= 0:
+            return None
+        from lerobot.policies.rtc.configuration_rtc import RTCConfig
+        from lerobot.policies.rtc.modeling_rtc import RTCProcessor
+
+        rtc = rtc or RTCConfig()
+        tok = self.tokenizer
+        h, a = tok.config.horizon, tok.config.action_dim
+        p = torch.as_tensor(prev_chunk_left_over).to(device=tok.action_loc.device, dtype=torch.float32)
+        if p.ndim == 2:
+            p = p.unsqueeze(0)
+        if p.ndim != 3 or p.shape[-1] != a or p.shape[0] not in (1, batch_size):
+            raise ValueError(
+                f"prev_chunk_left_over must have shape (T, A={a}) or (B={batch_size}, T, A={a}), "
+                f"got {tuple(p.shape)}"
+            )
+        p = p.expand(batch_size, -1, -1)
+        real = (p != 0).any(dim=2).any(dim=0)  # (T,) rows that are not LeRobot's zero padding
+        if not bool(real.any()):
+            return None
+        n = min(int(real.nonzero()[-1]) + 1, h)
+        if not torch.isfinite(p[:, :n]).all():
+            raise ValueError("prev_chunk_left_over contains NaN or inf values")
+        d = min(int(inference_delay), n)
+        end = min(int(execution_horizon or rtc.execution_horizon), n)
+        weights = RTCProcessor(rtc).get_prefix_weights(d, max(end, d), h).to(p)  # (H,)
+        prefix = p.new_zeros(batch_size, h, a)
+        prefix[:, :n] = p[:, :n]
+        return prefix, weights, d
+
+    def rtc_default_history(self, prefix: Tensor, d: int) -> Tensor | None:
+        """The decoder history of a steered chunk when the caller gave none (`config.rtc_history`)."""
+        mode = self.config.rtc_history
+        if mode == "first_leftover":
+            return prefix[:, 0]
+        if mode == "junction":
+            return prefix[:, d - 1]
+        return None
+
     @torch.no_grad()
-    def predict_action_chunk(self, batch: dict, history: Tensor | None = None, **kwargs) -> Tensor:
+    def predict_action_chunk(
+        self,
+        batch: dict,
+        history: Tensor | None = None,
+        inference_delay: int | None = None,
+        prev_chunk_left_over: Tensor | None = None,
+        execution_horizon: int | None = None,
+        **kwargs,
+    ) -> Tensor:
         """Observation batch -> (B, H, A) raw actions.
 
         `history` (B, A) is the action executed just before this chunk; None = absent (an episode's first
         chunk). Called directly (e.g. by LeRobot's async server) it uses no internal state.
+
+        Real-time chunking (LeRobot's `--inference.type=rtc`): `prev_chunk_left_over` P (T, A) or
+        (B, T, A), raw, the previous chunk's unexecuted rest, and `inference_delay` d, the steps executed
+        from P while this chunk is computed. The tokens still come from the AR model; only the decoding is
+        steered so that the first d actions are P's (`rtc_prefix` gives the schedule) and the following
+        ones blend from P into the new plan. With no `history`, the history is `config.rtc_history` of P.
+        d = 0 or None, or P None, is exactly the un-steered chunk.
         """
         self.require_action_statistics("predict actions")
         self.eval()
         labels = self.predict_labels(batch, generator=kwargs.get("generator"))  # (B, L, M)
         z_q = self.tokenizer.labels_to_coords(labels)  # (B, L, M)
-        return self.tokenizer.decode_coords(z_q, history, num_steps=self.config.decoder_inference_steps)
+        steps = self.config.decoder_inference_steps
+        steer = self.rtc_prefix(prev_chunk_left_over, inference_delay, z_q.shape[0], execution_horizon)
+        if steer is None:
+            return self.tokenizer.decode_coords(z_q, history, num_steps=steps)
+        if not self.supports_rtc():
+            raise ValueError(
+                f"BAAT tokenizer kind {self.tokenizer.kind!r} cannot decode onto a prefix, so real-time "
+                "chunking (inference_delay > 0 with prev_chunk_left_over) is not supported; use "
+                "--inference.type=sync or a tokenizer kind with supports_prefix"
+            )
+        prefix, weights, d = steer
+        if history is None:
+            history = self.rtc_default_history(prefix, d)
+        return self.tokenizer.decode_coords(z_q, history, num_steps=steps, prefix=prefix, prefix_weights=weights)
 
     @torch.no_grad()
     def select_action(self, batch: dict, **kwargs) -> Tensor:

@@ -45,6 +45,7 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
     """Action chunk (B, H, D) in raw units <-> FSQ labels (B, L, M)."""
 
     card_title = "BAAT action tokenizer"
+    supports_prefix = True  # the decoder's sampler inpaints the prefix (ChunkDecoder.sample)
 
     def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)
@@ -104,17 +105,26 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         history_mask: Tensor | None = None,
         num_steps: int | None = None,
         generator: torch.Generator | None = None,
+        prefix: Tensor | None = None,
+        prefix_weights: Tensor | None = None,
     ) -> Tensor:
-        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default."""
+        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default.
+
+        `prefix` (B, H, D) raw and `prefix_weights` (B, H) or (H,) in [0, 1]: real-time chunking, the
+        decoder inpaints the prefix where its weight is > 0 (`ChunkDecoder.sample`), in normalized units."""
         b = z_q.shape[0]
         self.check_history(history, b)
+        self.check_prefix(prefix, prefix_weights, b)
         hist, mask = self.history_inputs(history, b, z_q.device)
         if history_mask is not None and history is not None:
             mask = history_mask.to(torch.bool)
+        prefix_norm = self.normalize_prefix(prefix, prefix_weights)
+        weights = None if prefix_weights is None else prefix_weights.to(z_q.device).float()
         was_training = self.training
         self.eval()
         try:
-            out = self.decoder.sample(z_q.float(), hist, mask, num_steps=num_steps, generator=generator)
+            out = self.decoder.sample(z_q.float(), hist, mask, num_steps=num_steps, generator=generator,
+                                      prefix=prefix_norm, prefix_weights=weights)
         finally:
             self.train(was_training)
         return self.unnormalize(out)

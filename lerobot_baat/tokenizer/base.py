@@ -102,6 +102,10 @@ class ActionTokenizer(nn.Module):
     kind: str = ""
     # The model card's title, tag and prose under it.
     card_title: str = ""
+    # Whether `decode_coords` takes `prefix` / `prefix_weights` (real-time chunking: the decoded chunk's
+    # first steps follow a given prefix, raw units). A kind that leaves it False cannot be steered, and the
+    # policy's `supports_rtc()` says so.
+    supports_prefix: bool = False
 
     def __init_subclass__(cls, kind: str | None = None, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
@@ -170,8 +174,28 @@ class ActionTokenizer(nn.Module):
 
     def decode_coords(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
                       num_steps: int | None = None, generator: torch.Generator | None = None) -> Tensor:
-        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D)."""
+        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D). A kind with
+        `supports_prefix` also takes `prefix` (B, H, D) raw and `prefix_weights` (B, H) or (H,) in [0, 1]."""
         raise NotImplementedError
+
+    def check_prefix(self, prefix: Tensor | None, prefix_weights: Tensor | None, batch: int) -> None:
+        """Both or neither; prefix (B, H, D) raw, finite where its weight is > 0; weights (H,) or (B, H)."""
+        if prefix is None and prefix_weights is None:
+            return
+        if prefix is None or prefix_weights is None:
+            raise ValueError("prefix and prefix_weights go together (both or neither)")
+        h, d = self.config.horizon, self.config.action_dim
+        if tuple(prefix.shape) != (batch, h, d):
+            raise ValueError(f"prefix must have shape (B={batch}, H={h}, D={d}), got {tuple(prefix.shape)}")
+        if tuple(prefix_weights.shape) not in ((h,), (batch, h)):
+            raise ValueError(f"prefix_weights must have shape (H={h},) or (B={batch}, H={h}), got {tuple(prefix_weights.shape)}")
+
+    def normalize_prefix(self, prefix: Tensor | None, prefix_weights: Tensor | None) -> Tensor | None:
+        """Raw prefix -> normalized, rows of weight 0 set to 0 (never read: they may hold anything)."""
+        if prefix is None:
+            return None
+        w = prefix_weights.to(prefix.device).expand(prefix.shape[0], prefix.shape[1])
+        return torch.where(w[:, :, None] > 0, self.normalize(prefix.float()), torch.zeros_like(prefix, dtype=torch.float32))
 
     @torch.no_grad()
     def encode(self, actions: Tensor) -> Tensor:

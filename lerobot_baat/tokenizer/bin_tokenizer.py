@@ -21,12 +21,14 @@ from torch import Tensor
 
 from lerobot_baat.tokenizer.base import ActionTokenizer
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.decoder.functional import blend_prefix
 
 
 class BinTokenizer(ActionTokenizer, kind="bin"):
     """Action chunk (B, H, D) in raw units <-> bin labels (B, H, D), labels in [0, num_bins)."""
 
     card_title = "Bin action tokenizer"
+    supports_prefix = True  # no decoder to steer: the bin centres are blended with the prefix
 
     def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)
@@ -54,10 +56,20 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
 
     @torch.no_grad()
     def decode_coords(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
-                      num_steps: int | None = None, generator: torch.Generator | None = None) -> Tensor:
-        """Bin centres (B, H, D) -> raw chunk (B, H, D). History, num_steps and generator are unused."""
-        self.check_history(history, z_q.shape[0])
-        return self.unnormalize(z_q.float())
+                      num_steps: int | None = None, generator: torch.Generator | None = None,
+                      prefix: Tensor | None = None, prefix_weights: Tensor | None = None) -> Tensor:
+        """Bin centres (B, H, D) -> raw chunk (B, H, D). History, num_steps and generator are unused.
+
+        `prefix` / `prefix_weights` (real-time chunking): nothing is sampled, so the centres are blended
+        with the prefix, w * prefix + (1 - w) * centre per step (weight-0 steps are the centres exactly)."""
+        b = z_q.shape[0]
+        self.check_history(history, b)
+        self.check_prefix(prefix, prefix_weights, b)
+        out = z_q.float()
+        if prefix is not None:
+            w = prefix_weights.to(out.device).float().expand(b, out.shape[1])
+            out = blend_prefix(out, self.normalize_prefix(prefix, prefix_weights), w)
+        return self.unnormalize(out)
 
     def card_lines(self) -> list[str]:
         c = self.config

@@ -242,20 +242,59 @@ class ChunkDecoder(nn.Module):
         history_mask: Tensor | None = None,
         num_steps: int | None = None,
         generator: torch.Generator | None = None,
+        prefix: Tensor | None = None,
+        prefix_weights: Tensor | None = None,
     ) -> Tensor:
         """Decode (B, L, M) coordinates to a (B, H, D) normalized chunk.
 
         Deterministic: starts from x = 0 unless a `generator` is given, in which case from Gaussian noise
         drawn with it (same seed, same output). `num_steps` overrides `num_inference_steps`. Runs in the
         module's current mode: call `.eval()` first when dropout > 0.
+
+        Real-time chunking (inpainting): `prefix` (B, H, D), normalized, with `prefix_weights` (B, H) or
+        (H,) in [0, 1] (both or neither). At every sampler step the clean-chunk estimate is replaced by
+        w * prefix + (1 - w) * estimate (`blend_prefix`) before the sampler's update, so the next noisy
+        input carries the prefix noised to the next level with the sampler's own noise, and the network
+        sees it; the returned chunk is the last blended estimate (weight-1 rows are the prefix exactly,
+        weight-0 rows are decoded, and they may still differ from the un-steered chunk because the
+        network saw the prefix). The single-pass decoder has no sampler: its one prediction is blended.
+        All weights 0, or prefix None, is the un-steered decoding bit for bit.
         """
         self._validate(z_q, history, history_mask)
+        weights = self._validate_prefix(z_q, prefix, prefix_weights)
         num_steps = self.num_inference_steps if num_steps is None else num_steps
         self._check_num_steps(num_steps)
-        return self._sample(z_q, history, history_mask, num_steps, generator)
+        if weights is not None:  # rows of weight 0 are never read: zero them (lerp of NaN by 0 is NaN)
+            prefix = torch.where(weights[:, :, None] > 0, prefix, torch.zeros_like(prefix)).to(z_q.dtype)
+        return self._sample(z_q, history, history_mask, num_steps, generator, prefix, weights)
 
-    def _sample(self, z_q, history, history_mask, num_steps, generator) -> Tensor:
+    def _sample(self, z_q, history, history_mask, num_steps, generator, prefix=None, weights=None) -> Tensor:
+        """The sampler; `prefix` (B, H, D) and `weights` (B, H) are both None or both given (validated)."""
         raise NotImplementedError
+
+    def _validate_prefix(self, z_q: Tensor, prefix: Tensor | None, weights: Tensor | None) -> Tensor | None:
+        """-> weights (B, H) float, or None when there is no prefix; ValueError naming the argument."""
+        if prefix is None and weights is None:
+            return None
+        if prefix is None or weights is None:
+            raise ValueError("ChunkDecoder.sample expects prefix and prefix_weights together (both or neither)")
+        b, hd = z_q.shape[0], (self.horizon, self.action_dim)
+        if not isinstance(prefix, Tensor) or tuple(prefix.shape) != (b, *hd):
+            raise ValueError(
+                f"ChunkDecoder expects prefix of shape (B={b}, H={hd[0]}, D={hd[1]}), got {_shape(prefix)}"
+            )
+        if not isinstance(weights, Tensor) or tuple(weights.shape) not in ((hd[0],), (b, hd[0])):
+            raise ValueError(
+                f"ChunkDecoder expects prefix_weights of shape (H={hd[0]},) or (B={b}, H={hd[0]}), "
+                f"got {_shape(weights)}"
+            )
+        if not weights.is_floating_point() or not bool(((weights >= 0) & (weights <= 1)).all()):
+            raise ValueError("ChunkDecoder expects prefix_weights to be floats in [0, 1]")
+        weights = weights.to(z_q.device).expand(b, hd[0])
+        read = prefix[weights > 0]
+        if not prefix.is_floating_point() or not torch.isfinite(read).all():
+            raise ValueError("ChunkDecoder expects prefix to be finite floats where its weight is > 0")
+        return weights.to(z_q.dtype)
 
     def _check_num_steps(self, num_steps: int) -> None:
         if not isinstance(num_steps, int) or isinstance(num_steps, bool) or num_steps < 1:

@@ -7,7 +7,7 @@ import torch
 from torch import Tensor
 
 from lerobot_baat.tokenizer.decoder.base import ChunkDecoder
-from lerobot_baat.tokenizer.decoder.functional import _randint, _randn, cosine_alpha_bar
+from lerobot_baat.tokenizer.decoder.functional import _randint, _randn, blend_prefix, cosine_alpha_bar
 
 
 class DiffusionChunkDecoder(ChunkDecoder):
@@ -59,12 +59,17 @@ class DiffusionChunkDecoder(ChunkDecoder):
         step = self.num_train_timesteps / num_steps
         return [round(self.num_train_timesteps - k * step) - 1 for k in range(num_steps)]
 
-    def _sample(self, z_q, history, history_mask, num_steps, generator):
+    def _sample(self, z_q, history, history_mask, num_steps, generator, prefix=None, weights=None):
         x = self._initial_sample(z_q, generator)  # (B, H, D)
         steps = self.ddim_timesteps(num_steps)
         for i, t in enumerate(steps):
             t_batch = torch.full((z_q.shape[0],), t, dtype=torch.long, device=z_q.device)
             x0 = self.predict_clean(x, t_batch, z_q, history, history_mask)  # (B, H, D)
+            # Inpainting: the clean estimate's prefix rows are replaced before the DDIM update, and eps is
+            # the one this blended estimate implies, so a weight-1 row of the next input is exactly
+            # sqrt(ab') prefix + sqrt(1 - ab') eps_T, the prefix noised to the next level with the
+            # sampler's own initial noise (eps_T = (x_T - sqrt(ab_T) prefix) / sqrt(1 - ab_T)).
+            x0 = blend_prefix(x0, prefix, weights)
             if i + 1 < len(steps):
                 ab, ab_prev = self.alpha_bar[t], self.alpha_bar[steps[i + 1]]
                 eps = (x - ab.sqrt() * x0) / (1 - ab).sqrt()

@@ -6,7 +6,7 @@ import torch
 from torch import Tensor
 
 from lerobot_baat.tokenizer.decoder.base import ChunkDecoder
-from lerobot_baat.tokenizer.decoder.functional import _rand, _randn
+from lerobot_baat.tokenizer.decoder.functional import _rand, _randn, blend_prefix
 
 
 class FlowChunkDecoder(ChunkDecoder):
@@ -27,13 +27,16 @@ class FlowChunkDecoder(ChunkDecoder):
         s3 = s.to(clean.dtype)[:, None, None]
         return (1 - s3) * noise + s3 * clean, s
 
-    def _sample(self, z_q, history, history_mask, num_steps, generator):
+    def _sample(self, z_q, history, history_mask, num_steps, generator, prefix=None, weights=None):
         x = self._initial_sample(z_q, generator)  # (B, H, D) at s = 0
         ds = 1.0 / num_steps
         for k in range(num_steps):
             s = k * ds
             s_batch = torch.full((z_q.shape[0],), s, device=z_q.device)
             x0 = self.predict_clean(x, s_batch, z_q, history, history_mask)  # (B, H, D)
+            # Inpainting: with the clean estimate's weight-1 rows replaced by the prefix, the Euler step
+            # keeps them on the straight path x_s = (1 - s) x_0 + s prefix (x_0 the initial sample).
+            x0 = blend_prefix(x0, prefix, weights)
             # Velocity dx/ds = A - noise, with noise = (x - s A^) / (1 - s); s < 1 at every step. The last
             # step (s = 1 - ds) lands exactly on A^.
             velocity = (x0 - x) / (1.0 - s)

@@ -62,6 +62,21 @@ def sinusoidal_embedding(x: Tensor, dim: int, max_period: float = 10000.0) -> Te
     return emb
 
 
+def blend_prefix(estimate: Tensor, prefix: Tensor | None, weights: Tensor | None) -> Tensor:
+    """Real-time-chunking inpainting of a clean-chunk estimate: w * prefix + (1 - w) * estimate per step.
+
+    Args:
+        estimate: (B, H, D) the sampler's current clean-chunk estimate (normalized units).
+        prefix: (B, H, D) the target for the chunk's first steps (the previous chunk's leftover, normalized),
+            or None (returns `estimate` itself). Rows of weight 0 are never read (must be finite).
+        weights: (B, H) in [0, 1]; 1 = replaced by the prefix, 0 = left as estimated.
+
+    `torch.lerp` is exact at both ends: weight-1 rows are the prefix and weight-0 rows the estimate, bit for bit.
+    """
+    if prefix is None:
+        return estimate
+    return torch.lerp(estimate, prefix.to(estimate.dtype), weights.to(estimate.dtype)[:, :, None])
+
 
 def _device_of(generator: torch.Generator | None, like: Tensor) -> torch.device:
     return like.device if generator is None else generator.device
