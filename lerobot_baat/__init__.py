@@ -5,6 +5,7 @@ Importing this package registers, in LeRobot's registries:
   `make_baat_pre_post_processors` in `processor_baat` by its naming convention),
 - the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
 - the environment types `metaworld_state` and `aloha_state`,
+- the robot type `baat_sim`, a driver-free simulated robot for `lerobot-rollout`,
 - the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
 The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`) register under `ActionTokenizer` when imported here.
 LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
@@ -18,6 +19,7 @@ except ImportError as err:  # pragma: no cover - a packaging error, not a runtim
 from lerobot_baat.baselines.mlp_bc.configuration_mlp_bc import MLPBCConfig
 from lerobot_baat.benchmark.envs.aloha_state import AlohaStateEnvConfig
 from lerobot_baat.benchmark.envs.metaworld_state import MetaworldStateEnvConfig
+from lerobot_baat.benchmark.sim_robot import BAATSimConfig
 from lerobot_baat.policy.configuration_baat import BAATConfig
 from lerobot_baat.policy.processor_baat import BAATActionTokenizerStep, make_baat_pre_post_processors
 from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
@@ -41,6 +43,7 @@ __all__ = [
     "ActionTokenizer",
     "AlohaStateEnvConfig",
     "BAATActionTokenizerStep",
+    "BAATSimConfig",
     "BAATConfig",
     "BAATPolicy",
     "BAATTokenizer",
