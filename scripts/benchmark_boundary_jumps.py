@@ -40,6 +40,7 @@ import torch
 
 from lerobot_baat.benchmark.closed_loop import (
     DELAY_VARIANTS,
+    binomial_se,
     load_policy,
     parse_variants,
     run_episode,
@@ -94,6 +95,18 @@ def quantiles(values) -> dict:
     return out
 
 
+def bootstrap_ci(episodes: list[list[float]], q: float, n_boot: int = 2000, seed: int = 0) -> list[float] | None:
+    """90% interval of the q-th percentile of the pooled jumps, resampling whole episodes with replacement
+    (jumps inside one episode are not independent)."""
+    episodes = [np.asarray(e, dtype=np.float64) for e in episodes if len(e)]
+    if not episodes:
+        return None
+    rng = np.random.default_rng(seed)
+    stats = [np.percentile(np.concatenate([episodes[i] for i in rng.integers(0, len(episodes), len(episodes))]), q)
+             for _ in range(n_boot)]
+    return [float(np.percentile(stats, 5)), float(np.percentile(stats, 95))]
+
+
 def demo_step_changes(repo_id: str, root: Path, task_descriptions: set[str], loc: np.ndarray, scale: np.ndarray) -> dict:
     """|a_{t+1} - a_t| within each demonstration of the given tasks: {"raw": [...], "norm": [...], "episodes"}."""
     from lerobot.datasets import LeRobotDatasetMetadata
@@ -129,15 +142,19 @@ def rollout_jumps(env, policy, pre, seeds: list[int], variant: str, replan: int)
 
     inside_raw, inside_norm = [], []
     scale = tok.action_scale.cpu().numpy()
+    episode_jumps = []
     for seed in seeds:
+        before = len(jumps_raw)
         r = run_episode(env, policy, pre, seed, variant, replan, on_chunk=on_chunk)
+        episode_jumps.append(jumps_raw[before:])
         successes += r["success"]
         steps = np.diff(r["executed"], axis=0)  # step t -> t+1; those with t+1 = k * replan are boundaries
         inside = (np.arange(1, len(r["executed"])) % replan) != 0
         inside_raw.append(np.linalg.norm(steps[inside], axis=1))
         inside_norm.append(np.linalg.norm(steps[inside] / scale, axis=1))
     return {"jumps_raw": jumps_raw, "jumps_norm": jumps_norm, "inside_raw": np.concatenate(inside_raw).tolist(),
-            "inside_norm": np.concatenate(inside_norm).tolist(), "successes": int(successes), "episodes": len(seeds)}
+            "inside_norm": np.concatenate(inside_norm).tolist(), "successes": int(successes), "episodes": len(seeds),
+            "episode_jumps_raw": episode_jumps}
 
 
 def rollout_jumps_delayed(env, policy, pre, seeds: list[int], variant: str, replan: int, delay: int,
@@ -154,8 +171,11 @@ def rollout_jumps_delayed(env, policy, pre, seeds: list[int], variant: str, repl
 
     inside_raw, inside_norm = [], []
     scale = tok.action_scale.cpu().numpy()
+    episode_jumps = []
     for seed in seeds:
+        before = len(jumps_raw)
         r = run_episode_delayed(env, policy, pre, seed, variant, replan, delay, execution_horizon, on_junction)
+        episode_jumps.append(jumps_raw[before:])
         successes += r["success"]
         steps = np.diff(r["executed"], axis=0)  # step i-1 -> i is row i-1
         inside = np.ones(len(steps), dtype=bool)
@@ -163,7 +183,8 @@ def rollout_jumps_delayed(env, policy, pre, seeds: list[int], variant: str, repl
         inside_raw.append(np.linalg.norm(steps[inside], axis=1))
         inside_norm.append(np.linalg.norm(steps[inside] / scale, axis=1))
     return {"jumps_raw": jumps_raw, "jumps_norm": jumps_norm, "inside_raw": np.concatenate(inside_raw).tolist(),
-            "inside_norm": np.concatenate(inside_norm).tolist(), "successes": int(successes), "episodes": len(seeds)}
+            "inside_norm": np.concatenate(inside_norm).tolist(), "successes": int(successes), "episodes": len(seeds),
+            "episode_jumps_raw": episode_jumps}
 
 
 def configure_rtc(policy, args) -> dict:
@@ -209,7 +230,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     pooled = {v: {"jumps_raw": [], "jumps_norm": [], "inside_raw": [], "inside_norm": [], "successes": 0,
-                  "episodes": 0} for v in args.variants}
+                  "episodes": 0, "episode_jumps_raw": []} for v in args.variants}
     descriptions = set()
     for task in tasks:
         env = emb.env_class()(task=task, render_mode=None, episode_length=episode_length)
@@ -235,7 +256,9 @@ def main(argv=None) -> int:
         "rtc": rtc,
         "norm": "Euclidean norm over the action dims; normalized = the tokenizer's (a - loc) / scale",
         "variants": {v: {"successes": r["successes"], "episodes": r["episodes"],
-                         **{k: quantiles(r[k]) for k in ("jumps_raw", "jumps_norm", "inside_raw", "inside_norm")}}
+                         "success_se": binomial_se(r["successes"], r["episodes"]),
+                         **{k: quantiles(r[k]) for k in ("jumps_raw", "jumps_norm", "inside_raw", "inside_norm")},
+                         "jumps_raw_ci90": {f"p{q}": bootstrap_ci(r["episode_jumps_raw"], q) for q in (50, 95)}}
                      for v, r in pooled.items()},
         "demos": {"episodes": demos["episodes"], "steps_raw": quantiles(demos["raw"]), "steps_norm": quantiles(demos["norm"])},
     }
@@ -262,6 +285,13 @@ def main(argv=None) -> int:
     d = report["demos"]
     lines.append(f"| demonstrations' step, {d['episodes']} episodes of these tasks | {d['steps_raw']['n']} | "
                  f"{fmt(d['steps_raw'])} | {fmt(d['steps_norm'])} | |")
+    lines += ["", "Noise: 90% bootstrap intervals of the raw jump over episodes (whole episodes resampled), and "
+              "the success rate's binomial standard error:", ""]
+    for v, r in report["variants"].items():
+        ci = r["jumps_raw_ci90"]
+        iv = " / ".join("-" if ci[q] is None else f"[{ci[q][0]:.3g}, {ci[q][1]:.3g}]" for q in ("p50", "p95"))
+        lines.append(f"- {name[v]}: p50 / p95 {iv}; success {r['successes']}/{r['episodes']} "
+                     f"+- {100 * r['success_se']:.0f} points")
     lines += ["", f"wall time {report['wall_s']:.0f} s"]
     (args.out / "jumps.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -99,3 +99,59 @@ def test_diagnose_closed_loop_keeps_its_cli():
     with pytest.raises(SystemExit):
         diag.parse_args(["--policy-path", "p", "--dataset-root", "d", "--repo-id", "r", "--out", "o",
                          "--variants", "bogus"])
+
+
+class ScriptedRTCPolicy:
+    """Chunk i is 10 * i + 0.01 * step (every dim); records the keyword arguments of each call."""
+
+    def __init__(self, horizon):
+        self.config = SimpleNamespace(chunk_size=horizon)
+        self.horizon = horizon
+        self.calls = []
+        self.tokenizer = ScriptedPolicy().tokenizer
+
+    def predict_action_chunk(self, batch, **kwargs):
+        self.calls.append(kwargs)
+        base = 10.0 * (len(self.calls) - 1)
+        return (base + 0.01 * torch.arange(self.horizon, dtype=torch.float32)).view(1, -1, 1).expand(1, -1, A)
+
+
+@pytest.mark.parametrize("variant", ["off", "rtc", "rtc_executed"])
+def test_delayed_rollout_executes_the_leftover_during_inference(variant):
+    from lerobot_baat.benchmark.closed_loop import run_episode_delayed
+
+    horizon, replan, delay = 6, 4, 2
+    policy, junctions = ScriptedRTCPolicy(horizon), []
+    r = run_episode_delayed(ScriptedEnv(), policy, lambda b: b, 0, variant, replan, delay, execution_horizon=3,
+                            on_junction=lambda new, last: junctions.append((float(new[0, 0]), float(last[0, 0]))))
+    # steps 0-3: chunk 0 rows 0-3; obs at 4: rows 4, 5 of chunk 0 run during inference, then chunk 1 rows 2, 3;
+    # obs at 8: chunk 1 rows 4, 5 run during inference, and the episode ends (10 steps) before chunk 2 starts
+    expected = [0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 10.02, 10.03, 10.04, 10.05]
+    assert np.allclose(r["executed"][:, 0], expected, atol=1e-6)
+    assert r["boundaries"] == [6] and np.allclose(junctions, [(10.02, 0.05)])
+    assert policy.calls[0] == {}  # the episode's first chunk: no delay, no leftover, no history
+    for call, last in zip(policy.calls[1:], [0.03, 10.03]):
+        assert ("history" in call) == (variant != "rtc")
+        if variant != "rtc":
+            assert np.allclose(call["history"].numpy(), last)  # a_{t-1}: executed just before the observation
+        if variant == "off":
+            assert "inference_delay" not in call
+        else:
+            assert call["inference_delay"] == delay
+            p = call["prev_chunk_left_over"]  # the 2 unexecuted rows, zero-padded to execution_horizon 3
+            assert p.shape == (3, A) and torch.equal(p[2], torch.zeros(A))
+            assert np.allclose(p[:2, 0].numpy(), [last + 0.01, last + 0.02])
+    bench = load_script("benchmark_boundary_jumps")
+    res = bench.rollout_jumps_delayed(ScriptedEnv(), ScriptedRTCPolicy(horizon), lambda b: b, [0], variant, replan,
+                                      delay, execution_horizon=3)
+    assert np.allclose(res["jumps_raw"], np.sqrt(A) * (10.02 - 0.05), atol=1e-4)
+    assert len(res["inside_raw"]) == 8 and res["episode_jumps_raw"] == [res["jumps_raw"]]
+    with pytest.raises(ValueError, match="delay must be in"):
+        run_episode_delayed(ScriptedEnv(), policy, lambda b: b, 0, variant, replan, 3)
+
+
+def test_bootstrap_interval_resamples_whole_episodes():
+    bench = load_script("benchmark_boundary_jumps")
+    lo, hi = bench.bootstrap_ci([[1.0, 1.0], [3.0, 3.0]], 50)
+    assert lo == 1.0 and hi == 3.0  # resampled whole: one episode twice is the 25% case at either end
+    assert bench.bootstrap_ci([[], []], 50) is None

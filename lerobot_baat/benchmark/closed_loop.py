@@ -138,7 +138,8 @@ def run_episode_delayed(env, policy, pre, seed: int, variant: str, replan: int, 
     ``predict_action_chunk(obs, inference_delay=delay, prev_chunk_left_over=P)`` with P padded or
     truncated to ``execution_horizon`` rows as LeRobot pads it; "rtc_executed" = the same plus
     ``history=a_{t-1}``. a_{t-1} is the action executed just before the observation.
-    ``on_junction(first new executed (1, A), last previous executed (1, A))`` at every switch of chunk.
+    ``on_junction(first new executed (1, A), last previous executed (1, A))`` at every switch of chunk, when
+    the new chunk's first action is executed (not for a chunk the episode ends before).
 
     Returns ``{"seed", "success", "max_reward", "steps", "executed", "boundaries"}``; ``boundaries`` are
     the executed indices i whose step i-1 -> i crosses from one chunk to the next."""
@@ -155,6 +156,7 @@ def run_episode_delayed(env, policy, pre, seed: int, variant: str, replan: int, 
     last: torch.Tensor | None = None
     executed: list[np.ndarray] = []
     boundaries: list[int] = []
+    pending = None  # (step, first new action, last previous action) of the next switch of chunk
     info, steps = {"is_success": False, "max_reward": 0}, 0
     while True:
         if not queue:
@@ -172,11 +174,14 @@ def run_episode_delayed(env, policy, pre, seed: int, variant: str, replan: int, 
                 if variant != "rtc":
                     kwargs["history"] = last
                 chunk = policy.predict_action_chunk(batch, **kwargs)  # (1, H, A)
-                if on_junction is not None:
-                    on_junction(chunk[:, delay], leftover[:, delay - 1])
-                boundaries.append(steps + delay)
+                pending = (steps + delay, chunk[:, delay], leftover[:, delay - 1])
                 queue = list(leftover[0, :delay]) + list(chunk[0, delay:replan])
             leftover = chunk[:, replan:]
+        if pending is not None and steps == pending[0]:  # the new chunk's first action runs now
+            boundaries.append(steps)
+            if on_junction is not None:
+                on_junction(pending[1], pending[2])
+            pending = None
         action = queue.pop(0)
         last = action.unsqueeze(0)
         executed.append(action.cpu().numpy())
@@ -185,4 +190,4 @@ def run_episode_delayed(env, policy, pre, seed: int, variant: str, replan: int, 
         if terminated or truncated:
             break
     return {"seed": seed, "success": bool(info["is_success"]), "max_reward": int(info.get("max_reward", 0)),
-            "steps": steps, "executed": np.stack(executed), "boundaries": [b for b in boundaries if b < steps]}
+            "steps": steps, "executed": np.stack(executed), "boundaries": boundaries}
