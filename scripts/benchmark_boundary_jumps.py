@@ -107,6 +107,23 @@ def bootstrap_ci(episodes: list[list[float]], q: float, n_boot: int = 2000, seed
     return [float(np.percentile(stats, 5)), float(np.percentile(stats, 95))]
 
 
+def paired_ratio_ci(a: list[list[float]], b: list[list[float]], q: float, n_boot: int = 2000,
+                    seed: int = 0) -> list[float] | None:
+    """90% interval of percentile_q(b) / percentile_q(a), resampling the same episodes for both (a[i] and
+    b[i] are the jumps of one task and seed under two variants)."""
+    if len(a) != len(b) or not a:
+        return None
+    rng = np.random.default_rng(seed)
+    ratios = []
+    for _ in range(n_boot):
+        idx = rng.integers(0, len(a), len(a))
+        va = np.concatenate([np.asarray(a[i], dtype=np.float64) for i in idx])
+        vb = np.concatenate([np.asarray(b[i], dtype=np.float64) for i in idx])
+        if va.size and vb.size and np.percentile(va, q) > 0:
+            ratios.append(np.percentile(vb, q) / np.percentile(va, q))
+    return [float(np.percentile(ratios, 5)), float(np.percentile(ratios, 95))] if ratios else None
+
+
 def demo_step_changes(repo_id: str, root: Path, task_descriptions: set[str], loc: np.ndarray, scale: np.ndarray) -> dict:
     """|a_{t+1} - a_t| within each demonstration of the given tasks: {"raw": [...], "norm": [...], "episodes"}."""
     from lerobot.datasets import LeRobotDatasetMetadata
@@ -262,6 +279,12 @@ def main(argv=None) -> int:
                      for v, r in pooled.items()},
         "demos": {"episodes": demos["episodes"], "steps_raw": quantiles(demos["raw"]), "steps_norm": quantiles(demos["norm"])},
     }
+    ref = args.variants[0]
+    for v in args.variants[1:]:
+        report["variants"][v][f"jump_ratio_to_{ref}_ci90"] = {
+            f"p{q}": paired_ratio_ci(pooled[ref]["episode_jumps_raw"], pooled[v]["episode_jumps_raw"], q)
+            for q in (50, 95)}
+    report["episode_jumps_raw"] = {v: r["episode_jumps_raw"] for v, r in pooled.items()}
     report["wall_s"] = round(time.perf_counter() - t0, 1)
     (args.out / "jumps.json").write_text(json.dumps(report, indent=1))
     name = {"executed": "history on (executed)", "none": "history off", "state_first": "state first",
@@ -290,8 +313,11 @@ def main(argv=None) -> int:
     for v, r in report["variants"].items():
         ci = r["jumps_raw_ci90"]
         iv = " / ".join("-" if ci[q] is None else f"[{ci[q][0]:.3g}, {ci[q][1]:.3g}]" for q in ("p50", "p95"))
+        ratio = r.get(f"jump_ratio_to_{ref}_ci90")
+        paired = "" if ratio is None else "; jump / " + name[ref] + " (paired): p50 / p95 " + " / ".join(
+            "-" if ratio[q] is None else f"[{ratio[q][0]:.2f}, {ratio[q][1]:.2f}]" for q in ("p50", "p95"))
         lines.append(f"- {name[v]}: p50 / p95 {iv}; success {r['successes']}/{r['episodes']} "
-                     f"+- {100 * r['success_se']:.0f} points")
+                     f"+- {100 * r['success_se']:.0f} points{paired}")
     lines += ["", f"wall time {report['wall_s']:.0f} s"]
     (args.out / "jumps.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -155,3 +155,10 @@ def test_bootstrap_interval_resamples_whole_episodes():
     lo, hi = bench.bootstrap_ci([[1.0, 1.0], [3.0, 3.0]], 50)
     assert lo == 1.0 and hi == 3.0  # resampled whole: one episode twice is the 25% case at either end
     assert bench.bootstrap_ci([[], []], 50) is None
+
+
+def test_paired_ratio_interval_uses_the_same_episodes():
+    bench = load_script("benchmark_boundary_jumps")
+    a = [[1.0, 1.0], [10.0, 10.0]]
+    assert bench.paired_ratio_ci(a, [[0.5, 0.5], [5.0, 5.0]], 50) == [0.5, 0.5]  # half in every episode
+    assert bench.paired_ratio_ci(a, [[0.5]], 50) is None
