@@ -40,17 +40,17 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "FSQ",
     "ActionTokenizer",
     "AlohaStateEnvConfig",
     "BAATActionTokenizerStep",
-    "BAATSimConfig",
     "BAATConfig",
     "BAATPolicy",
+    "BAATSimConfig",
     "BAATTokenizer",
     "BAATTokenizerConfig",
     "BAATTwoStageSchedulerConfig",
     "BinTokenizer",
-    "FSQ",
     "MLPBCConfig",
     "MetaworldStateEnvConfig",
     "make_baat_pre_post_processors",

@@ -308,8 +308,8 @@ def main(argv=None) -> int:
     d = report["demos"]
     lines.append(f"| demonstrations' step, {d['episodes']} episodes of these tasks | {d['steps_raw']['n']} | "
                  f"{fmt(d['steps_raw'])} | {fmt(d['steps_norm'])} | |")
-    lines += ["", "Noise: 90% bootstrap intervals of the raw jump over episodes (whole episodes resampled), and "
-              "the success rate's binomial standard error:", ""]
+    lines += ["", ("Noise: 90% bootstrap intervals of the raw jump over episodes (whole episodes resampled), and "
+                   "the success rate's binomial standard error:"), ""]
     for v, r in report["variants"].items():
         ci = r["jumps_raw_ci90"]
         iv = " / ".join("-" if ci[q] is None else f"[{ci[q][0]:.3g}, {ci[q][1]:.3g}]" for q in ("p50", "p95"))

@@ -5,12 +5,13 @@
 
 from __future__ import annotations
 
+import itertools
 import sys
 import time
 
 import pytest
 import torch
-from test_decoder import D, H, L, M, NOISY_KINDS, inputs, randomize_zero_init, tiny
+from test_decoder import NOISY_KINDS, D, H, L, M, inputs, randomize_zero_init, tiny
 
 from lerobot_baat.tokenizer.decoder import DECODER_KINDS
 
@@ -412,7 +413,7 @@ def test_lerobot_rollout_rtc_on_the_sim_robot(checkpoint, monkeypatch, tmp_path)
     first = calls[0]["kwargs"]
     assert first["inference_delay"] == 0 and first["prev_chunk_left_over"] is None  # LeRobot's first call
     steered = 0
-    for prev, call in zip(calls, calls[1:]):
+    for prev, call in itertools.pairwise(calls):
         d, p = call["kwargs"]["inference_delay"], call["kwargs"]["prev_chunk_left_over"]
         assert set(call["kwargs"]) == {"inference_delay", "prev_chunk_left_over"} and not call["args"]
         assert isinstance(d, int) and d >= 1  # ceil(max latency * fps), latency >= 70 ms at 30 fps
