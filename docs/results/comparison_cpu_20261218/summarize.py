@@ -21,7 +21,7 @@ for method in ("baat", "act"):
         runs[(method, 8, seed)] = root / "exec8" / method / f"seed{seed}" / "eval"
 results = {}
 for (method, ex, seed), d in runs.items():
-    if d.exists():
+    if d.exists() and any(d.rglob("eval_info.json")):
         results[f"{method} x{ex} s{seed}"] = load_eval_info(d, "mt50")
 rows, summary = [], {}
 for ex in (16, 8):
