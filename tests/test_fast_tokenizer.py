@@ -149,6 +149,23 @@ def test_malformed_sequences_are_counted_and_decoded_by_zero_padding():
     torch.testing.assert_close(chunk[1], recon[0], rtol=0, atol=0)
 
 
+def test_real_time_chunking_blends_the_inverse_dct_chunk_with_the_prefix(tok10):
+    # One deterministic pass (no sampler): rows of weight 1 are the prefix, weight 0 the un-steered chunk
+    # exactly, and the ramp the per-step lerp, all in the tokenizer's normalized units.
+    assert tok10.supports_prefix
+    chunks = torch.from_numpy(smooth_chunks(2, seed=5))
+    z_q = tok10.labels_to_coords(tok10.encode(chunks))
+    plain = tok10.decode_coords(z_q)
+    prefix = torch.from_numpy(smooth_chunks(2, seed=6))
+    w = torch.tensor([1.0, 1.0, 0.5] + [0.0] * (H - 3))
+    out = tok10.decode_coords(z_q, prefix=prefix, prefix_weights=w)
+    torch.testing.assert_close(out[:, :2], prefix[:, :2], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(out[:, 3:], plain[:, 3:], atol=0, rtol=0)
+    torch.testing.assert_close(out[:, 2], (prefix[:, 2] + plain[:, 2]) / 2, atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="prefix and prefix_weights go together"):
+        tok10.decode_coords(z_q, prefix=prefix)
+
+
 def test_bad_labels_are_refused_naming_the_range(tok10):
     labels = tok10.encode(torch.from_numpy(smooth_chunks(2)))
     with pytest.raises(ValueError, match=r"expected values in \[0, fast_vocab_size=256\] \(256 = end token\), got min=0 max=257"):

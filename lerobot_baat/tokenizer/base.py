@@ -27,6 +27,7 @@ from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.decoder.functional import blend_prefix
 
 CONFIG_NAME = "config.json"
 WEIGHTS_NAME = "model.safetensors"
@@ -197,6 +198,15 @@ class ActionTokenizer(nn.Module):
             return None
         w = prefix_weights.to(prefix.device).expand(prefix.shape[0], prefix.shape[1])
         return torch.where(w[:, :, None] > 0, self.normalize(prefix.float()), torch.zeros_like(prefix, dtype=torch.float32))
+
+    def blend_prefix_once(self, out_norm: Tensor, prefix: Tensor | None, prefix_weights: Tensor | None) -> Tensor:
+        """Real-time chunking for a kind that decodes in one deterministic pass (no sampler to steer): its
+        normalized chunk (B, H, D) blended with the normalized prefix, w * prefix + (1 - w) * chunk per step;
+        weight-0 steps are the chunk exactly. No prefix: the chunk unchanged."""
+        if prefix is None:
+            return out_norm
+        w = prefix_weights.to(out_norm.device).float().expand(out_norm.shape[0], out_norm.shape[1])
+        return blend_prefix(out_norm, self.normalize_prefix(prefix, prefix_weights), w)
 
     @torch.no_grad()
     def encode(self, actions: Tensor) -> Tensor:

@@ -21,7 +21,6 @@ from torch import Tensor
 
 from lerobot_baat.tokenizer.base import ActionTokenizer
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
-from lerobot_baat.tokenizer.decoder.functional import blend_prefix
 
 
 class BinTokenizer(ActionTokenizer, kind="bin"):
@@ -65,11 +64,7 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
         b = z_q.shape[0]
         self.check_history(history, b)
         self.check_prefix(prefix, prefix_weights, b)
-        out = z_q.float()
-        if prefix is not None:
-            w = prefix_weights.to(out.device).float().expand(b, out.shape[1])
-            out = blend_prefix(out, self.normalize_prefix(prefix, prefix_weights), w)
-        return self.unnormalize(out)
+        return self.unnormalize(self.blend_prefix_once(z_q.float(), prefix, prefix_weights))
 
     def card_lines(self) -> list[str]:
         c = self.config

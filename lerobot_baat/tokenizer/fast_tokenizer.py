@@ -165,6 +165,7 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
     """Action chunk (B, H, D) in raw units <-> FAST labels (B, fast_max_tokens + 1, 1): BPE ids, then END."""
 
     card_title = "FAST action tokenizer"
+    supports_prefix = True  # the inverse DCT's chunk is blended with the prefix (real-time chunking)
 
     def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)
@@ -371,14 +372,18 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
 
     @torch.no_grad()
     def decode_coords(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
-                      num_steps: int | None = None, generator: torch.Generator | None = None) -> Tensor:
+                      num_steps: int | None = None, generator: torch.Generator | None = None,
+                      prefix: Tensor | None = None, prefix_weights: Tensor | None = None) -> Tensor:
         """Rounded scaled DCT coefficients (B, H, D) -> raw chunk (B, H, D). History, num_steps and generator
-        are unused."""
+        are unused. `prefix` / `prefix_weights` (real-time chunking): the inverse DCT is one deterministic
+        pass, so its chunk is blended with the prefix per step (`blend_prefix_once`), as for `bin`."""
         from scipy.fft import idct
 
         self.check_history(history, z_q.shape[0])
+        self.check_prefix(prefix, prefix_weights, z_q.shape[0])
         x = idct(z_q.detach().cpu().double().numpy() / self.scale, axis=1, norm="ortho")
-        return self.unnormalize(torch.from_numpy(x).to(device=self.action_loc.device, dtype=torch.float32))
+        out = torch.from_numpy(x).to(device=self.action_loc.device, dtype=torch.float32)
+        return self.unnormalize(self.blend_prefix_once(out, prefix, prefix_weights))
 
     def decode_with_mask(self, labels: Tensor, history: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """Labels -> (raw chunk (B, H, D), malformed (B,) bool)."""
