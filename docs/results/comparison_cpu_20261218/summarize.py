@@ -57,4 +57,24 @@ lines = ["| executed / replan | BAAT % (± binomial SE; per seed) | ACT % (± SE
 (here / "summary.json").write_text(json.dumps(summary, indent=2))
 write_report(results, here, "MT50 success per task: BAAT vs ACT, 2 training seeds, 16 or 8 executed steps",
              ["lerobot-eval seeds 1000-1009, 10 episodes per task per checkpoint"])
+# summary.png: the seed means per task, one bar per method and schedule (results.png has every checkpoint).
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+series = {f"{m} x{ex[4:]}": summary[ex][m]["per_task"] for ex in summary for m in ("baat", "act") if m in summary[ex]}
+tasks = sorted(next(iter(series.values())))
+fig, ax = plt.subplots(figsize=(22, 5))
+width = 0.8 / len(series)
+for i, (name, per_task) in enumerate(series.items()):
+    ax.bar(np.arange(len(tasks)) + i * width, [100 * per_task[t] for t in tasks], width,
+           label=f"{name}: {100 * np.mean(list(per_task.values())):.1f}%")
+ax.set_xticks(np.arange(len(tasks)) + 0.4 - width / 2, [t.removesuffix("-v3") for t in tasks], rotation=90, fontsize=8)
+ax.set_ylabel("success (%), mean of 2 seeds")
+ax.set_ylim(0, 100)
+ax.set_title("MT50: BAAT vs ACT, executing 16 or 8 of 20 steps (2026-12-18)")
+ax.legend(fontsize=8, ncol=4)
+fig.tight_layout()
+fig.savefig(here / "summary.png", dpi=90)
 print("\n".join(lines))
