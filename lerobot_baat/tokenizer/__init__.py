@@ -6,6 +6,7 @@ Imports point one way: nothing here imports the policy or the benchmark.
 - `base`: `ActionTokenizer`, what every kind shares (normalization, checks, artifact on disk / hub).
 - `baat_tokenizer`: `BAATTokenizer` (kind "baat") and the objective, eq. (6) = reconstruction + lambda * alignment.
 - `bin_tokenizer`: `BinTokenizer` (kind "bin"), the per-dim uniform bins baseline.
+- `fast_tokenizer`: `FastTokenizer` (kind "fast"), DCT + BPE, fitted offline (needs `tokenizers` to fit or use).
 - `oat_tokenizer`: `OATTokenizer` (kind "oat"), `BAATTokenizer` under OAT's recipe (ordered slots, nested dropout).
 - `encoder`, `fsq`, `decoder/`: the encoder, finite scalar quantization, the history-conditioned decoders.
 - `soft_dtw`, `alignment`: the Soft-DTW cost (fast kernel + readable reference) and the pair selection / loss.
