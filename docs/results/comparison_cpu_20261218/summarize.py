@@ -1,6 +1,6 @@
 """Summarize the 2026-12-18 side-by-side MetaWorld runs: BAAT vs ACT, training seeds 1000 and 1001, each checkpoint
 evaluated on MT50 x 10 episodes (lerobot-eval seeds 1000-1009) executing 16 of 20 steps (the harness's own
-evaluation) and 8 of 20 (the same checkpoints, `--policy.n_action_steps=8`, run.sh). Writes summary.md/.json and
+evaluation), 8 and 4 of 20 (the same checkpoints, `--policy.n_action_steps=8` / `=4`: run_exec8.sh, run_exec4.sh). Writes summary.md/.json and
 the per-task results.md/.json/.png.  Usage: python summarize.py OUTPUTS_S5_DIR"""
 
 import json
@@ -18,13 +18,14 @@ runs = {}
 for method in ("baat", "act"):
     for seed in (1000, 1001):
         runs[(method, 16, seed)] = root / "compare" / "runs" / method / f"seed{seed}" / "eval"
-        runs[(method, 8, seed)] = root / "exec8" / method / f"seed{seed}" / "eval"
+        for ex in (8, 4):
+            runs[(method, ex, seed)] = root / f"exec{ex}" / method / f"seed{seed}" / "eval"
 results = {}
 for (method, ex, seed), d in runs.items():
     if d.exists() and any(d.rglob("eval_info.json")):
         results[f"{method} x{ex} s{seed}"] = load_eval_info(d, "mt50")
 rows, summary = [], {}
-for ex in (16, 8):
+for ex in (16, 8, 4):
     per_method = {}
     for method in ("baat", "act"):
         keys = [k for k in results if k.startswith(f"{method} x{ex} ")]
@@ -50,12 +51,13 @@ for ex in (16, 8):
                     f"{100 * a['mean']:.1f} ± {100 * a['binomial_se']:.1f} "
                     f"({', '.join(f'{100 * v:.1f}' for v in a['per_seed'].values())}) | "
                     f"{100 * diff:+.1f} ± {100 * se:.1f} | {better} / {worse} / {len(b['per_task']) - better - worse} |")
-    summary[f"exec{ex}"] = per_method
+    if per_method:
+        summary[f"exec{ex}"] = per_method
 lines = ["| executed / replan | BAAT % (± binomial SE; per seed) | ACT % (± SE; per seed) | BAAT - ACT | tasks BAAT better / worse / tied |",
          "|---|---|---|---:|---|", *rows]
 (here / "summary.md").write_text("\n".join(lines) + "\n")
 (here / "summary.json").write_text(json.dumps(summary, indent=2))
-write_report(results, here, "MT50 success per task: BAAT vs ACT, 2 training seeds, 16 or 8 executed steps",
+write_report(results, here, "MT50 success per task: BAAT vs ACT, 2 training seeds, 16, 8 or 4 executed steps",
              ["lerobot-eval seeds 1000-1009, 10 episodes per task per checkpoint"])
 # summary.png: the seed means per task, one bar per method and schedule (results.png has every checkpoint).
 import matplotlib  # noqa: E402
@@ -73,7 +75,7 @@ for i, (name, per_task) in enumerate(series.items()):
 ax.set_xticks(np.arange(len(tasks)) + 0.4 - width / 2, [t.removesuffix("-v3") for t in tasks], rotation=90, fontsize=8)
 ax.set_ylabel("success (%), mean of 2 seeds")
 ax.set_ylim(0, 100)
-ax.set_title("MT50: BAAT vs ACT, executing 16 or 8 of 20 steps (2026-12-18)")
+ax.set_title("MT50: BAAT vs ACT, executing 16, 8 or 4 of 20 steps (2026-12-18)")
 ax.legend(fontsize=8, ncol=4)
 fig.tight_layout()
 fig.savefig(here / "summary.png", dpi=90)
