@@ -18,7 +18,7 @@ rows = {"baat_fast": fast,
         "baat": load_eval_info(root / "compare" / "runs" / "baat" / "seed1000" / "eval", "mt50"),
         "act": load_eval_info(root / "compare" / "runs" / "act" / "seed1000" / "eval", "mt50")}
 metrics = json.loads((run / "tokenizer" / "tokenizer" / "metrics.json").read_text())
-lines = ["| method (seed 1000, 16 of 20 executed) | MT50 success % (± binomial SE, 500 episodes) | tasks better / worse / tied vs baat_fast |",
+lines = ["| method (seed 1000, 16 of 20 executed) | MT50 success % (± binomial SE, 500 episodes) | baat_fast better / worse / tied on tasks |",
          "|---|---|---|"]
 for name, res in rows.items():
     p = mean_success(res)
