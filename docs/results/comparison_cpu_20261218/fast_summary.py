@@ -1,6 +1,6 @@
 """The baat_fast row (BAAT's AR policy on FAST tokens) next to the BAAT and ACT rows of the same data, training
 seeds and evaluation seeds (16 of 20 executed). Its evaluation ran as two lerobot-eval processes over the two
-halves of MT50 (run_fast.sh; seed 1001: the same with the training seed changed). Usage:
+halves of MT50 (run_fast.sh SEED). Usage:
 python fast_summary.py OUTPUTS_S5_DIR"""
 
 import json
@@ -24,8 +24,9 @@ def fast_row(seed):
     return res, json.loads((run / "tokenizer" / "tokenizer" / "metrics.json").read_text()).get("fast", {})
 
 
-seeds = [s for s in (1000, 1001) if fast_row(s)[0] is not None]
-rows = {"baat_fast": [fast_row(s)[0] for s in seeds]}
+fast = {s: fast_row(s) for s in (1000, 1001)}  # seed -> (per-task results, tokenizer metrics), read once
+seeds = [s for s, (res, _) in fast.items() if res is not None]
+rows = {"baat_fast": [fast[s][0] for s in seeds]}
 for m in ("baat", "act"):
     rows[m] = [load_eval_info(root / "compare" / "runs" / m / f"seed{s}" / "eval", "mt50") for s in seeds]
 n_ep = 500 * len(seeds)
@@ -39,6 +40,6 @@ for name, rs in rows.items():
     cmp = "" if name == "baat_fast" else f"{sum(f[t] > o[t] for t in tasks)} / {sum(f[t] < o[t] for t in tasks)} / {sum(f[t] == o[t] for t in tasks)}"
     lines.append(f"| {name} | {100 * p:.1f} ± {100 * math.sqrt(p * (1 - p) / n_ep):.1f} ({', '.join(f'{100 * v:.1f}' for v in per_seed)}) | {cmp} |")
 out = Path(__file__).resolve().parent
-tok = "\n".join(f"- FAST tokenizer seed {s} (held-out): {json.dumps(fast_row(s)[1])}" for s in seeds)
+tok = "\n".join(f"- FAST tokenizer seed {s} (held-out): {json.dumps(fast[s][1])}" for s in seeds)
 (out / "fast_summary.md").write_text("\n".join(lines) + "\n\n" + tok + "\n")
 print("\n".join(lines))

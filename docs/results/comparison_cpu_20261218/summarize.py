@@ -1,6 +1,6 @@
 """Summarize the 2026-12-18 side-by-side MetaWorld runs: BAAT vs ACT, training seeds 1000 and 1001, each checkpoint
 evaluated on MT50 x 10 episodes (lerobot-eval seeds 1000-1009) executing 16 of 20 steps (the harness's own
-evaluation), 8 and 4 of 20 (the same checkpoints, `--policy.n_action_steps=8` / `=4`: run_exec8.sh, run_exec4.sh). Writes summary.md/.json and
+evaluation), 8 and 4 of 20 (the same checkpoints, `--policy.n_action_steps=8` / `=4`: run_exec.sh 8 / 4). Writes summary.md/.json and
 the per-task results.md/.json/.png.  Usage: python summarize.py OUTPUTS_S5_DIR"""
 
 import json
