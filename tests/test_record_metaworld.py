@@ -103,6 +103,27 @@ def test_recorded_actions_replay_to_success(recorded):
             env.close()
 
 
+def test_replay_sr_strict_and_with_a_tail(recorded):
+    """A recorded episode ends at its first success, so a reconstruction one step late fails the strict
+    replay; with a tail of the padded demo it succeeds one step later."""
+    from lerobot_baat.benchmark.replay_sr import replay_success_rate
+
+    root, repo = str(recorded["false"]), "local/metaworld_reach-v3_window-close-v3"
+
+    def late(actions):  # one no-op step first (zero motion, the gripper as the first command)
+        still = np.concatenate([np.zeros_like(actions[:1, :3]), actions[:1, 3:]], axis=1)
+        return np.concatenate([still, actions[:-1]]), 0.0
+
+    strict = replay_success_rate(None, repo, root, reconstruct=late)
+    assert strict["replay_success_rate"] == 0.0 and "replay_success_rate_tail" not in strict
+    tail = replay_success_rate(None, repo, root, reconstruct=late, tail_steps=2)
+    assert tail["replay_success_rate"] == 0.0 and tail["replay_success_rate_tail"] == 1.0 and tail["tail_steps"] == 2
+    exact = replay_success_rate(None, repo, root, reconstruct=lambda a: (a, 0.0), tail_steps=2)
+    assert exact["replay_success_rate"] == 1.0 == exact["replay_success_rate_tail"]
+    with pytest.raises(ValueError, match="tail_steps: expected >= 0, got -1"):
+        replay_success_rate(None, repo, root, reconstruct=late, tail_steps=-1)
+
+
 def test_perturbation_changes_episode_lengths(recorded):
     plain = {(e["task"], e["seed"]): e for e in load_recorded_episodes(recorded["false"])}
     perturbed = {(e["task"], e["seed"]): e for e in load_recorded_episodes(recorded["true"])}

@@ -84,6 +84,43 @@ def test_resume_continues_to_the_same_weights(tiny_dataset, tmp_path):
         assert torch.allclose(a, b, atol=1e-6), k
 
 
+def test_ema_artifact_is_the_weight_average_and_resumes(tiny_dataset, tmp_path):
+    import shutil
+
+    from safetensors.torch import load_file
+
+    decay = 0.9
+    full = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "a", steps=3, save_freq=1, ema_decay=decay))
+
+    def raw(step):
+        return load_file(str(tmp_path / "a" / "checkpoints" / f"{step:06d}" / "training_state" / "raw_weights.safetensors"))
+
+    w1, w2, w3 = raw(1), raw(2), raw(3)
+    final = full.state_dict()
+    name = "encoder.in_proj.weight" if "encoder.in_proj.weight" in w1 else next(k for k in w1 if k.endswith("weight"))
+    # avg_1 = w_1, avg_k = decay avg_{k-1} + (1 - decay) w_k
+    expected = decay * (decay * w1[name] + (1 - decay) * w2[name]) + (1 - decay) * w3[name]
+    assert (w3[name] - w1[name]).abs().max() > 1e-4  # the weights moved, so the average is not the last step's
+    torch.testing.assert_close(final[name], expected, atol=1e-6, rtol=1e-5)
+    assert not torch.allclose(final[name], w3[name], atol=1e-5)
+    # The checkpoint's tokenizer/ is the average too, and a resumed run ends on the same average.
+    shutil.copytree(tmp_path / "a", tmp_path / "b", symlinks=True)
+    ckpts = tmp_path / "b" / "checkpoints"
+    shutil.rmtree(ckpts / "000003")
+    shutil.rmtree(tmp_path / "b" / "tokenizer")
+    (ckpts / "last").unlink()
+    (ckpts / "last").symlink_to("000002")
+    resumed = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "b", steps=3, save_freq=1, ema_decay=decay, resume=True))
+    for (k, a), (_, b) in zip(final.items(), resumed.state_dict().items(), strict=True):
+        assert torch.allclose(a, b, atol=1e-6), k
+
+
+def test_bad_ema_decay_is_refused(tiny_dataset, tmp_path):
+    with pytest.raises(ValueError, match=r"--ema_decay must be in \[0, 1\).*got 1.0"):
+        _train_cfg(*tiny_dataset, tmp_path / "x", ema_decay=1.0)
+    assert not (tmp_path / "x").exists()
+
+
 def test_output_dir_of_another_run_is_refused(tiny_dataset, trained):
     _, out = trained
     with pytest.raises(FileExistsError, match="already holds files of another run"):

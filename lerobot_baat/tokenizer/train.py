@@ -36,11 +36,10 @@ from pathlib import Path
 import draccus
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file, load_model, save_file, save_model
 from tqdm import tqdm
 
 from lerobot_baat.tokenizer.alignment import pair_groups
-from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer.base import ActionTokenizer, make_tokenizer, normalization_from_actions
 from lerobot_baat.tokenizer.chunks import (
     ChunkSampler,
@@ -55,6 +54,7 @@ from lerobot_baat.tokenizer.schedule import warmup_cosine
 logger = logging.getLogger(__name__)
 
 TRAIN_CONFIG_NAME = "train_config.json"
+RAW_WEIGHTS_NAME = "raw_weights.safetensors"  # training_state/: the weights training resumes, when --ema_decay > 0
 # Fields that may differ between a run and its resumption.
 RESUMABLE_FIELDS = {"resume", "output_dir", "steps", "log_freq", "save_freq", "push_to_hub", "hub_repo_id", "device"}
 
@@ -88,6 +88,9 @@ class TrainTokenizerConfig:
     min_lr_ratio: float = 0.1
     # Gradient-norm clip; 0 disables clipping.
     grad_clip_norm: float = 1.0
+    # Exponential moving average of the weights, updated after every step with this decay (0 = off, else
+    # in (0, 1)); the final tokenizer, its held-out metrics and each checkpoint's tokenizer/ are the average.
+    ema_decay: float = 0.0
     seed: int = 1000
     # "cuda", "cpu", "mps"...; None = auto-select.
     device: str | None = None
@@ -116,6 +119,8 @@ class TrainTokenizerConfig:
             raise ValueError(f"--lr must be > 0, got {self.lr}")
         if not 0.0 <= self.min_lr_ratio <= 1.0:
             raise ValueError(f"--min_lr_ratio must be in [0, 1], got {self.min_lr_ratio}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"--ema_decay must be in [0, 1) (0 = off), got {self.ema_decay}")
         if not 0.0 <= self.eval_fraction < 1.0:
             raise ValueError(f"--eval_fraction must be in [0, 1), got {self.eval_fraction}")
         if self.resume and not self.tokenizer.trainable:
@@ -156,7 +161,19 @@ def resolve_device(name: str | None) -> torch.device:
     return auto_select_torch_device()
 
 
-def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, scheduler, generator) -> None:
+def make_ema(tokenizer: ActionTokenizer, decay: float):
+    """The weight average of `--ema_decay` (None when 0): after every step, avg <- decay avg + (1 - decay) w
+    (the first update copies w)."""
+    if decay <= 0:
+        return None
+    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+    return AveragedModel(tokenizer, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
+
+
+def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, scheduler, generator, ema=None) -> None:
+    """checkpoints/<step>/: tokenizer/ (the weight average when `ema` is given, what a user loads) and
+    training_state/ (optimizer, schedule, RNGs, sampler, step; with `ema`, the raw weights that training resumes)."""
     from lerobot.common.train_utils import get_step_checkpoint_dir, update_last_checkpoint
     from lerobot.optim.optimizers import save_optimizer_state
     from lerobot.optim.schedulers import save_scheduler_state
@@ -167,31 +184,40 @@ def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, sche
     shutil.rmtree(tmp, ignore_errors=True)
     state_dir = tmp / "training_state"
     state_dir.mkdir(parents=True)
-    tokenizer.save_pretrained(tmp / "tokenizer")
+    (tokenizer if ema is None else ema.module).save_pretrained(tmp / "tokenizer")
+    if ema is not None:
+        save_model(tokenizer, str(state_dir / RAW_WEIGHTS_NAME))
     save_optimizer_state(optimizer, state_dir)
     save_scheduler_state(scheduler, state_dir)
     save_rng_state(state_dir)
     save_file({"sampler_generator": generator.get_state()}, str(state_dir / "sampler_state.safetensors"))
-    (state_dir / "training_step.json").write_text(json.dumps({"step": step}))
+    step_info = {"step": step} if ema is None else {"step": step, "ema_n_averaged": int(ema.n_averaged)}
+    (state_dir / "training_step.json").write_text(json.dumps(step_info))
     shutil.rmtree(ckpt, ignore_errors=True)
     tmp.rename(ckpt)
     update_last_checkpoint(ckpt)
 
 
-def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator) -> int:
+def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator, ema=None) -> int:
     from lerobot.optim.optimizers import load_optimizer_state
     from lerobot.optim.schedulers import load_scheduler_state
     from lerobot.utils.random_utils import load_rng_state
 
     ckpt = (out / "checkpoints" / "last").resolve()
-    saved = BAATTokenizer.from_pretrained(ckpt / "tokenizer", map_location=str(tokenizer.action_loc.device))
-    tokenizer.load_state_dict(saved.state_dict())
+    saved = ActionTokenizer.from_pretrained(ckpt / "tokenizer", map_location=str(tokenizer.action_loc.device))
     state_dir = ckpt / "training_state"
+    step_info = json.loads((state_dir / "training_step.json").read_text())
+    if ema is None:
+        tokenizer.load_state_dict(saved.state_dict())
+    else:
+        load_model(tokenizer, str(state_dir / RAW_WEIGHTS_NAME), device=str(tokenizer.action_loc.device))
+        ema.module.load_state_dict(saved.state_dict())
+        ema.n_averaged.fill_(step_info["ema_n_averaged"])
     load_optimizer_state(optimizer, state_dir)
     load_scheduler_state(scheduler, state_dir)
     load_rng_state(state_dir)
     generator.set_state(load_file(str(state_dir / "sampler_state.safetensors"))["sampler_generator"])
-    return json.loads((state_dir / "training_step.json").read_text())["step"]
+    return step_info["step"]
 
 
 def build_tokenizer(cfg: BAATTokenizerConfig, actions, chunks=None) -> ActionTokenizer:
@@ -246,9 +272,10 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
     optimizer = torch.optim.AdamW(tokenizer.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: warmup_cosine(s, 0, cfg.steps, cfg.warmup_steps, cfg.min_lr_ratio))
     generator = torch.Generator().manual_seed(cfg.seed)
+    ema = make_ema(tokenizer, cfg.ema_decay)
     start = 0
     if cfg.resume:
-        start = load_checkpoint(out, tokenizer, optimizer, scheduler, generator)
+        start = load_checkpoint(out, tokenizer, optimizer, scheduler, generator, ema)
         logger.info("Resumed from step %d", start)
 
     tokenizer.train()
@@ -268,14 +295,17 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
             torch.nn.utils.clip_grad_norm_(tokenizer.parameters(), cfg.grad_clip_norm)
         optimizer.step()
         scheduler.step()
+        if ema is not None:
+            ema.update_parameters(tokenizer)
         done = step + 1
         if done % cfg.log_freq == 0 or done == cfg.steps:
             bar.set_postfix(loss=f"{stats['loss']:.4f}", rec=f"{stats['rec_loss']:.4f}")
             logger.info("step %d %s", done, " ".join(f"{k}={v:.4g}" for k, v in stats.items()))
         if (cfg.save_freq > 0 and done % cfg.save_freq == 0) or done == cfg.steps:
-            save_checkpoint(out, done, cfg.steps, tokenizer, optimizer, scheduler, generator)
+            save_checkpoint(out, done, cfg.steps, tokenizer, optimizer, scheduler, generator, ema)
 
-    return finish(cfg, tokenizer.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=cfg.steps)
+    final = tokenizer if ema is None else ema.module
+    return finish(cfg, final.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=cfg.steps)
 
 
 def finish(cfg: TrainTokenizerConfig, tokenizer: ActionTokenizer, data, eval_eps: list[int], held_out: bool, out: Path,
