@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # The side-by-side checkpoints (outputs/s5/compare) evaluated replanning every STEPS steps: bash run_exec.sh 8 (or 4).
-# n_action_steps does not enter training, so the checkpoints are reused. Run 2026-12-18 for 8 and 4, with
+# n_action_steps does not enter training, so the checkpoints are reused. RUNS / OUT pick another harness run
+# (default outputs/s5/compare/runs -> outputs/s5/execSTEPS). Run 2026-12-18 for 8 and 4, with
 # PYTHONPATH at a snapshot of de64ac9 (the pre-layout code; the model code is the same).
 set -uo pipefail
 STEPS="${1:?usage: run_exec.sh STEPS (8 or 4)}"
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false MUJOCO_GL=egl
 cd "$(dirname "$0")/../../.."
 B=.venv/bin
-C=outputs/s5/compare/runs
-O=outputs/s5/exec$STEPS
+C=${RUNS:-outputs/s5/compare/runs}
+O=${OUT:-outputs/s5}/exec$STEPS
 mkdir -p $O
 ev() {  # method seed
   $B/lerobot-eval --policy.path=$C/$1/seed$2/train/checkpoints/last/pretrained_model --policy.device=cpu \

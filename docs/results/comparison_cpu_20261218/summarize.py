@@ -1,7 +1,7 @@
 """Summarize the 2026-12-18 side-by-side MetaWorld runs: BAAT vs ACT, training seeds 1000 and 1001, each checkpoint
 evaluated on MT50 x 10 episodes (lerobot-eval seeds 1000-1009) executing 16 of 20 steps (the harness's own
 evaluation), 8 and 4 of 20 (the same checkpoints, `--policy.n_action_steps=8` / `=4`: run_exec.sh 8 / 4). Writes summary.md/.json and
-the per-task results.md/.json/.png.  Usage: python summarize.py OUTPUTS_S5_DIR"""
+the per-task results.md/.json/.png.  Usage: python summarize.py OUTPUTS_S5_DIR [DEST] (DEST: this folder by default)"""
 
 import json
 import math
@@ -13,7 +13,7 @@ import numpy as np
 from lerobot_baat.benchmark.report import load_eval_info, mean_success, write_report
 
 root = Path(sys.argv[1])
-here = Path(__file__).resolve().parent
+here = Path(sys.argv[2]) if len(sys.argv) > 2 else Path(__file__).resolve().parent
 runs = {}
 for method in ("baat", "act"):
     for seed in (1000, 1001):

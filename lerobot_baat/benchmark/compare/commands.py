@@ -25,6 +25,9 @@ from lerobot_baat.benchmark.compare.settings import (
 
 logger = logging.getLogger("compare_metaworld")
 
+# Replays also count success within this many more steps of the padded demonstration (replay_sr --tail_steps).
+REPLAY_TAIL_STEPS = 8
+
 def cli(name: str) -> str:
     local = Path(sys.executable).parent / name
     found = str(local) if local.exists() else shutil.which(name)
@@ -106,11 +109,13 @@ def tokenizer_dir(s: Settings, method: str, run_dir: Path) -> Path:
 
 def replay_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path, episodes_per_task: int) -> Stage:
     """The tokenizer's replay success rate (lerobot_baat.benchmark.replay_sr: up to `episodes_per_task`
-    recorded demonstrations per task, decoded with the executed history and replayed from their seeds) into
-    ``run_dir/replay_sr.json``, which `run_pipeline` reads into the row."""
+    recorded demonstrations per task, decoded with the executed history and replayed from their seeds; also
+    within REPLAY_TAIL_STEPS more steps of the padded demo) into ``run_dir/replay_sr.json``, which
+    `run_pipeline` reads into the row."""
     cmd = [sys.executable, "-m", "lerobot_baat.benchmark.replay_sr", f"--tokenizer={tokenizer_dir(s, method, run_dir)}",
            f"--dataset_root={s.dataset_root}", f"--repo_id={s.repo_id}",
-           f"--max_episodes_per_task={episodes_per_task}", f"--out={run_dir / 'replay_sr.json'}"]
+           f"--max_episodes_per_task={episodes_per_task}", f"--tail_steps={REPLAY_TAIL_STEPS}",
+           f"--out={run_dir / 'replay_sr.json'}"]
     return Stage("replay", cmd, logs / f"{method}_s{seed}_replay.log")
 
 

@@ -118,6 +118,7 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
             p.result["replay_success_rate"] = replay["replay_success_rate"]
             p.result["replay_episodes"] = replay["n_episodes"]
             p.result["replay_ground_truth_success_rate"] = replay["ground_truth_replay_success_rate"]
+            p.result["replay_success_rate_tail"] = replay.get("replay_success_rate_tail")
         logger.info("[%s] mean success %.1f%%", tag, 100 * p.result["mean_success"])
     except Exception as err:  # noqa: BLE001  (keep the other pipelines going; reported in the table)
         p.error = str(err)

@@ -95,8 +95,9 @@ def make_decoder(
         use_history: condition on a_{t-1}; if False history arguments are accepted and ignored.
         num_train_timesteps: T of the discrete cosine schedule ("diffusion" only).
         num_inference_steps: default sampler steps ("diffusion": DDIM steps <= T; "flow": Euler steps).
-        smooth_l1_beta: rho's quadratic-to-linear switch in eq. 5, in normalized action units. 0.1
-            measured slightly better than 1.0 held-out (README "Decoder"); 1.0 is nearly MSE there.
+        smooth_l1_beta: rho's quadratic-to-linear switch in eq. 5, in normalized action units (torch's
+            default 1.0; the paper gives none). On MetaWorld MT50, 1.0 vs 0.1: held-out MSE 0.022 vs 0.033
+            at 3000 steps (README "Reconstruction fidelity"): at 0.1 most errors sit on the L1 branch.
         code_only_fraction: share of each training batch ("diffusion", "flow") put at the sampler's
             deterministic start (x = 0 at the pure-noise level) instead of a uniform noise level, so the
             code-only regime where decoding starts gets its share of the gradient. 0 = uniform levels.
