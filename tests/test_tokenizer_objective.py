@@ -169,3 +169,34 @@ def test_history_noise_perturbs_the_training_history_by_its_std(monkeypatch):
     assert abs(noise.mean().item()) < 0.06 and 0.26 < noise.std().item() < 0.34
     with pytest.raises(ValueError, match="history_noise"):
         tiny_tokenizer_config(history_noise=-0.1)
+
+
+def test_displacement_loss_weighs_an_error_by_how_long_it_persists():
+    """The running-sum loss: one step's error eps at step h0 stays in the sums of steps h0..H-1; the gripper
+    (the last dim, left out by default) and padded steps add nothing; compute_loss adds weight x the term."""
+    from lerobot_baat.tokenizer.baat_tokenizer import displacement_loss
+
+    target = torch.zeros(2, H, D)
+    pred = target.clone()
+    eps, h0, beta = 0.05, 3, 1.0
+    pred[0, h0, 0] = eps
+    dims = [0, 1]
+    expected = (H - h0) * 0.5 * eps**2 / beta / (2 * H * len(dims))  # quadratic branch of Smooth-L1
+    assert displacement_loss(pred, target, None, dims, beta).item() == pytest.approx(expected, rel=1e-5)
+    late = target.clone()
+    late[0, H - 1, 0] = eps  # the same error at the last step counts once
+    assert displacement_loss(late, target, None, dims, beta).item() == pytest.approx(expected / (H - h0), rel=1e-5)
+    gripper = target.clone()
+    gripper[:, :, D - 1] = 1.0
+    assert displacement_loss(gripper, target, None, dims, beta).item() == 0.0
+    valid = torch.ones(2, H, dtype=torch.bool)
+    valid[0, h0:] = False  # the error sits on a padded step
+    assert displacement_loss(pred, target, valid, dims, beta).item() == 0.0
+
+    tok = make_tokenizer(displacement_weight=0.5, align_weight=0.0)
+    assert tok.config.resolved_displacement_dims() == [0, 1]
+    loss, stats, _ = loss_and_encoder_grads(tok)
+    assert stats["displacement_loss"] > 1e-4
+    assert loss.item() == pytest.approx(stats["rec_loss"] + 0.5 * stats["displacement_loss"], rel=1e-5)
+    with pytest.raises(ValueError, match=r"displacement_dims must be distinct indices in \[0, 3\), got \[3\]"):
+        tiny_tokenizer_config(action_dim=D, displacement_weight=0.1, displacement_dims=[3])

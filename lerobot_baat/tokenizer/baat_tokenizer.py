@@ -47,6 +47,23 @@ def nested_keep(batch: int, num_slots: int, mode: str, device) -> Tensor:
     raise ValueError(f"nested_keep expects mode in ['none', 'uniform', 'pow2'], got {mode!r}")
 
 
+def displacement_loss(pred: Tensor, target: Tensor, valid: Tensor | None, dims: list[int], beta: float) -> Tensor:
+    """Smooth-L1 between the running sums sum_{k<=h} of predicted and true normalized actions on `dims`.
+
+    pred, target: (B, H, D) normalized; valid: (B, H) bool or None. Padded steps add no error to the sums
+    and are left out of the mean. On velocity commands the running sum is the displacement the chunk
+    commands so far, so this weighs an error by how long it persists in position."""
+    err = pred[..., dims] - target[..., dims]  # (B, H, d)
+    if valid is not None:
+        err = err * valid.unsqueeze(-1).to(err.dtype)
+    drift = torch.cumsum(err, dim=1)  # (B, H, d)
+    per_elem = nn.functional.smooth_l1_loss(drift, torch.zeros_like(drift), beta=beta, reduction="none")
+    if valid is None:
+        return per_elem.mean()
+    w = valid.unsqueeze(-1).expand_as(per_elem).to(per_elem.dtype)
+    return (per_elem * w).sum() / w.sum().clamp_min(1.0)
+
+
 def drop_history(history_mask: Tensor, p: float) -> Tensor:
     """History dropout: each present history is flagged absent with probability p (B,) bool."""
     if p <= 0.0:
@@ -226,6 +243,10 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             overlap = self._overlap_loss(pred, a, next_actions, next_valid)
             loss = loss + cfg.overlap_weight * overlap
             stats["overlap_loss"] = overlap.item()
+        if cfg.displacement_weight > 0:
+            displacement = displacement_loss(pred, a, valid, cfg.resolved_displacement_dims(), cfg.smooth_l1_beta)
+            loss = loss + cfg.displacement_weight * displacement
+            stats["displacement_loss"] = displacement.item()
         stats["loss"] = loss.item()
         with torch.no_grad():
             for m, k in enumerate(cfg.fsq_levels):

@@ -65,7 +65,7 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
 
 # Fields added after tokenizers were first saved, with their defaults: a fingerprint hashes them only when
 # they are set away from the default, so every earlier artifact keeps its fingerprint (and its label cache).
-ADDED_LATER = {"history_noise": 0.0, **{k: baat for k, (baat, _) in KIND_OPTIONS.items()}}
+ADDED_LATER = {"history_noise": 0.0, "displacement_weight": 0.0, "displacement_dims": None, **{k: baat for k, (baat, _) in KIND_OPTIONS.items()}}
 
 
 @dataclass
@@ -188,6 +188,12 @@ class BAATTokenizerConfig:
     overlap_weight: float = 0.0
     # Shift between the two chunks of the overlap loss (the number of executed steps, 16 in the paper).
     overlap_shift: int = 16
+    # Weight of the displacement loss (not in the paper; 0 = off): Smooth-L1 between the running sums over
+    # the chunk of the predicted and the true normalized actions on `displacement_dims`. For velocity / delta
+    # action spaces (MetaWorld), where executing a chunk integrates every step's error into position drift.
+    displacement_weight: float = 0.0
+    # Dims of the displacement loss; None = every dim but the last (the last is usually a gripper).
+    displacement_dims: list[int] | None = None
 
     # ---- kind "bin" only ----
     # Uniform bins per action dim over the normalization range; values outside it fall into the end bins.
@@ -291,7 +297,7 @@ class BAATTokenizerConfig:
             raise ValueError(
                 f"BAATTokenizerConfig.nested_dropout='pow2' needs num_slots to be a power of two, got {self.num_slots}"
             )
-        for name in ("align_weight", "boundary_weight", "overlap_weight"):
+        for name in ("align_weight", "boundary_weight", "overlap_weight", "displacement_weight"):
             _check_positive(name, getattr(self, name), allow_zero=True)
         for name in ("soft_dtw_gamma", "smooth_l1_beta", "matching_eps", "normalization_eps"):
             _check_positive(name, getattr(self, name))
@@ -303,6 +309,7 @@ class BAATTokenizerConfig:
         if self.action_dim is not None:
             self.resolved_residual_dims()
             self.resolved_matching_dims()
+            self.resolved_displacement_dims()
 
     def _resolve_bin_fields(self) -> None:
         """kind "bin": L = horizon, levels = (num_bins,) * action_dim, a range normalization."""
@@ -408,6 +415,9 @@ class BAATTokenizerConfig:
 
     def resolved_residual_dims(self) -> list[int]:
         return self._resolve_dims("residual_dims", self.residual_dims)
+
+    def resolved_displacement_dims(self) -> list[int]:
+        return self._resolve_dims("displacement_dims", self.displacement_dims)
 
     def resolved_matching_dims(self) -> list[int]:
         dims = self._resolve_dims("matching_dims", self.matching_dims)
