@@ -68,25 +68,27 @@ def test_save_reload_identical_outputs(tiny_dataset, trained, tmp_path):
     assert torch.isfinite(recon).all()
 
 
-def test_resume_continues_to_the_same_weights(tiny_dataset, tmp_path):
+def died_after(run, copy, step: int, last: int) -> None:
+    """`copy`: the finished run `run` as it was when it died after its `step` checkpoint (of `last` steps)."""
     import shutil
 
-    full = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "a", steps=30, save_freq=15))
-    # Simulate a run that died after its step-15 checkpoint, then resume it.
-    shutil.copytree(tmp_path / "a", tmp_path / "b", symlinks=True)
-    ckpts = tmp_path / "b" / "checkpoints"
-    shutil.rmtree(ckpts / "000030")
-    shutil.rmtree(tmp_path / "b" / "tokenizer")
+    shutil.copytree(run, copy, symlinks=True)
+    ckpts = copy / "checkpoints"
+    shutil.rmtree(ckpts / f"{last:06d}")
+    shutil.rmtree(copy / "tokenizer")
     (ckpts / "last").unlink()
-    (ckpts / "last").symlink_to("000015")
+    (ckpts / "last").symlink_to(f"{step:06d}")
+
+
+def test_resume_continues_to_the_same_weights(tiny_dataset, tmp_path):
+    full = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "a", steps=30, save_freq=15))
+    died_after(tmp_path / "a", tmp_path / "b", step=15, last=30)
     resumed = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "b", steps=30, save_freq=15, resume=True))
     for (k, a), (_, b) in zip(full.state_dict().items(), resumed.state_dict().items(), strict=True):
         assert torch.allclose(a, b, atol=1e-6), k
 
 
 def test_ema_artifact_is_the_weight_average_and_resumes(tiny_dataset, tmp_path):
-    import shutil
-
     from safetensors.torch import load_file
 
     decay = 0.9
@@ -104,12 +106,7 @@ def test_ema_artifact_is_the_weight_average_and_resumes(tiny_dataset, tmp_path):
     torch.testing.assert_close(final[name], expected, atol=1e-6, rtol=1e-5)
     assert not torch.allclose(final[name], w3[name], atol=1e-5)
     # The checkpoint's tokenizer/ is the average too, and a resumed run ends on the same average.
-    shutil.copytree(tmp_path / "a", tmp_path / "b", symlinks=True)
-    ckpts = tmp_path / "b" / "checkpoints"
-    shutil.rmtree(ckpts / "000003")
-    shutil.rmtree(tmp_path / "b" / "tokenizer")
-    (ckpts / "last").unlink()
-    (ckpts / "last").symlink_to("000002")
+    died_after(tmp_path / "a", tmp_path / "b", step=2, last=3)
     resumed = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "b", steps=3, save_freq=1, ema_decay=decay, resume=True))
     for (k, a), (_, b) in zip(final.items(), resumed.state_dict().items(), strict=True):
         assert torch.allclose(a, b, atol=1e-6), k
