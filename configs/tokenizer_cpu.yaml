@@ -10,8 +10,10 @@
 # - residual_dims []: MetaWorld's actions are velocity commands, not position targets; anchoring them on
 #   a_{t-1} cost 20% more MSE (0.059 vs 0.049) and copies a replayed chunk's error into the next one.
 # - history_dropout 0.1 trains the no-history path every episode's first chunk takes (no MSE cost).
-# - smooth_l1_beta 1.0 (torch's default; the paper gives none): at 0.1 most errors sit on the L1 branch;
-#   held-out MSE 0.022 vs 0.033 at 3000 steps (2026-12-18). ema_decay 0.999 was worse (0.031), so it is off.
+# - smooth_l1_beta 0.1, not 1.0: 1.0 halves the held-out MSE (0.014 / 0.018 vs 0.024 / 0.030, 6000 steps,
+#   seeds 1000 / 1001) but BAAT's MT50 success on those tokens drops from 57.0% to 51.6% (2026-12-18, same
+#   data, seeds and budget): the policy, not the MSE, picks. --tokenizer.smooth_l1_beta=1.0 is the fidelity
+#   setting. --ema_decay=0.999 and --tokenizer.displacement_weight=0.05 did not help (README "Reconstruction").
 # MetaWorld actions are velocity commands, so the matching space is the actions themselves.
 steps: 6000
 batch_size: 128
@@ -34,4 +36,4 @@ tokenizer:
   code_only_fraction: 0.5
   history_dropout: 0.1
   num_inference_steps: 1
-  smooth_l1_beta: 1.0
+  smooth_l1_beta: 0.1

@@ -79,6 +79,23 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     assert "--policy.optimizer_lr=0.01" in mlp
 
 
+def test_beta1_rows_change_only_the_loss_transition(compare, demos, tmp_path):
+    """baat_beta1 (opt-in) is baat's recipe with --tokenizer.smooth_l1_beta=1.0 and nothing else."""
+    out = tmp_path / "beta"
+    assert compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,baat_beta1,baat_beta1_noalign")) == 0
+    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+    tok = {m: next(c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer") and f"/{m}/" in " ".join(c))
+           for m in ("baat", "baat_beta1", "baat_beta1_noalign")}
+
+    def flags(c, m):
+        return {a.replace(f"/{m}/", "/M/") for a in c}
+
+    assert flags(tok["baat_beta1"], "baat_beta1") ^ flags(tok["baat"], "baat") == {"--tokenizer.smooth_l1_beta=1.0"}
+    assert flags(tok["baat_beta1_noalign"], "baat_beta1_noalign") ^ flags(tok["baat_beta1"], "baat_beta1") == {
+        "--tokenizer.align_weight=0.0", "--tokenizer.align_weight=0.1"}
+    assert "baat_beta1" not in compare.settings.DEFAULT_METHODS
+
+
 # ------------------------------------------------------------------ scripts/sweep_lr_metaworld.py
 def test_grid_parsing_names_the_field(sweep):
     assert sweep.parse_grid(["act=1e-4,3e-4", "mlp_bc=0.001"]) == {"act": [1e-4, 3e-4], "mlp_bc": [1e-3]}

@@ -204,7 +204,7 @@ def test_history_dropout_trains_the_no_history_path(tiny_dataset):
 def test_smooth_synthetic_chunks_reconstruct_within_a_fixed_budget():
     # Behaviour, not shape: the paper's chunk and code sizes (H=20, D=4 -> 16 x 4, levels 8,5,5,5) on smooth
     # random sinusoids (variance 0.54), the CPU preset's MLP backbone at width 64, 300 steps of batch 64
-    # (~10 s on one core). Measured 0.060 held-out (0.052 at smooth_l1_beta 0.1); a decoder that ignored its code would sit at ~0.54.
+    # (~10 s on one core). Measured 0.052 held-out (0.060 at smooth_l1_beta 1.0); a decoder that ignored its code would sit at ~0.54.
     import math
 
     def chunks(n, g):

@@ -132,7 +132,7 @@ class BAATTokenizerConfig:
     # None = every dim but the last (the last is usually a gripper, predicted absolutely); [] = none.
     residual_dims: list[int] | None = None
     # Smooth-L1 transition point (in normalized action units) of the reconstruction loss, eq. (5).
-    smooth_l1_beta: float = 1.0
+    smooth_l1_beta: float = 0.1
     # Share of each training batch ("diffusion", "flow") trained at the sampler's deterministic start
     # (x = 0 at the pure-noise level), where decoding must rely on Z_q and a_{t-1} alone; the rest keep
     # uniformly sampled noise levels. 0 = the plain uniform schedule. README "Reconstruction" measures it.

@@ -23,6 +23,8 @@ REPO_ROOT = Path(__file__).resolve().parents[3]  # the checkout: configs/ and th
 DEFAULT_ALIGN_WEIGHT = 0.1
 BAAT_VARIANTS: dict[str, dict[str, object]] = {
     "baat": {}, "baat_noalign": {"align_weight": 0.0}, "baat_exec8": {},
+    # the fidelity setting of the loss (README "Reconstruction fidelity"): half the MSE, a weaker policy
+    "baat_beta1": {"smooth_l1_beta": 1.0}, "baat_beta1_noalign": {"smooth_l1_beta": 1.0, "align_weight": 0.0},
 }
 ABLATION_VARIANTS: dict[str, dict[str, object]] = {
     "baat_align0p03": {"align_weight": 0.03},  # Table V: lambda_align
@@ -36,11 +38,12 @@ ABLATION_VARIANTS: dict[str, dict[str, object]] = {
 }
 BAAT_VARIANTS.update(ABLATION_VARIANTS)
 METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast",
-           "baat_oat", *ABLATION_VARIANTS)
-# What `--methods` runs when not given (baat_bin, baat_fast, baat_oat and the ablation rows are opt-in).
-DEFAULT_METHODS = tuple(m for m in METHODS if m not in ("baat_bin", "baat_fast", "baat_oat", *ABLATION_VARIANTS))
+           "baat_oat", "baat_beta1", "baat_beta1_noalign", *ABLATION_VARIANTS)
+# What `--methods` runs when not given (the other tokenizer kinds, the beta-1 rows and the ablation rows are opt-in).
+OPT_IN_METHODS = ("baat_bin", "baat_fast", "baat_oat", "baat_beta1", "baat_beta1_noalign", *ABLATION_VARIANTS)
+DEFAULT_METHODS = tuple(m for m in METHODS if m not in OPT_IN_METHODS)
 # Longest first, so that `--jobs 2` packs the pipelines well.
-RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast",
+RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", "baat_beta1", "baat_beta1_noalign", *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast",
              "act", "act_exec8", "mlp_bc")
 # The lambda_align of every method that trains a BAAT tokenizer.
 ALIGN_WEIGHT = {m: float(o.get("align_weight", DEFAULT_ALIGN_WEIGHT)) for m, o in BAAT_VARIANTS.items()}
