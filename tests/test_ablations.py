@@ -64,7 +64,8 @@ def test_dry_run_lists_every_row_once_with_only_its_flag_changed(abl, demos, tmp
     assert set(tokenizers) == all_rows
     for stage in ("lerobot-train", "lerobot-eval"):
         assert len([c for _, c in cmds if c[0].endswith(stage)]) == 10
-    assert len([c for _, c in cmds if "lerobot_baat.benchmark.replay_sr" in c]) == 10
+    replays = [c for _, c in cmds if "lerobot_baat.benchmark.replay_sr" in c]
+    assert len(replays) == 10 and all("--tail_steps=8" in c for c in replays)  # strict and within 8 more steps
     ref = generic(tokenizers["baat"], "baat")
     assert "--tokenizer.align_weight=0.1" in ref and "--steps=11" in ref
     for method, cmd in tokenizers.items():

@@ -190,7 +190,7 @@ def test_displacement_loss_weighs_an_error_by_how_long_it_persists():
     gripper[:, :, D - 1] = 1.0
     assert displacement_loss(gripper, target, None, dims, beta).item() == 0.0
     valid = torch.ones(2, H, dtype=torch.bool)
-    valid[0, h0:] = False  # the error sits on a padded step
+    valid[0, h0] = False  # the error sits on a padded step (later steps stay valid: it must not enter their sums)
     assert displacement_loss(pred, target, valid, dims, beta).item() == 0.0
 
     tok = make_tokenizer(displacement_weight=0.5, align_weight=0.0)

@@ -50,12 +50,12 @@ def check_history(history: str) -> None:
         raise ValueError(f"history: expected one of {list(HISTORIES)}, got {history!r}")
 
 
-@torch.no_grad()
 def pad_tail(actions: np.ndarray, tail_steps: int) -> np.ndarray:
     """(T, D) -> (T + tail_steps, D): the last action repeated, as LeRobot pads past an episode's end."""
     return np.concatenate([actions, np.repeat(actions[-1:], tail_steps, axis=0)])
 
 
+@torch.no_grad()
 def reconstruct_episode(
     tokenizer: ActionTokenizer, actions: np.ndarray, n_action_steps: int, history: str = "executed"
 ) -> tuple[np.ndarray, float]:

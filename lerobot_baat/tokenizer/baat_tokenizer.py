@@ -18,7 +18,7 @@ from torch import Tensor, nn
 from lerobot_baat.tokenizer.alignment import alignment_loss, select_alignment_pairs
 from lerobot_baat.tokenizer.base import ActionTokenizer, normalization_from_actions, read_tokenizer_config
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
-from lerobot_baat.tokenizer.decoder import make_decoder
+from lerobot_baat.tokenizer.decoder import make_decoder, masked_smooth_l1
 from lerobot_baat.tokenizer.encoder import ENCODER_BACKBONES
 from lerobot_baat.tokenizer.fsq import FSQ
 
@@ -51,17 +51,14 @@ def displacement_loss(pred: Tensor, target: Tensor, valid: Tensor | None, dims: 
     """Smooth-L1 between the running sums sum_{k<=h} of predicted and true normalized actions on `dims`.
 
     pred, target: (B, H, D) normalized; valid: (B, H) bool or None. Padded steps add no error to the sums
-    and are left out of the mean. On velocity commands the running sum is the displacement the chunk
-    commands so far, so this weighs an error by how long it persists in position."""
+    and are left out of the mean (`masked_smooth_l1`, the mean of eq. 5). On velocity commands the running
+    sum is the displacement the chunk commands so far, so this weighs an error by how long it persists."""
     err = pred[..., dims] - target[..., dims]  # (B, H, d)
-    if valid is not None:
-        err = err * valid.unsqueeze(-1).to(err.dtype)
+    mask = None if valid is None else valid.unsqueeze(-1).expand_as(err)
+    if mask is not None:
+        err = torch.where(mask, err, torch.zeros_like(err))
     drift = torch.cumsum(err, dim=1)  # (B, H, d)
-    per_elem = nn.functional.smooth_l1_loss(drift, torch.zeros_like(drift), beta=beta, reduction="none")
-    if valid is None:
-        return per_elem.mean()
-    w = valid.unsqueeze(-1).expand_as(per_elem).to(per_elem.dtype)
-    return (per_elem * w).sum() / w.sum().clamp_min(1.0)
+    return masked_smooth_l1(drift, torch.zeros_like(drift), mask, beta)
 
 
 def drop_history(history_mask: Tensor, p: float) -> Tensor:

@@ -16,6 +16,7 @@ from lerobot_baat.benchmark.compare.settings import (
     DIFFUSION_FLAGS,
     EXEC_STEPS,
     MLP_BC_FLAGS,
+    REPLAY_TAIL_STEPS,
     RUN_ORDER,
     TOKENIZER_KIND,
     TRAINED_KIND,
@@ -24,9 +25,6 @@ from lerobot_baat.benchmark.compare.settings import (
 )
 
 logger = logging.getLogger("compare_metaworld")
-
-# Replays also count success within this many more steps of the padded demonstration (replay_sr --tail_steps).
-REPLAY_TAIL_STEPS = 8
 
 def cli(name: str) -> str:
     local = Path(sys.executable).parent / name

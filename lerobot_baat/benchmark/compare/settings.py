@@ -68,6 +68,8 @@ TOKENIZER_KIND = {"baat_bin": "bin", "baat_fast": "fast"}
 TRAINED_KIND = {"baat_oat": "oat"}
 # Every method that is BAAT's AR policy on a tokenizer of its own (a tokenizer stage, baat's recipe).
 AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND, *TRAINED_KIND)
+# Replays also count success within this many more steps of the padded demonstration (replay_sr --tail_steps).
+REPLAY_TAIL_STEPS = 8
 # Our replanning rows: the same policy executing 8 of its 20 steps before replanning (twice as often).
 EXEC_STEPS = {"baat_exec8": 8, "act_exec8": 8}
 # The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
