@@ -340,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     args.methods = ",".join(methods)
     s = compare.resolve_settings(args)
     dataset = compare.check_eval_seeds(s)
-    env, commands = compare.start_output(s.out)
+    env, commands = compare.start_output(s.out, s.resume)
     pipelines = build_runs(s, args.replay_episodes_per_task)
     logger.info("Tables %s: %d row(s) %s x seeds %s -> %s", ",".join(keys), len(methods), methods, s.seeds, s.out)
     if s.dry_run:

@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
                          "trained tokenizer), got none")
     dataset = compare.check_eval_seeds(s)
     points = build_points(s, grid)
-    env, commands = compare.start_output(s.out)
+    env, commands = compare.start_output(s.out, s.resume)
     logger.info("%d sweep point(s): %s; %d steps at batch %d -> %s", len(points), grid, s.steps, s.batch_size, s.out)
     started = time.strftime("%Y-%m-%dT%H:%M:%S")
     t0 = time.perf_counter()

@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     s = resolve_settings(args)
     dataset = check_eval_seeds(s)
-    env, commands = start_output(s.out)
+    env, commands = start_output(s.out, s.resume)
     pipelines = build_pipelines(s)
     logger.info(
         "%d pipeline(s) (%s x seeds %s), %d steps at batch %d, eval %s x %d episodes from seed %d, %d at a time -> %s",

@@ -60,9 +60,12 @@ def warmup(method: str, steps: int) -> int:
 
 @dataclass
 class Stage:
-    name: str  # tokenizer | train | eval
+    name: str  # tokenizer | replay | train | eval
     cmd: list[str]
     log: Path
+    # What the command writes (inside its run folder): removed before a --resume run repeats the stage, so
+    # a run cut off mid-stage, or one whose earlier stage was repeated, starts that stage clean.
+    outputs: tuple[Path, ...] = ()
 
 
 @dataclass
@@ -88,7 +91,7 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
     run = dataset_flags(s) + [f"--output_dir={run_dir / 'tokenizer'}", f"--seed={seed}", "--device=cpu"]
     if method in TOKENIZER_KIND:  # fitted, not trained: the BAAT preset, steps and lr do not apply
         return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={TOKENIZER_KIND[method]}"],
-                     logs / f"{method}_s{seed}_tokenizer.log")
+                     logs / f"{method}_s{seed}_tokenizer.log", (run_dir / "tokenizer",))
     if method in TRAINED_KIND:  # trained from its kind's preset (which sets the kind): no alignment weight
         cmd += [f"--config_path={s.kind_tokenizer_configs[TRAINED_KIND[method]]}", *run]
     else:
@@ -97,7 +100,7 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
         cmd += [f"--steps={s.tokenizer_steps}", f"--save_freq={s.tokenizer_steps}"]
     if s.lr_tokenizer is not None:
         cmd.append(f"--lr={s.lr_tokenizer}")
-    return Stage("tokenizer", cmd, logs / f"{method}_s{seed}_tokenizer.log")
+    return Stage("tokenizer", cmd, logs / f"{method}_s{seed}_tokenizer.log", (run_dir / "tokenizer",))
 
 
 def tokenizer_dir(s: Settings, method: str, run_dir: Path) -> Path:
@@ -114,7 +117,7 @@ def replay_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path,
            f"--dataset_root={s.dataset_root}", f"--repo_id={s.repo_id}",
            f"--max_episodes_per_task={episodes_per_task}", f"--tail_steps={REPLAY_TAIL_STEPS}",
            f"--out={run_dir / 'replay_sr.json'}"]
-    return Stage("replay", cmd, logs / f"{method}_s{seed}_replay.log")
+    return Stage("replay", cmd, logs / f"{method}_s{seed}_replay.log", (run_dir / "replay_sr.json",))
 
 
 def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
@@ -143,7 +146,7 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     if method in EXEC_STEPS:
         cmd = [c for c in cmd if not c.startswith("--policy.n_action_steps=")]
         cmd.append(f"--policy.n_action_steps={EXEC_STEPS[method]}")
-    return Stage("train", cmd, logs / f"{method}_s{seed}_train.log")
+    return Stage("train", cmd, logs / f"{method}_s{seed}_train.log", (run_dir / "train", run_dir / "token_cache"))
 
 
 def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
@@ -161,7 +164,7 @@ def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -
         "--eval.use_async_envs=false", f"--seed={s.eval_seed}",
         f"--output_dir={run_dir / 'eval'}",
     ]
-    return Stage("eval", cmd, logs / f"{method}_s{seed}_eval.log")
+    return Stage("eval", cmd, logs / f"{method}_s{seed}_eval.log", (run_dir / "eval",))
 
 
 def build_pipelines(s: Settings) -> list[Pipeline]:

@@ -4,11 +4,13 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import datetime as dt
 import json
 import logging
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import threading
 import time
@@ -25,11 +27,16 @@ logger = logging.getLogger("compare_metaworld")
 class CommandLog:
     """commands.txt: every command, in launch order, with its working environment."""
 
-    def __init__(self, path: Path, env: dict[str, str]):
+    def __init__(self, path: Path, env: dict[str, str], append: bool = False):
         self.path = path
         self.lock = threading.Lock()
         header = " ".join(f"{k}={shlex.quote(v)}" for k, v in env.items())
-        path.write_text(f"# environment of every command: {header}\n# cwd: {REPO_ROOT}\n")
+        text = f"# environment of every command: {header}\n# cwd: {REPO_ROOT}\n"
+        if append and path.exists():
+            with path.open("a") as f:
+                f.write(f"# --resume at {dt.datetime.now().isoformat(timespec='seconds')}\n{text}")
+        else:
+            path.write_text(text)
 
     def add(self, cmd: list[str], note: str) -> None:
         with self.lock, self.path.open("a") as f:
@@ -56,6 +63,75 @@ def run_stage(stage: Stage, env: dict[str, str], commands: CommandLog, tag: str)
     if proc.returncode != 0:
         raise RuntimeError(f"{tag} {stage.name} failed (exit {proc.returncode}); log {stage.log}:\n{log_tail(stage.log)}")
     return wall, usage.ru_utime + usage.ru_stime
+
+
+def stamp_path(run_dir: Path, stage: Stage) -> Path:
+    """Where a finished stage records its command and times: ``run_dir/stages/<stage>.json``."""
+    return run_dir / "stages" / f"{stage.name}.json"
+
+
+def write_stamp(run_dir: Path, stage: Stage, wall: float, cpu: float) -> None:
+    path = stamp_path(run_dir, stage)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"cmd": stage.cmd, "wall_s": wall, "cpu_s": cpu,
+                               "finished": dt.datetime.now().isoformat(timespec="seconds")}, indent=2))
+    tmp.replace(path)
+
+
+def finished_stage(run_dir: Path, stage: Stage, tag: str) -> dict | None:
+    """The stamp of a stage that finished in ``run_dir`` with this very command; None if it did not finish.
+    A stage that finished with another command is an error: its outputs answer a different question."""
+    path = stamp_path(run_dir, stage)
+    if not path.is_file():
+        return None
+    done = json.loads(path.read_text())
+    if done["cmd"] != stage.cmd:
+        raise ValueError(
+            f"--resume: {tag} {stage.name} finished in {run_dir} with another command ({path}); expected "
+            f"{shlex.join(stage.cmd)!r}, got {shlex.join(done['cmd'])!r}; use a new --out"
+        )
+    return done
+
+
+def clear_outputs(run_dir: Path, stage: Stage, tag: str) -> None:
+    """Remove a stage's stamp and outputs before it runs again (a cut-off run's partial files, or outputs
+    made from an earlier stage that has just been repeated)."""
+    stamp_path(run_dir, stage).unlink(missing_ok=True)
+    for path in stage.outputs:
+        if not path.resolve().is_relative_to(run_dir.resolve()):
+            raise ValueError(f"{tag} {stage.name}: expected outputs inside {run_dir}, got {path}")
+        if path.is_dir():
+            logger.warning("[%s] %s: removing the earlier %s", tag, stage.name, path)
+            shutil.rmtree(path)
+        elif path.exists():
+            logger.warning("[%s] %s: removing the earlier %s", tag, stage.name, path)
+            path.unlink()
+
+
+def run_stages(p: Pipeline, env: dict[str, str], commands: CommandLog, resume: bool, walls: dict[str, float],
+               cpus: dict[str, float], bar: tqdm | None = None) -> None:
+    """Run a pipeline's stages in order, filling ``walls`` / ``cpus`` (seconds per stage, as they finish).
+    Each finished stage leaves a stamp; with ``resume``, the leading stages whose stamp has the same command
+    are reused (their recorded times), and from the first stage that runs, every later one runs too (its
+    inputs may have changed)."""
+    repeat = not resume
+    for stage in p.stages:
+        done = None if repeat else finished_stage(p.run_dir, stage, p.label)
+        if done is not None:
+            walls[stage.name], cpus[stage.name] = done["wall_s"], done["cpu_s"]
+            commands.add(stage.cmd, f"{p.label} {stage.name} (reused: finished {done['finished']})")
+            logger.info("[%s] %s: reused (finished %s)", p.label, stage.name, done["finished"])
+        else:
+            if resume:
+                clear_outputs(p.run_dir, stage, p.label)
+            repeat = True
+            logger.info("[%s] %s ...", p.label, stage.name)
+            walls[stage.name], cpus[stage.name] = run_stage(stage, env, commands, p.label)
+            write_stamp(p.run_dir, stage, walls[stage.name], cpus[stage.name])
+            logger.info("[%s] %s done in %.0f s (%.0f s CPU)", p.label, stage.name, walls[stage.name], cpus[stage.name])
+        if bar is not None:
+            bar.update(1)
 
 
 def parse_train_log(path: Path) -> dict:
@@ -86,11 +162,7 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
     cpus: dict[str, float] = {}
     try:
         p.run_dir.mkdir(parents=True, exist_ok=True)
-        for stage in p.stages:
-            logger.info("[%s] %s ...", tag, stage.name)
-            walls[stage.name], cpus[stage.name] = run_stage(stage, env, commands, tag)
-            logger.info("[%s] %s done in %.0f s (%.0f s CPU)", tag, stage.name, walls[stage.name], cpus[stage.name])
-            bar.update(1)
+        run_stages(p, env, commands, s.resume, walls, cpus, bar)
         per_task = load_eval_info(p.run_dir / "eval", s.tasks, s.embodiment)
         info = json.loads(find_eval_info(p.run_dir / "eval").read_text())["overall"]
         rates = [v["success_rate"] for v in per_task.values()]
@@ -145,13 +217,14 @@ def tokenizer_result_fields(metrics: dict) -> dict:
     return out
 
 
-def start_output(out: Path) -> tuple[dict[str, str], CommandLog]:
-    """Create ``out`` and ``out/logs``; the subprocesses' environment and the commands.txt log."""
-    out.mkdir(parents=True)
-    (out / "logs").mkdir()
+def start_output(out: Path, resume: bool = False) -> tuple[dict[str, str], CommandLog]:
+    """Create ``out`` and ``out/logs`` (with ``resume``, they may exist: commands.txt is appended to); the
+    subprocesses' environment and the commands.txt log."""
+    out.mkdir(parents=True, exist_ok=resume)
+    (out / "logs").mkdir(exist_ok=resume)
     env = {**os.environ, **SUBPROCESS_ENV}
     env.setdefault("MUJOCO_GL", "egl")
-    return env, CommandLog(out / "commands.txt", {**SUBPROCESS_ENV, "MUJOCO_GL": env["MUJOCO_GL"]})
+    return env, CommandLog(out / "commands.txt", {**SUBPROCESS_ENV, "MUJOCO_GL": env["MUJOCO_GL"]}, append=resume)
 
 
 def run_pipelines(runs: list[tuple[Settings, Pipeline]], jobs: int, env: dict[str, str], commands: CommandLog,

@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--embodiment", help="metaworld or aloha: must match the dataset's recorder (default: the dataset's)")
     p.add_argument("--tasks", help="evaluation tasks. metaworld: names, comma list, mt10/mt50, ... (default mt50); "
                                    "aloha: one of transfer_cube, insertion (default transfer_cube)")
-    p.add_argument("--out", required=True, type=Path, help="output folder (must not exist)")
+    p.add_argument("--out", required=True, type=Path, help="output folder (must not exist, unless --resume)")
     p.add_argument("--preset", default="cpu",
                    help=f"default steps, batch, episodes: {({e: sorted(v) for e, v in PRESETS.items()})}")
     p.add_argument("--methods", default=",".join(DEFAULT_METHODS), help=f"comma list among {','.join(METHODS)}")
@@ -170,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{method.replace('_', '-')}-tokenizer", type=Path,
                        help=f"reuse this trained tokenizer for {method} (skips its tokenizer training and its cost)")
     p.add_argument("--dry-run", action="store_true", help="check inputs and write commands.txt without running")
+    p.add_argument("--resume", action="store_true",
+                   help="--out may be an earlier harness output: a stage that finished there with the same command "
+                        "(runs/<method>/seed<S>/stages/<stage>.json) is reused, every other stage runs")
     return p
 
 
@@ -201,6 +204,7 @@ class Settings:
     # kind -> its tokenizer preset file, for the TRAINED_KIND methods that train one here
     kind_tokenizer_configs: dict[str, Path] = field(default_factory=dict)
     dry_run: bool = False
+    resume: bool = False  # reuse the stages that finished in `out` with the same command
 
     @property
     def eval_seeds(self) -> list[int]:
@@ -262,8 +266,12 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     for m, lr in lrs.items():
         if not lr > 0:
             raise ValueError(f"--lr-{m.replace('_', '-')}: expected a value > 0, got {lr}")
-    if args.out.exists():
-        raise FileExistsError(f"--out: expected a folder that does not exist yet, got existing {str(args.out)!r}")
+    if args.out.exists() and not args.resume:
+        raise FileExistsError(f"--out: expected a folder that does not exist yet (or --resume), got existing "
+                              f"{str(args.out)!r}")
+    if args.resume and args.out.exists() and not (args.out / "commands.txt").is_file():
+        raise FileNotFoundError(f"--resume: expected --out to be an earlier harness output (with commands.txt), "
+                                f"got {str(args.out)!r}")
     tokenizers = {}
     for method in AR_METHODS:
         path = getattr(args, f"{method}_tokenizer", None)
@@ -290,7 +298,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         eval_episodes=episodes, eval_batch_size=eval_batch, eval_seed=args.eval_seed,
         episode_length=episode_length, num_workers=num_workers, jobs=args.jobs, lrs=lrs,
         lr_tokenizer=args.lr_tokenizer, tokenizer_config=tok_cfg, baat_config=baat_cfg, tokenizers=tokenizers,
-        kind_tokenizer_configs=kind_cfgs, dry_run=args.dry_run,
+        kind_tokenizer_configs=kind_cfgs, dry_run=args.dry_run, resume=args.resume,
     )
 
 
