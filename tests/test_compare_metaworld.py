@@ -4,6 +4,7 @@ commands they would run (the full runs are documented commands, see the README; 
 ~5 minutes)."""
 
 import importlib
+import json
 import shlex
 
 import pytest
@@ -265,3 +266,67 @@ def test_a_missing_metaworld_preset_file_is_an_error(compare, demos, tmp_path, m
     (configs / "tokenizer_smoke.yaml").write_text("steps: 1\n")
     with pytest.raises(FileNotFoundError, match="no BAAT policy preset baat_metaworld_smoke.yaml"):
         compare.main(args_for(demos, tmp_path / "b", "--methods", "baat", "--dry-run"))
+
+
+def _counting_pipeline(tmp_path, b_text="b"):
+    """A 3-stage pipeline of tiny python commands: each appends its name to calls.txt (with a * when its output
+    was already there) and writes its output."""
+    import sys
+
+    from lerobot_baat.benchmark.compare.commands import Pipeline, Stage
+
+    run = tmp_path / "runs" / "m" / "seed1"
+    run.mkdir(parents=True, exist_ok=True)
+    calls = tmp_path / "calls.txt"
+
+    def stage(name, text):
+        out = run / f"{name}.out"
+        code = (f"import pathlib; c = pathlib.Path({str(calls)!r}); o = pathlib.Path({str(out)!r}); "
+                f"c.write_text((c.read_text() if c.exists() else '') + {name!r} + ('*' if o.exists() else '')); "
+                f"o.write_text({text!r})")
+        return Stage(name, [sys.executable, "-c", code], tmp_path / f"{name}.log", (out,))
+
+    return Pipeline("m", 1, run, [stage("a", "a"), stage("b", b_text), stage("c", "c")]), calls
+
+
+def test_resume_reuses_finished_stages_and_repeats_from_the_first_missing_one(tmp_path):
+    from lerobot_baat.benchmark.compare.running import CommandLog, run_stages
+
+    log = CommandLog(tmp_path / "commands.txt", {})
+    p, calls = _counting_pipeline(tmp_path)
+    run_stages(p, {}, log, False, {}, {})
+    assert calls.read_text() == "abc"
+    walls, cpus = {}, {}
+    run_stages(p, {}, log, True, walls, cpus)  # everything finished: nothing runs, the recorded times come back
+    assert calls.read_text() == "abc"
+    stamp = json.loads((p.run_dir / "stages" / "a.json").read_text())
+    assert walls["a"] == stamp["wall_s"] and cpus["a"] == stamp["cpu_s"]
+    assert "m seed 1 a (reused" in log.path.read_text()
+    # b cut off: b and everything after it run again, and c's earlier output is gone before c runs.
+    (p.run_dir / "stages" / "b.json").unlink()
+    run_stages(p, {}, log, True, {}, {})
+    assert calls.read_text() == "abcbc"  # no *: b's and c's earlier outputs were removed before they ran
+    assert (p.run_dir / "stages" / "b.json").is_file()
+    # without --resume every stage runs, stamps or not (a new --out has no earlier outputs)
+    run_stages(p, {}, log, False, {}, {})
+    assert calls.read_text() == "abcbca*b*c*"
+
+
+def test_resume_refuses_a_stage_that_finished_with_another_command(tmp_path):
+    from lerobot_baat.benchmark.compare.running import CommandLog, run_stages
+
+    log = CommandLog(tmp_path / "commands.txt", {})
+    p, calls = _counting_pipeline(tmp_path)
+    run_stages(p, {}, log, False, {}, {})
+    changed, _ = _counting_pipeline(tmp_path, b_text="B")
+    with pytest.raises(ValueError, match="--resume: m seed 1 b finished .* with another command"):
+        run_stages(changed, {}, log, True, {}, {})
+    assert calls.read_text() == "abc" and (p.run_dir / "b.out").read_text() == "b"  # nothing ran, nothing removed
+
+
+def test_resume_needs_an_earlier_harness_output(compare, demos, tmp_path):
+    (tmp_path / "other").mkdir()
+    with pytest.raises(FileNotFoundError, match="--resume: expected --out to be an earlier harness output"):
+        compare.main(args_for(demos, tmp_path / "other", "--resume"))
+    with pytest.raises(FileExistsError, match=r"--out: .*\(or --resume\)"):
+        compare.main(args_for(demos, tmp_path / "other"))
