@@ -16,7 +16,8 @@ whose slots after the end token are padding).
 
 Generation uses a key/value cache: the first pass processes the prefix and BOS, then one slot token per
 step. The cached and uncached paths run the same blocks with the same attention code; only the rows of
-the boolean mask and the source of the keys/values differ. An optional `constraint` (a tokenizer's
+the boolean mask and the source of the keys/values differ (a step's single new slot token, whose mask row is
+all True, runs without one). Generation applies the M heads as one stacked matmul (`_stacked_heads`). An optional `constraint` (a tokenizer's
 `decoding_constraint`, e.g. `FastDecodingConstraint`) restricts the labels each slot may take
 (`allowed(slot)` -> M (B, K_m) bool masks or None), is told the labels picked (`update(labels)`), and ends
 generation early once `done`, filling the remaining slots with its `pad_label`.
@@ -249,7 +250,10 @@ class FactorizedARTransformer(nn.Module):
 
     def _run(self, x: Tensor, start: int, prefix_len: int, cache: KVCache | None) -> Tensor:
         """Run the blocks on tokens at positions [start, start + T); (B, T, d) -> (B, T, d)."""
-        mask = self._mask(prefix_len, start, x.shape[1], x.device)
+        # One new slot token with a cache sees every key so far (its mask row is all True): no mask, which
+        # spares building it and SDPA's conversion of it at each generation step.
+        one_new_slot = cache is not None and x.shape[1] == 1 and start >= prefix_len
+        mask = None if one_new_slot else self._mask(prefix_len, start, x.shape[1], x.device)
         x = self.emb_drop(x)
         for i, block in enumerate(self.blocks):
             x = block(x, mask, cache, i)
@@ -260,6 +264,21 @@ class FactorizedARTransformer(nn.Module):
     def _logits(self, h: Tensor) -> list[Tensor]:
         """(..., d) -> M tensors (..., K_m)."""
         return [head(h) for head in self.heads]
+
+    def _stacked_heads(self) -> tuple[Tensor, Tensor]:
+        """The M heads as one (M * K_max, d) linear map for generation, factor m's rows padded from K_m to
+        K_max with zero weights and a -inf bias: one matmul per step, and the padded labels never win."""
+        k_max = max(self.levels)
+        weight = self.heads[0].weight.new_zeros(self.num_factors, k_max, self.d_model)
+        bias = self.heads[0].bias.new_full((self.num_factors, k_max), float("-inf"))
+        for m, head in enumerate(self.heads):
+            weight[m, : head.out_features] = head.weight
+            bias[m, : head.out_features] = head.bias
+        return weight.flatten(0, 1), bias.flatten()
+
+    def _stacked_logits(self, h: Tensor, stacked: tuple[Tensor, Tensor]) -> Tensor:
+        """(B, d) -> (B, M, K_max) float logits; -inf beyond K_m (the same numbers as `_logits`)."""
+        return F.linear(h, *stacked).view(h.shape[0], self.num_factors, -1).float()
 
     def _teacher_forced_tokens(self, prefix: Tensor, labels: Tensor) -> Tensor:
         """(B, P, d), (B, L, M) -> (B, P + L, d) input tokens."""
@@ -352,26 +371,26 @@ class FactorizedARTransformer(nn.Module):
 
     # ------------------------------------------------------------------------------------- generation
     def _pick(
-        self, h: Tensor, temperature: float, top_k: int | None, generator: torch.Generator | None,
-        allowed: list[Tensor] | None = None,
+        self, h: Tensor, stacked: tuple[Tensor, Tensor], temperature: float, top_k: int | None,
+        generator: torch.Generator | None, allowed: list[Tensor] | None = None,
     ) -> Tensor:
         """(B, d) slot output -> (B, M) labels, each factor chosen independently from its head (among the
-        `allowed` (B, K_m) labels of each factor when given)."""
-        out = []
-        for m, lg in enumerate(self._logits(h)):  # (B, K_m)
-            lg = lg.float()
-            if allowed is not None:
-                lg = lg.masked_fill(~allowed[m], float("-inf"))
-            if temperature == 0.0:
-                out.append(lg.argmax(-1))
-                continue
-            lg = lg / temperature
-            if top_k is not None and top_k < lg.shape[-1]:
-                kth = lg.topk(top_k, dim=-1).values[:, -1:]  # (B, 1)
-                lg = lg.masked_fill(lg < kth, float("-inf"))
-            probs = lg.softmax(-1)  # (B, K_m)
-            out.append(torch.multinomial(probs, 1, generator=generator).squeeze(-1))
-        return torch.stack(out, dim=-1)  # (B, M)
+        `allowed` (B, K_m) labels of each factor when given); `stacked` is `_stacked_heads()`."""
+        lg = self._stacked_logits(h, stacked)  # (B, M, K_max)
+        if allowed is not None:
+            keep = torch.zeros_like(lg, dtype=torch.bool)
+            for m, a in enumerate(allowed):
+                keep[:, m, : a.shape[-1]] = a
+            lg = lg.masked_fill(~keep, float("-inf"))
+        if temperature == 0.0:
+            return lg.argmax(-1)
+        lg = lg / temperature
+        if top_k is not None and top_k < lg.shape[-1]:
+            # The k-th largest of factor m is -inf when top_k >= K_m (padding): nothing of it is dropped.
+            kth = lg.topk(top_k, dim=-1).values[..., -1:]  # (B, M, 1)
+            lg = lg.masked_fill(lg < kth, float("-inf"))
+        probs = lg.softmax(-1).flatten(0, 1)  # (B * M, K_max)
+        return torch.multinomial(probs, 1, generator=generator).view(h.shape[0], self.num_factors)
 
     @torch.no_grad()
     def generate(
@@ -408,9 +427,10 @@ class FactorizedARTransformer(nn.Module):
         bos = (self.bos.to(prefix.dtype) + self.slot_pos[0]).expand(b, 1, d)  # (B, 1, d)
         x = torch.cat([prefix + self.prefix_pos[:p], bos], dim=1)  # (B, P + 1, d)
         h = self._run(x, start=0, prefix_len=p, cache=cache)[:, -1]  # (B, d)
+        stacked = self._stacked_heads()
         for slot in range(self.num_slots):
             allowed = constraint.allowed(slot) if constraint is not None else None
-            labels[:, slot] = self._pick(h, temperature, top_k, generator, allowed)  # (B, M)
+            labels[:, slot] = self._pick(h, stacked, temperature, top_k, generator, allowed)  # (B, M)
             if constraint is not None:
                 constraint.update(labels[:, slot])
                 if constraint.done:  # every row has ended: the rest is padding
