@@ -16,10 +16,11 @@ import logging
 import os
 import platform
 import statistics
-import time
 from pathlib import Path
 
 import torch
+
+from lerobot_baat.benchmark.latency import timed
 
 logger = logging.getLogger("benchmark_inference")
 
@@ -92,19 +93,6 @@ def obs(args, device, g):
         "observation.environment_state": torch.randn(1, args.env_dim, generator=g).to(device),
         "task": ["reach the target"],
     }
-
-
-def sync(device: str) -> None:
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
-
-
-def timed(fn, device: str) -> float:
-    sync(device)
-    t0 = time.perf_counter()
-    fn()
-    sync(device)
-    return (time.perf_counter() - t0) * 1000
 
 
 @torch.no_grad()

@@ -61,6 +61,11 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
         assert {"--steps=7", "--batch_size=5", "--policy.device=cpu", "--policy.push_to_hub=false"} <= set(c)
     for c in evals:
         assert {"--seed=500", "--eval.n_episodes=3", "--env.type=metaworld_state", "--env.task=reach-v3"} <= set(c)
+    # After each evaluation, the latency of the very checkpoint it evaluated (batch 1, one thread).
+    latencies = [c for c in cmds if "lerobot_baat.benchmark.latency" in c]
+    assert [next(a for a in c if a.startswith("--policy_path=")).split("=", 1)[1] for c in latencies] == [
+        next(a for a in c if a.startswith("--policy.path=")).split("=", 1)[1] for c in evals]
+    assert all("--threads=1" in c for c in latencies)
     assert sorted(c for t in tokenizers for c in t if c.startswith("--tokenizer.align_weight")) == [
         "--tokenizer.align_weight=0.0", "--tokenizer.align_weight=0.0",
         "--tokenizer.align_weight=0.1", "--tokenizer.align_weight=0.1",

@@ -167,6 +167,16 @@ def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -
     return Stage("eval", cmd, logs / f"{method}_s{seed}_eval.log", (run_dir / "eval",))
 
 
+def latency_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
+    """The trained checkpoint's per-chunk and per-step inference latency at batch 1, on the dataset's
+    observations, with its saved processors (lerobot_baat.benchmark.latency) into ``run_dir/latency.json``."""
+    cmd = [sys.executable, "-m", "lerobot_baat.benchmark.latency",
+           f"--policy_path={run_dir / 'train' / 'checkpoints' / 'last' / 'pretrained_model'}",
+           f"--dataset_root={s.dataset_root}", f"--repo_id={s.repo_id}", "--threads=1",
+           f"--out={run_dir / 'latency.json'}"]
+    return Stage("latency", cmd, logs / f"{method}_s{seed}_latency.log", (run_dir / "latency.json",))
+
+
 def build_pipelines(s: Settings) -> list[Pipeline]:
     logs = s.out / "logs"
     pipelines = []
@@ -176,6 +186,7 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
             p = Pipeline(method, seed, run_dir)
             if method in AR_METHODS and method not in s.tokenizers:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
-            p.stages += [train_stage(s, method, seed, run_dir, logs), eval_stage(s, method, seed, run_dir, logs)]
+            p.stages += [train_stage(s, method, seed, run_dir, logs), eval_stage(s, method, seed, run_dir, logs),
+                         latency_stage(s, method, seed, run_dir, logs)]
             pipelines.append(p)
     return pipelines

@@ -51,7 +51,7 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
             entry["std_success"] = (sum((m - entry["mean_success"]) ** 2 for m in means) / len(means)) ** 0.5
             for key in ("train_wall_s", "tokenizer_wall_s", "policy_train_wall_s", "eval_wall_s", "tokenizer_cpu_s",
                         "policy_train_cpu_s", "eval_cpu_s", "update_s_per_step", "data_s_per_step",
-                        "eval_s_per_episode", "last_logged_loss"):
+                        "eval_s_per_episode", "last_logged_loss", "chunk_latency_ms", "step_latency_ms"):
                 vals = [p.result[key] for p in ok if p.result.get(key) is not None]
                 entry[key] = sum(vals) / len(vals) if vals else None
             entry["num_total_params"] = ok[0].result.get("num_total_params")
@@ -146,17 +146,22 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     lines += ["", (
         "Costs. Wall times grow with other load on the machine; CPU times (user + system of each command, "
         "1 torch thread) are what an idle core needs. Per step: lerobot-train's own log (model update / data "
-        "loading, wall). Per episode: lerobot-eval's rollout time (wall)."
+        "loading, wall). Per episode: lerobot-eval's rollout time (wall). Latency (lerobot_baat.benchmark.latency, "
+        "batch 1, 1 thread, the trained checkpoint with its processors on the dataset's observations, wall, so "
+        "it grows with load too): a fresh chunk (the first step after a reset, median) and the mean per control "
+        "step (replanning every n_action_steps)."
     ), "",
-              "| method | tokenizer CPU | train CPU | CPU s/step | update s/step | data s/step | eval CPU | eval s/episode |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|"]
+              ("| method | tokenizer CPU | train CPU | CPU s/step | update s/step | data s/step | eval CPU | eval s/episode "
+               "| chunk latency (ms) | per step (ms) |"),
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for method, e in methods.items():
         if "mean_success" in e:
             lines.append(
                 f"| {method} | {fmt_s(e.get('tokenizer_cpu_s') or None)} | {fmt_s(e.get('policy_train_cpu_s'))} "
                 f"| {e['policy_train_cpu_s'] / e['steps']:.3f} | {fmt_num(e, 'update_s_per_step', 3)} "
                 f"| {fmt_num(e, 'data_s_per_step', 3)} | {fmt_s(e.get('eval_cpu_s'))} "
-                f"| {fmt_num(e, 'eval_s_per_episode', 2)} |"
+                f"| {fmt_num(e, 'eval_s_per_episode', 2)} | {fmt_num(e, 'chunk_latency_ms', 1)} "
+                f"| {fmt_num(e, 'step_latency_ms', 2)} |"
             )
     lines += ["", "Per-task success rates: results.md / results.png. Commands: commands.txt.", ""]
     path.write_text("\n".join(lines))

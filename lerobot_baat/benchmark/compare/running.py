@@ -191,6 +191,11 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
             p.result["replay_episodes"] = replay["n_episodes"]
             p.result["replay_ground_truth_success_rate"] = replay["ground_truth_replay_success_rate"]
             p.result["replay_success_rate_tail"] = replay.get("replay_success_rate_tail")
+        if any(st.name == "latency" for st in p.stages):  # latency_stage's output
+            latency = json.loads((p.run_dir / "latency.json").read_text())
+            p.result["chunk_latency_ms"] = latency["chunk_ms"]
+            p.result["step_latency_ms"] = latency["step_ms"]
+            p.result["latency_load_avg"] = latency["load_avg"]
         logger.info("[%s] mean success %.1f%%", tag, 100 * p.result["mean_success"])
     except Exception as err:  # noqa: BLE001  (keep the other pipelines going; reported in the table)
         p.error = str(err)

@@ -1,0 +1,76 @@
+"""The inference-latency measurement of a trained checkpoint (`lerobot_baat.benchmark.latency`, the comparison
+harness's `latency` stage): what it times, on a fake clock, and its CLI on a saved LeRobot policy."""
+
+import json
+from types import SimpleNamespace
+
+import pytest
+
+from lerobot_baat.benchmark import latency
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class ChunkingPolicy:
+    """Plans a chunk of 4 when its queue is empty (10 ms) and pops one action per step (1 ms), on `clock`."""
+
+    def __init__(self, clock: FakeClock):
+        self.config = SimpleNamespace(device="cpu", n_action_steps=4)
+        self.clock = clock
+        self.queue = 0
+
+    def reset(self):
+        self.queue = 0
+
+    def select_action(self, batch):
+        if self.queue == 0:
+            self.clock.t += 0.010
+            self.queue = 4
+        self.clock.t += 0.001
+        self.queue -= 1
+        return batch
+
+
+def test_a_fresh_chunk_follows_a_reset_and_steps_replan_every_n_action_steps():
+    clock = FakeClock()
+    policy = ChunkingPolicy(clock)
+    calls = []
+    pre = post = lambda x: calls.append(x) or x  # noqa: E731  (the processors run at every step)
+    out = latency.measure(policy, pre, post, [{"i": i} for i in range(6)], repeats=5, clock=clock)
+    assert out["chunk_ms"] == pytest.approx(11.0)  # plan + pop, every repeat after a reset
+    assert out["step_ms"] == pytest.approx((11 + 1 + 1 + 1 + 11 + 1) / 6)  # from a reset: a new chunk at steps 0, 4
+    assert out["steps"] == 6 and out["repeats"] == 5 and out["n_action_steps"] == 4
+    assert len(calls) == 2 * (1 + 5 + 6)  # warm-up, repeats, steps: pre and post each time
+    with pytest.raises(ValueError, match="repeats: expected an integer >= 1, got 0"):
+        latency.measure(policy, pre, post, [{}], repeats=0, clock=clock)
+
+
+def test_cli_times_a_saved_checkpoint_with_its_processors(tiny_dataset, tmp_path):
+    from lerobot.datasets import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy, make_policy_config, make_pre_post_processors
+
+    repo_id, root = tiny_dataset
+    cfg = make_policy_config("mlp_bc", device="cpu", push_to_hub=False, hidden_dims=(16,))
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    policy = make_policy(cfg, ds_meta=meta)
+    pre, post = make_pre_post_processors(cfg, dataset_stats=meta.stats)
+    model = tmp_path / "pretrained_model"
+    for obj in (policy, pre, post):
+        obj.save_pretrained(model)
+    out = tmp_path / "latency.json"
+    args = [f"--dataset_root={root}", f"--repo_id={repo_id}", f"--out={out}", "--steps=7", "--repeats=3"]
+    assert latency.main([f"--policy_path={model}", *args]) == 0
+    result = json.loads(out.read_text())
+    assert result["policy_type"] == "mlp_bc" and result["steps"] == 7 and result["repeats"] == 3
+    assert result["n_action_steps"] is None and result["batch_size"] == 1  # a single-step policy and result["threads"] == 1
+    assert result["chunk_ms"] > 0 and result["step_ms"] > 0 and len(result["load_avg"]) == 3
+    bad = tmp_path / "nothing_here"
+    with pytest.raises(FileNotFoundError, match="--policy_path: expected a pretrained_model folder"):
+        latency.main([f"--policy_path={bad}", *args[:2], f"--out={tmp_path / 'bad.json'}"])
+    assert not (tmp_path / "bad.json").exists()
