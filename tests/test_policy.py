@@ -408,7 +408,7 @@ def test_cameras_and_state_only_batches():
         ({"n_action_steps": 9}, r"n_action_steps must be in \[1, tokenizer.horizon=8\], got 9"),
         ({"n_action_steps": 0}, r"n_action_steps must be in \[1, tokenizer.horizon=8\], got 0"),
         ({"tokenizer_steps": 0}, "tokenizer_steps must be >= 1 when no tokenizer_path is given, got 0"),
-        ({"decoding": "beam"}, r"decoding must be one of \['greedy', 'sample'\], got 'beam'"),
+        ({"decoding": "beam"}, r"decoding must be one of \['greedy', 'sample', 'expected'\], got 'beam'"),
         ({"temperature": 0.0}, "temperature must be > 0, got 0.0"),
         ({"top_k": 0}, "top_k must be >= 1 or None, got 0"),
         ({"decoder_inference_steps": 0}, "decoder_inference_steps must be >= 1 or None, got 0"),

@@ -374,23 +374,24 @@ class FactorizedARTransformer(nn.Module):
         self, h: Tensor, stacked: tuple[Tensor, Tensor], temperature: float, top_k: int | None,
         generator: torch.Generator | None, allowed: list[Tensor] | None = None,
     ) -> Tensor:
-        """(B, d) slot output -> (B, M) labels, each factor chosen independently from its head (among the
-        `allowed` (B, K_m) labels of each factor when given); `stacked` is `_stacked_heads()`."""
-        lg = self._stacked_logits(h, stacked)  # (B, M, K_max)
+        """(B, d) slot output -> ((B, M) labels, (B, M, K_max) logits), each factor chosen independently from
+        its head (among the `allowed` (B, K_m) labels of each factor when given; the logits are -inf outside
+        them and beyond K_m); `stacked` is `_stacked_heads()`."""
+        logits = self._stacked_logits(h, stacked)  # (B, M, K_max)
         if allowed is not None:
-            keep = torch.zeros_like(lg, dtype=torch.bool)
+            keep = torch.zeros_like(logits, dtype=torch.bool)
             for m, a in enumerate(allowed):
                 keep[:, m, : a.shape[-1]] = a
-            lg = lg.masked_fill(~keep, float("-inf"))
+            logits = logits.masked_fill(~keep, float("-inf"))
         if temperature == 0.0:
-            return lg.argmax(-1)
-        lg = lg / temperature
+            return logits.argmax(-1), logits
+        lg = logits / temperature
         if top_k is not None and top_k < lg.shape[-1]:
             # The k-th largest of factor m is -inf when top_k >= K_m (padding): nothing of it is dropped.
             kth = lg.topk(top_k, dim=-1).values[..., -1:]  # (B, M, 1)
             lg = lg.masked_fill(lg < kth, float("-inf"))
         probs = lg.softmax(-1).flatten(0, 1)  # (B * M, K_max)
-        return torch.multinomial(probs, 1, generator=generator).view(h.shape[0], self.num_factors)
+        return torch.multinomial(probs, 1, generator=generator).view(h.shape[0], self.num_factors), logits
 
     @torch.no_grad()
     def generate(
@@ -400,7 +401,8 @@ class FactorizedARTransformer(nn.Module):
         top_k: int | None = None,
         generator: torch.Generator | None = None,
         constraint=None,
-    ) -> Tensor:
+        return_probs: bool = False,
+    ) -> Tensor | tuple[Tensor, Tensor]:
         """Autoregressively generate all L slots with a KV cache.
 
         The first pass processes the prefix and BOS; each later step processes one slot token (the
@@ -413,8 +415,12 @@ class FactorizedARTransformer(nn.Module):
             top_k: when sampling, keep only the top_k logits of each factor (ties with the k-th kept).
             generator: torch.Generator (on prefix's device) for reproducible sampling.
             constraint: None, or a tokenizer's `decoding_constraint` for this batch (module docstring).
+            return_probs: also return each slot's label distributions p(c_l^(m) | chosen c^{<l}, o)
+                (softmax of the logits at temperature 1, over the allowed labels).
         Returns:
-            labels: (B, L, M) int64 with labels[..., m] in [0, K_m).
+            labels: (B, L, M) int64 with labels[..., m] in [0, K_m); with `return_probs`, also
+            probs: (B, L, M, K_max) float32, summing to 1 over the first K_m entries of factor m, 0 beyond
+            (and 0 for the slots after a constraint's early end).
         """
         self._check_prefix(prefix)
         if not temperature >= 0.0:
@@ -424,13 +430,17 @@ class FactorizedARTransformer(nn.Module):
         b, p, d = prefix.shape
         cache = KVCache(self.n_layers, p + self.num_slots)
         labels = torch.empty(b, self.num_slots, self.num_factors, dtype=torch.long, device=prefix.device)
+        probs = prefix.new_zeros(b, self.num_slots, self.num_factors, max(self.levels), dtype=torch.float32) \
+            if return_probs else None
         bos = (self.bos.to(prefix.dtype) + self.slot_pos[0]).expand(b, 1, d)  # (B, 1, d)
         x = torch.cat([prefix + self.prefix_pos[:p], bos], dim=1)  # (B, P + 1, d)
         h = self._run(x, start=0, prefix_len=p, cache=cache)[:, -1]  # (B, d)
         stacked = self._stacked_heads()
         for slot in range(self.num_slots):
             allowed = constraint.allowed(slot) if constraint is not None else None
-            labels[:, slot] = self._pick(h, stacked, temperature, top_k, generator, allowed)  # (B, M)
+            labels[:, slot], logits = self._pick(h, stacked, temperature, top_k, generator, allowed)  # (B, M)
+            if probs is not None:
+                probs[:, slot] = logits.softmax(-1)
             if constraint is not None:
                 constraint.update(labels[:, slot])
                 if constraint.done:  # every row has ended: the rest is padding
@@ -440,4 +450,4 @@ class FactorizedARTransformer(nn.Module):
                 x = (self._embed_labels(labels[:, slot]).to(prefix.dtype) + self.slot_pos[slot + 1])[:, None]
                 # x: (B, 1, d), the token at position P + slot + 1
                 h = self._run(x, start=p + slot + 1, prefix_len=p, cache=cache)[:, -1]  # (B, d)
-        return labels
+        return (labels, probs) if return_probs else labels

@@ -28,7 +28,7 @@ from lerobot.optim import AdamWConfig
 from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig, reconcile_tokenizer_config
 
-DECODING_MODES = ("greedy", "sample")
+DECODING_MODES = ("greedy", "sample", "expected")
 RTC_HISTORY_MODES = ("first_leftover", "junction", "none")
 
 
@@ -71,7 +71,9 @@ class BAATConfig(PreTrainedConfig):
     dropout: float = 0.1
 
     # ---- decoding at inference ----
-    # "greedy" (argmax per factor) or "sample" (temperature / top-k per factor).
+    # "greedy" (argmax per factor), "sample" (temperature / top-k per factor) or "expected" (the greedy
+    # labels drive the AR chain, and the decoder gets each factor's mean coordinate under its predicted
+    # distribution instead of the argmax level's; kinds with ordered labels: "baat", "oat", "bin").
     decoding: str = "greedy"
     # Softmax temperature when decoding="sample".
     temperature: float = 1.0
@@ -132,6 +134,9 @@ class BAATConfig(PreTrainedConfig):
             )
         if self.decoding not in DECODING_MODES:
             raise ValueError(f"BAATConfig.decoding must be one of {list(DECODING_MODES)}, got {self.decoding!r}")
+        if self.decoding == "expected" and self.tokenizer.kind == "fast":
+            raise ValueError("BAATConfig.decoding='expected' needs a tokenizer kind with ordered labels ('baat', "
+                             "'oat', 'bin'), got tokenizer.kind='fast' (BPE ids have no mean)")
         if self.temperature <= 0:
             raise ValueError(f"BAATConfig.temperature must be > 0, got {self.temperature}")
         if self.top_k is not None and self.top_k < 1:

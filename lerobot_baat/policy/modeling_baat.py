@@ -334,16 +334,28 @@ class BAATPolicy(PreTrainedPolicy):
         self._episode_batch: int | None = None  # number of environments of the current episode
 
     @torch.no_grad()
-    def predict_labels(self, batch: dict, generator: torch.Generator | None = None) -> Tensor:
-        """Observation batch -> labels (B, L, M) by autoregressive decoding (KV cache)."""
+    def predict_labels(self, batch: dict, generator: torch.Generator | None = None,
+                       return_probs: bool = False) -> Tensor | tuple[Tensor, Tensor]:
+        """Observation batch -> labels (B, L, M) by autoregressive decoding (KV cache); with `return_probs`,
+        also each slot's label distributions (B, L, M, K_max) (`FactorizedARTransformer.generate`)."""
         self._check_observation(batch)
         prefix = self._encode_observation(batch)
-        greedy = self.config.decoding == "greedy"
+        greedy = self.config.decoding != "sample"  # "expected" follows the greedy labels
         constraint = self.tokenizer.decoding_constraint(prefix.shape[0], prefix.device, self.config.constrained_decoding)
         return self.ar.generate(
             prefix, temperature=0.0 if greedy else self.config.temperature,
             top_k=None if greedy else self.config.top_k, generator=generator, constraint=constraint,
+            return_probs=return_probs,
         )
+
+    @torch.no_grad()
+    def predict_coords(self, batch: dict, generator: torch.Generator | None = None) -> Tensor:
+        """Observation batch -> the coordinates Z_q (B, L, M) the tokenizer decodes: those of the predicted
+        labels, or with decoding="expected" their mean under each factor's predicted distribution."""
+        if self.config.decoding == "expected":
+            _, probs = self.predict_labels(batch, generator, return_probs=True)
+            return self.tokenizer.expected_coords(probs)
+        return self.tokenizer.labels_to_coords(self.predict_labels(batch, generator))
 
     def supports_rtc(self) -> bool:
         """Real-time chunking needs a tokenizer whose decoding takes a prefix (`supports_prefix`): every
@@ -430,8 +442,7 @@ class BAATPolicy(PreTrainedPolicy):
         """
         self.require_action_statistics("predict actions")
         self.eval()
-        labels = self.predict_labels(batch, generator=kwargs.get("generator"))  # (B, L, M)
-        z_q = self.tokenizer.labels_to_coords(labels)  # (B, L, M)
+        z_q = self.predict_coords(batch, generator=kwargs.get("generator"))  # (B, L, M)
         steps = self.config.decoder_inference_steps
         steer = self.rtc_prefix(prev_chunk_left_over, inference_delay, z_q.shape[0], execution_horizon)
         if steer is None:

@@ -77,6 +77,7 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
 
     card_title = "BAAT action tokenizer"
     supports_prefix = True  # the decoder's sampler inpaints the prefix (ChunkDecoder.sample)
+    ordinal_labels = True  # FSQ levels
 
     def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)

@@ -108,6 +108,9 @@ class ActionTokenizer(nn.Module):
     # first steps follow a given prefix, raw units). A kind that leaves it False cannot be steered, and the
     # policy's `supports_rtc()` says so.
     supports_prefix: bool = False
+    # Whether each factor's labels index ordered values (FSQ levels, bin centres), so that a mean of their
+    # coordinates under a label distribution is a coordinate too (`expected_coords`); False for BPE ids.
+    ordinal_labels: bool = False
 
     def __init_subclass__(cls, kind: str | None = None, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
@@ -226,6 +229,22 @@ class ActionTokenizer(nn.Module):
         if labels.ndim != 3 or tuple(labels.shape[1:]) != expected:
             raise ValueError(f"labels must have shape (B, L, M)=(B, {expected[0]}, {expected[1]}), got {tuple(labels.shape)}")
         return self.coords_from_labels(labels)
+
+    def expected_coords(self, probs: Tensor) -> Tensor:
+        """E_p[r(c)]: per-factor label distributions (B, L, M, K) (K >= every K_m, zero beyond K_m) -> the
+        probability-weighted mean coordinates (B, L, M), instead of the coordinates r(argmax c) of the most
+        likely labels. Only for `ordinal_labels` kinds."""
+        if not self.ordinal_labels:
+            raise ValueError(f"tokenizer kind {self.kind!r}: its labels are not ordered values, so they have no mean "
+                             "coordinate (decoding='expected' needs a kind with ordinal labels: 'baat', 'oat', 'bin')")
+        levels = torch.tensor(self.config.fsq_levels, device=probs.device)  # (M,) K_m
+        b, n_slots, m, k = probs.shape
+        if (n_slots, m) != (self.config.num_slots, len(levels)) or k < int(levels.max()):
+            raise ValueError(f"probs must have shape (B, L={self.config.num_slots}, M={len(levels)}, K>={int(levels.max())}), "
+                             f"got {tuple(probs.shape)}")
+        grid = torch.arange(k, device=probs.device)[:, None, None].minimum(levels - 1)  # (K, 1, M)
+        table = self.coords_from_labels(grid.expand(k, n_slots, m).contiguous())  # (K, L, M): r(label k)
+        return torch.einsum("blmk,klm->blm", probs.float(), table.float())
 
     def decode(self, labels: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
                num_steps: int | None = None, generator: torch.Generator | None = None) -> Tensor:
