@@ -223,3 +223,16 @@ def test_input_validation():
         model.generate(random_prefix(2), temperature=-1.0)
     with pytest.raises(ValueError, match="n_heads"):
         FactorizedARTransformer(LEVELS, L, d_model=30, n_layers=1, n_heads=4, dim_feedforward=8, dropout=0.0)
+
+
+def test_generate_returns_the_label_distributions_it_chose_from():
+    model = make_model().double()
+    prefix = random_prefix(5).double()
+    labels, probs = model.generate(prefix, return_probs=True)
+    assert torch.equal(labels, model.generate(prefix))  # the same greedy labels
+    assert probs.shape == (5, L, len(LEVELS), max(LEVELS)) and probs.dtype == torch.float32
+    torch.testing.assert_close(probs.argmax(-1), labels, rtol=0, atol=0)
+    logits = model(prefix, labels)  # teacher forcing on the chosen labels recomputes every slot's logits
+    for m, k in enumerate(LEVELS):
+        torch.testing.assert_close(probs[..., m, :k], logits[m].softmax(-1).float(), rtol=1e-5, atol=1e-6)
+        assert bool((probs[..., m, k:] == 0).all())  # nothing beyond K_m

@@ -359,3 +359,20 @@ def test_tokenizer_path_of_a_bin_artifact_decides_the_kind(fitted, tmp_path):
     BAATTokenizer(tiny_tokenizer_config(action_dim=D)).save_pretrained(baat_dir)
     with pytest.raises(ValueError, match="tokenizer.kind: given 'bin', tokenizer has 'baat'"):
         BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin"), tokenizer_path=str(baat_dir), n_action_steps=6)
+
+
+def test_expected_coords_are_the_mean_bin_centre_and_fast_has_none():
+    from lerobot_baat.tokenizer.base import make_tokenizer
+
+    tok = make_tokenizer(BAATTokenizerConfig(kind="bin", horizon=4, action_dim=2, num_bins=8))
+    labels = torch.tensor([[[0, 7], [3, 4], [5, 5], [1, 6]]])  # (1, H=4, D=2)
+    one_hot = torch.nn.functional.one_hot(labels, 8).float()
+    torch.testing.assert_close(tok.expected_coords(one_hot), tok.labels_to_coords(labels), rtol=0, atol=0)
+    half = (one_hot + torch.nn.functional.one_hot(labels.clamp(max=6) + 1, 8).float()) / 2  # p = 1/2 on k and k + 1
+    mid = (tok.labels_to_coords(labels) + tok.labels_to_coords(labels.clamp(max=6) + 1)) / 2
+    torch.testing.assert_close(tok.expected_coords(half), mid)
+    with pytest.raises(ValueError, match=r"probs must have shape \(B, L=4, M=2, K>=8\), got \(1, 4, 2, 5\)"):
+        tok.expected_coords(one_hot[..., :5])
+    fast = make_tokenizer(BAATTokenizerConfig(kind="fast", horizon=4, action_dim=2))
+    with pytest.raises(ValueError, match="tokenizer kind 'fast': its labels are not ordered values"):
+        fast.expected_coords(one_hot)

@@ -538,3 +538,23 @@ def test_batch_size_cannot_change_inside_an_episode(tiny_dataset, saved_tokenize
     assert policy.select_action(obs_batch(3)).shape == (3, 4)
     with pytest.raises(ValueError, match="a batch of 1 environments inside an episode of 3"):
         policy.select_action(obs_batch(1))
+
+
+def test_expected_decoding_feeds_the_decoder_the_mean_coordinates(tiny_dataset, saved_tokenizer):
+    from lerobot_baat.policy.configuration_baat import BAATConfig
+    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+
+    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
+    policy, *_ = build(tiny_dataset, cfg)
+    policy.eval()
+    obs, history = obs_batch(3), torch.randn(3, 4)
+    greedy = policy.predict_action_chunk(obs, history=history)
+    labels, probs = policy.predict_labels(obs, return_probs=True)
+    policy.config.decoding = "expected"
+    chunk = policy.predict_action_chunk(obs, history=history)
+    expected = policy.tokenizer.decode_coords(policy.tokenizer.expected_coords(probs), history,
+                                              num_steps=policy.config.decoder_inference_steps)
+    torch.testing.assert_close(chunk, expected, rtol=0, atol=0)
+    assert not torch.allclose(chunk, greedy)  # an untrained policy's distributions are far from one-hot
+    with pytest.raises(ValueError, match="decoding='expected' needs a tokenizer kind with ordered labels"):
+        BAATConfig(decoding="expected", tokenizer=BAATTokenizerConfig(kind="fast"))

@@ -233,3 +233,16 @@ def test_smooth_synthetic_chunks_reconstruct_within_a_fixed_budget():
     test = chunks(512, torch.Generator().manual_seed(99))
     mse = ((tok.decode(tok.encode(test)) - test) ** 2).mean().item()
     assert mse < 0.08, mse
+
+
+def test_expected_coords_of_fsq_labels_are_the_mean_levels():
+    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=4))
+    levels = tok.config.fsq_levels
+    g = torch.Generator().manual_seed(0)
+    labels = torch.stack([torch.randint(0, k, (3, tok.config.num_slots), generator=g) for k in levels], -1)
+    one_hot = torch.nn.functional.one_hot(labels, max(levels)).float()
+    torch.testing.assert_close(tok.expected_coords(one_hot), tok.labels_to_coords(labels), rtol=0, atol=0)
+    upper = torch.minimum(labels + 1, torch.tensor(levels) - 1)
+    mix = 0.25 * one_hot + 0.75 * torch.nn.functional.one_hot(upper, max(levels)).float()
+    torch.testing.assert_close(tok.expected_coords(mix),
+                               0.25 * tok.labels_to_coords(labels) + 0.75 * tok.labels_to_coords(upper))
