@@ -41,7 +41,11 @@ def test_a_fresh_chunk_follows_a_reset_and_steps_replan_every_n_action_steps():
     clock = FakeClock()
     policy = ChunkingPolicy(clock)
     calls = []
-    pre = post = lambda x: calls.append(x) or x  # noqa: E731  (the processors run at every step)
+    def pre(x):  # the processors run at every step
+        calls.append(x)
+        return x
+
+    post = pre
     out = latency.measure(policy, pre, post, [{"i": i} for i in range(6)], repeats=5, clock=clock)
     assert out["chunk_ms"] == pytest.approx(11.0)  # plan + pop, every repeat after a reset
     assert out["step_ms"] == pytest.approx((11 + 1 + 1 + 1 + 11 + 1) / 6)  # from a reset: a new chunk at steps 0, 4

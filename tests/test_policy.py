@@ -549,7 +549,7 @@ def test_expected_decoding_feeds_the_decoder_the_mean_coordinates(tiny_dataset, 
     policy.eval()
     obs, history = obs_batch(3), torch.randn(3, 4)
     greedy = policy.predict_action_chunk(obs, history=history)
-    labels, probs = policy.predict_labels(obs, return_probs=True)
+    _, probs = policy.predict_labels(obs, return_probs=True)
     policy.config.decoding = "expected"
     chunk = policy.predict_action_chunk(obs, history=history)
     expected = policy.tokenizer.decode_coords(policy.tokenizer.expected_coords(probs), history,

@@ -238,7 +238,7 @@ class ActionTokenizer(nn.Module):
             raise ValueError(f"tokenizer kind {self.kind!r}: its labels are not ordered values, so they have no mean "
                              "coordinate (decoding='expected' needs a kind with ordinal labels: 'baat', 'oat', 'bin')")
         levels = torch.tensor(self.config.fsq_levels, device=probs.device)  # (M,) K_m
-        b, n_slots, m, k = probs.shape
+        _, n_slots, m, k = probs.shape
         if (n_slots, m) != (self.config.num_slots, len(levels)) or k < int(levels.max()):
             raise ValueError(f"probs must have shape (B, L={self.config.num_slots}, M={len(levels)}, K>={int(levels.max())}), "
                              f"got {tuple(probs.shape)}")

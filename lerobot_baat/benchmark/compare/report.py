@@ -115,8 +115,8 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
                 f"{r['tokenizer_tokens_per_chunk']:.1f} tokens per chunk (p99 {r['tokenizer_tokens_p99']:g}), "
                 f"{100 * r['tokenizer_malformed_rate']:.2f} percent malformed decodes" for r in rows)
         lines.append(line)
-    for kind, path in meta.get("kind_tokenizer_configs", {}).items():
-        lines.append(f"- {kind} tokenizer: {path}" + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")
+    for kind, config_path in meta.get("kind_tokenizer_configs", {}).items():
+        lines.append(f"- {kind} tokenizer: {config_path}" + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")
                      + (f", lr {s.lr_tokenizer:g}" if s.lr_tokenizer else ""))
     if meta["tokenizer_config"]:
         lines.append(f"- BAAT tokenizer: {meta['tokenizer_config']}"
