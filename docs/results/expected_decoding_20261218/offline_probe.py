@@ -1,4 +1,5 @@
-"""Offline: greedy AR labels -> argmax coords vs probability-weighted coords, decoded chunk error vs the demo's chunk."""
+"""Run as: python docs/results/expected_decoding_20261218/offline_probe.py CHECKPOINT (seed 1000: outputs/s5/compare/runs/baat/seed1000/train/checkpoints/003000/pretrained_model).
+Offline: greedy AR labels -> argmax coords vs probability-weighted coords, decoded chunk error vs the demo's chunk."""
 import torch, sys
 from pathlib import Path
 torch.set_num_threads(1)
@@ -19,15 +20,10 @@ with torch.no_grad():
         item = ds[int(i)]
         ep = item["episode_index"].item()
         fr = item["frame_index"].item()
-        # the ground-truth chunk: the next H actions of this episode
-        ep_from = ds.meta.episodes["dataset_from_index"][ep]; ep_to = ds.meta.episodes["dataset_to_index"][ep]
         if int(i) + H - 1 >= len(ds) or ds[int(i) + H - 1]["episode_index"].item() != ep: continue
-        # find positions in ds (episodes subset): use hf_dataset absolute index mapping
-        acts = torch.stack([ds.hf_dataset[int(j - ds.hf_dataset[0]['index'].item() if False else 0)]["action"] for j in []]) if False else None
         b = pre({k: item[k] for k in ("observation.state", "observation.environment_state")} | {"task": item["task"]})
         prefix = pol._encode_observation(b)
         # generate with probabilities
-        cache_labels = []
         probs = []
         orig_pick = ar._pick
         def pick(h, stacked, *a, **k):
