@@ -306,7 +306,12 @@ def test_resume_reuses_finished_stages_and_repeats_from_the_first_missing_one(tm
     assert calls.read_text() == "abc"
     stamp = json.loads((p.run_dir / "stages" / "a.json").read_text())
     assert walls["a"] == stamp["wall_s"] and cpus["a"] == stamp["cpu_s"]
-    assert "m seed 1 a (reused" in log.path.read_text()
+    assert "m seed 1 a (reused" in log.path.read_text() and p.reused == ["a", "b", "c"]
+    from lerobot_baat.benchmark.compare.report import resumed_note
+
+    assert resumed_note({"reused_stages": 3, "num_stages": 5}) == (
+        " for this invocation (--resume: 3 of 5 stages reused from earlier ones)")
+    assert resumed_note({}) == ""
     # b cut off: b and everything after it run again, and c's earlier output is gone before c runs.
     (p.run_dir / "stages" / "b.json").unlink()
     run_stages(p, {}, log, True, {}, {})

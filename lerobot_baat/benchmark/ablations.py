@@ -48,6 +48,7 @@ from pathlib import Path
 
 from lerobot_baat.benchmark import compare
 from lerobot_baat.benchmark.compare.commands import replay_stage
+from lerobot_baat.benchmark.compare.report import resumed_note
 from lerobot_baat.benchmark.compare.settings import BAAT_VARIANTS, DEFAULT_METHODS, tokenizer_overrides
 
 logger = logging.getLogger("ablations_metaworld")
@@ -245,7 +246,7 @@ def render_markdown(doc: dict) -> str:
          f"{meta.get('tokenizer_config')}" + (f" at {meta['tokenizer_steps']} steps" if meta.get("tokenizer_steps") else "")
          + f", training seed(s) {', '.join(map(str, seeds))} ({seed_note}), replay SR on up to "
          f"{meta['replay_episodes_per_task']} demos per task"),
-        f"- started {meta.get('started', '-')}, total wall time {compare.fmt_s(meta.get('total_wall_s'))}",
+        f"- started {meta.get('started', '-')}, total wall time {compare.fmt_s(meta.get('total_wall_s'))}{resumed_note(meta)}",
         ("- 'paper': the paper's number for the row (other data: LIBERO-All for V-VII, a real robot for VIII), so "
          "only directions compare; 'same dir.': whether the row moves from the default row the same way as in the "
          "paper (sign of the difference), '-' where either number is missing."), "",
@@ -364,6 +365,7 @@ def main(argv: list[str] | None = None) -> int:
             "replay_episodes_per_task": args.replay_episodes_per_task, "tables": keys, "dataset": dataset,
             "machine": compare.machine_info(), "started": started, "load_start": load_start,
             "total_wall_s": time.perf_counter() - t0,
+            "reused_stages": sum(len(p.reused) for p in pipelines), "num_stages": sum(len(p.stages) for p in pipelines),
         },
         "methods": summary,
         "tables": build_tables(keys, summary),

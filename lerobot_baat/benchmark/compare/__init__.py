@@ -139,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
             "episode_length": s.episode_length, "num_workers": s.num_workers, "jobs": s.jobs, "lrs": s.lrs,
             "dataset": dataset, "machine": machine_info(), "started": started, "load_start": load_start,
             "load_end": [round(x, 2) for x in os.getloadavg()], "total_wall_s": time.perf_counter() - t0,
+            "reused_stages": sum(len(p.reused) for p in pipelines), "num_stages": sum(len(p.stages) for p in pipelines),
         },
         "methods": summarize(s, pipelines),
     }

@@ -77,6 +77,7 @@ class Pipeline:
     result: dict = field(default_factory=dict)
     error: str | None = None
     label: str = ""  # how logs and commands.txt name this pipeline; default "<method> seed <seed>"
+    reused: list[str] = field(default_factory=list)  # stages taken from an earlier invocation (--resume)
 
     def __post_init__(self):
         self.label = self.label or f"{self.method} seed {self.seed}"

@@ -62,6 +62,12 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
     return methods
 
 
+def resumed_note(meta: dict) -> str:
+    """What a --resume invocation's wall time covers: the stages it ran, not the ones it reused."""
+    reused, total = meta.get("reused_stages", 0), meta.get("num_stages", 0)
+    return f" for this invocation (--resume: {reused} of {total} stages reused from earlier ones)" if reused else ""
+
+
 def fmt_s(x: float | None) -> str:
     if x is None:
         return "-"
@@ -102,7 +108,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
             f"{meta['machine']['torch']}, lerobot {meta['machine']['lerobot']}; load average at start "
             f"{meta['load_start']}, end {meta['load_end']}"
         ),
-        f"- started {meta['started']}, total wall time {fmt_s(meta['total_wall_s'])}",
+        f"- started {meta['started']}, total wall time {fmt_s(meta['total_wall_s'])}{resumed_note(meta)}",
     ]
     if meta["reused_tokenizers"]:
         lines.append(f"- reused tokenizers (not trained here, their cost not counted): {meta['reused_tokenizers']}")

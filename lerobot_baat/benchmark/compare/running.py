@@ -120,6 +120,7 @@ def run_stages(p: Pipeline, env: dict[str, str], commands: CommandLog, resume: b
         done = None if repeat else finished_stage(p.run_dir, stage, p.label)
         if done is not None:
             walls[stage.name], cpus[stage.name] = done["wall_s"], done["cpu_s"]
+            p.reused.append(stage.name)
             commands.add(stage.cmd, f"{p.label} {stage.name} (reused: finished {done['finished']})")
             logger.info("[%s] %s: reused (finished %s)", p.label, stage.name, done["finished"])
         else:
