@@ -42,6 +42,7 @@ import math
 import os
 import shlex
 import sys
+import textwrap
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -307,7 +308,7 @@ def write_plot(doc: dict, path: Path) -> None:
         for i, (label, values, hatch) in enumerate(series):
             ax.bar([xi - 0.4 + width * (i + 0.5) for xi in x], [0 if v is None else v for v in values], width,
                    label=label, hatch=hatch, alpha=0.85)
-        ax.set_xticks(x, [r["label"].replace(" (", "\n(") for r in rows], fontsize=7, rotation=15)
+        ax.set_xticks(x, [textwrap.fill(r["label"], 14) for r in rows], fontsize=7)
         ax.set_title(f"Table {key}: {t['title']}", fontsize=9)
         ax.legend(fontsize=6)
     seeds = doc["settings"]["seeds"]
