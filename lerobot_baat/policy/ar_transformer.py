@@ -373,7 +373,7 @@ class FactorizedARTransformer(nn.Module):
     def _pick(
         self, h: Tensor, stacked: tuple[Tensor, Tensor], temperature: float, top_k: int | None,
         generator: torch.Generator | None, allowed: list[Tensor] | None = None,
-    ) -> Tensor:
+    ) -> tuple[Tensor, Tensor]:
         """(B, d) slot output -> ((B, M) labels, (B, M, K_max) logits), each factor chosen independently from
         its head (among the `allowed` (B, K_m) labels of each factor when given; the logits are -inf outside
         them and beyond K_m); `stacked` is `_stacked_heads()`."""

@@ -28,7 +28,7 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
 
     card_title = "Bin action tokenizer"
     supports_prefix = True  # no decoder to steer: the bin centres are blended with the prefix
-    ordinal_labels = True  # FSQ levels
+    ordinal_labels = True  # bin centres, increasing in the label
 
     def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)

@@ -101,12 +101,12 @@ def clear_outputs(run_dir: Path, stage: Stage, tag: str) -> None:
     for path in stage.outputs:
         if not path.resolve().is_relative_to(run_dir.resolve()):
             raise ValueError(f"{tag} {stage.name}: expected outputs inside {run_dir}, got {path}")
-        if path.is_dir():
+        if path.exists():
             logger.warning("[%s] %s: removing the earlier %s", tag, stage.name, path)
-            shutil.rmtree(path)
-        elif path.exists():
-            logger.warning("[%s] %s: removing the earlier %s", tag, stage.name, path)
-            path.unlink()
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
 
 
 def run_stages(p: Pipeline, env: dict[str, str], commands: CommandLog, resume: bool, walls: dict[str, float],
