@@ -78,6 +78,22 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
         assert [a for a in row if "n_action_steps" in a] == ["--policy.n_action_steps=8"]
         changed = {a for a in set(row) ^ set(ref) if "n_action_steps" not in a and method not in a and base not in a}
         assert not changed, changed
+    # Every tokenizer method replays its own policy's tokenizer, as the last stage of its pipeline (it needs only
+    # the tokenizer, so an output from before the stage existed resumes without retraining); no other method does.
+    notes = [ln for ln in (out / "commands.txt").read_text().splitlines() if ln.startswith("# ")]
+    replay_notes = [n for n in notes if n.endswith(" replay (dry run)")]
+    assert sorted(n.split(" seed ")[0][2:] for n in replay_notes) == sorted(["baat", "baat_noalign", "baat_exec8"] * 2)
+    for note in replay_notes:
+        label = note[2:-len(" replay (dry run)")]
+        assert notes[notes.index(note) - 1] == f"# {label} latency (dry run)"
+    replays = [c for c in cmds if "lerobot_baat.benchmark.replay_sr" in c]
+    for c in replays:
+        tok = next(a for a in c if a.startswith("--tokenizer=")).split("=", 1)[1]
+        out_json = next(a for a in c if a.startswith("--out=")).split("=", 1)[1]
+        train = next(t for t in trains if f"--policy.tokenizer_path={tok}" in t)
+        run_dir = next(a for a in train if a.startswith("--output_dir=")).split("=", 1)[1].rsplit("/train", 1)[0]
+        assert out_json == f"{run_dir}/replay_sr.json"
+        assert {"--max_episodes_per_task=3", "--tail_steps=8"} <= set(c)
     act = next(c for c in trains if "--policy.type=act" in c)
     assert "--policy.optimizer_lr=0.002" in act and any('"ENV": "MEAN_STD"' in a for a in act)
     assert "--policy.pretrained_backbone_weights=null" in act
@@ -141,6 +157,51 @@ def test_dry_run_runs_each_learning_rate_through_the_comparison_harness(sweep, d
     out_dirs = {next(a for a in c if a.startswith("--output_dir=")) for c in trains}
     assert len(out_dirs) == 3  # every point in its own folder
     assert all("--steps=9" in c for c in trains) and all("--seed=700" in c for c in evals)
+
+
+def test_sweep_points_skip_the_replay_stage_and_the_flag_is_checked(sweep, compare, demos, tmp_path):
+    """A sweep scores policy success only, so its points have no replay stage unless asked for."""
+    out = tmp_path / "dry"
+    tok = tmp_path / "tok"
+    tok.mkdir()
+    (tok / "config.json").write_text("{}")
+    assert sweep.main(args_for(demos, out, "--dry-run", "--baat-tokenizer", str(tok), "--grid", "baat=1e-3")) == 0
+    assert "replay_sr" not in (out / "commands.txt").read_text()
+    assert sweep.main(args_for(demos, tmp_path / "dry2", "--dry-run", "--baat-tokenizer", str(tok), "--grid", "baat=1e-3",
+                               "--replay-episodes-per-task", "2")) == 0
+    assert "--max_episodes_per_task=2" in (tmp_path / "dry2" / "commands.txt").read_text()
+    with pytest.raises(ValueError, match="--replay-episodes-per-task: expected an integer >= 0, got -1"):
+        compare.main(args_for(demos, tmp_path / "bad", "--replay-episodes-per-task", "-1"))
+    assert not (tmp_path / "bad").exists()
+
+
+def test_report_gives_binomial_error_and_each_tokenizer_row(compare):
+    """comparison.md: success with the binomial SE of all of a method's episodes, and a tokenizer table with
+    the MSE, raw MAE, replay SR, tokens and labels per chunk and malformed decodes of each tokenizer method."""
+    from types import SimpleNamespace
+
+    def run(method, seed, successes, **fields):  # 2 tasks x 10 episodes
+        per_task = {"a": {"success_rate": successes[0] / 10, "n_episodes": 10},
+                    "b": {"success_rate": successes[1] / 10, "n_episodes": 10}}
+        return compare.Pipeline(method, seed, None, result={"mean_success": sum(successes) / 20, "per_task": per_task,
+                                                             "train_wall_s": 1.0, "eval_wall_s": 1.0, **fields})
+    baat_fields = {"tokenizer_kind": "baat", "tokenizer_recon_mse": 0.02, "tokenizer_mae_raw": 0.04,
+                   "replay_success_rate": 0.4, "replay_success_rate_tail": 0.6, "tokenizer_tokens_per_chunk": 16.0,
+                   "tokenizer_labels_per_chunk": 64.0}
+    fast_fields = {"tokenizer_kind": "fast", "tokenizer_recon_mse": 0.001, "tokenizer_mae_raw": 0.002,
+                   "tokenizer_tokens_per_chunk": 19.0, "tokenizer_labels_per_chunk": 19.0, "tokenizer_malformed_rate": 0.01}
+    pipelines = [run("baat", 1, (5, 7), **baat_fields), run("baat", 2, (7, 9), **{**baat_fields, "replay_success_rate": 0.5}),
+                 run("baat_fast", 1, (2, 4), **{**fast_fields, "tokenizer_tokens_per_chunk": 21.0}),
+                 run("baat_fast", 2, (3, 3), **fast_fields), run("act", 1, (10, 0))]
+    s = SimpleNamespace(methods=["baat", "baat_fast", "act"], lrs={"baat": 0.01, "act": 3e-4}, steps=3, batch_size=2)
+    methods = compare.report.summarize(s, pipelines)
+    assert methods["baat"]["episodes"] == 40 and methods["baat"]["mean_success"] == pytest.approx(0.7)
+    assert methods["baat"]["binomial_se"] == pytest.approx((0.7 * 0.3 / 40) ** 0.5)  # 0.0725, not the seeds' std 0.1
+    assert methods["act"]["binomial_se"] == pytest.approx(0.5 / 20 ** 0.5)
+    table = compare.report.tokenizer_table(methods)
+    assert table[-2] == "| baat | baat | 0.0200 | 0.0400 | 45.0 / 60.0 | 16.0 | 64.0 | - |"
+    assert table[-1] == "| baat_fast | fast | 0.0010 | 0.0020 | - | 20.0 | 19.0 | 1.00 |"
+    assert not any(row.startswith("| act ") for row in table)
 
 
 # ------------------------------------------------------------------ the ALOHA embodiment

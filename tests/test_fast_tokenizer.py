@@ -467,6 +467,7 @@ def test_compare_harness_baat_fast_row_is_baat_on_a_fitted_fast_tokenizer(tmp_pa
     assert differ == {"--policy.tokenizer_path", "--policy.token_cache_dir", "--output_dir", "--job_name"}, differ
     # The harness reads a fast tokenizer's tokens per chunk and malformed decodes from its metrics.json.
     fields = compare.running.tokenizer_result_fields({"recon_mse_normalized": 0.01, "fast": {
-        "tokens_per_chunk": {"mean": 12.5, "p99": 20.0, "max": 24.0}, "malformed_rate": 0.002, "slots": 25}})
-    assert fields == {"tokenizer_recon_mse": 0.01, "tokenizer_tokens_per_chunk": 12.5, "tokenizer_tokens_p99": 20.0,
-                      "tokenizer_malformed_rate": 0.002}
+        "tokens_per_chunk": {"mean": 12.5, "p99": 20.0, "max": 24.0}, "malformed_rate": 0.002, "slots": 25}},
+        {"kind": "fast", "num_slots": 25, "fsq_levels": [1025]})
+    assert fields == {"tokenizer_kind": "fast", "tokenizer_recon_mse": 0.01, "tokenizer_tokens_per_chunk": 12.5,
+                      "tokenizer_labels_per_chunk": 12.5, "tokenizer_tokens_p99": 20.0, "tokenizer_malformed_rate": 0.002}

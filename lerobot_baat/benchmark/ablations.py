@@ -48,7 +48,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot_baat.benchmark import compare
-from lerobot_baat.benchmark.compare.commands import replay_stage
 from lerobot_baat.benchmark.compare.report import resumed_note
 from lerobot_baat.benchmark.compare.settings import BAAT_VARIANTS, DEFAULT_METHODS, tokenizer_overrides
 
@@ -150,19 +149,7 @@ def build_parser():
     p = compare.build_parser()
     p.description = __doc__.splitlines()[0]
     p.add_argument("--tables", default=",".join(TABLES), help=f"comma list among {list(TABLES)} (default: all)")
-    p.add_argument("--replay-episodes-per-task", type=int, default=3,
-                   help="demos per task whose tokenizer round trip is replayed for the replay SR (0: skip)")
     return p
-
-
-def build_runs(s: compare.Settings, replay_episodes: int) -> list[compare.Pipeline]:
-    """The harness's pipelines for every row, with the replay stage after each tokenizer stage."""
-    pipelines = compare.build_pipelines(s)
-    if replay_episodes > 0:
-        for p in pipelines:
-            i = next(i for i, st in enumerate(p.stages) if st.name == "tokenizer") + 1
-            p.stages.insert(i, replay_stage(s, p.method, p.seed, p.run_dir, s.out / "logs", replay_episodes))
-    return pipelines
 
 
 # ------------------------------------------------------------------------------------------------ tables
@@ -334,8 +321,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.methods != ",".join(DEFAULT_METHODS):
         raise ValueError("--methods: not used by the ablations (their rows come from --tables), got "
                          f"{args.methods!r}")
-    if args.replay_episodes_per_task < 0:
-        raise ValueError(f"--replay-episodes-per-task: expected an integer >= 0, got {args.replay_episodes_per_task}")
     methods = table_methods(keys)
     bad = [m for m in methods if m not in BAAT_VARIANTS]
     assert not bad, bad  # every row is a BAAT tokenizer variant
@@ -343,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     s = compare.resolve_settings(args)
     dataset = compare.check_eval_seeds(s)
     env, commands = compare.start_output(s.out, s.resume)
-    pipelines = build_runs(s, args.replay_episodes_per_task)
+    pipelines = compare.build_pipelines(s)  # each row's replay stage (--replay-episodes-per-task) included
     logger.info("Tables %s: %d row(s) %s x seeds %s -> %s", ",".join(keys), len(methods), methods, s.seeds, s.out)
     if s.dry_run:
         for p in pipelines:

@@ -59,6 +59,9 @@ def build_parser():
     p = compare.build_parser()
     p.description = __doc__.splitlines()[0]
     p.add_argument("--grid", action="append", default=[], help="METHOD=LR,LR,... (repeat per method)")
+    # A sweep picks learning rates by policy success; replaying every point's tokenizer would add its cost to
+    # each point for a number no choice depends on.
+    p.set_defaults(replay_episodes_per_task=0)
     return p
 
 

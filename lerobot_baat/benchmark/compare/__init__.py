@@ -73,8 +73,14 @@ tokenizer training). With 100 tuning episodes per point, differences under ~10 p
 ALOHA: the values of the measured transfer-cube runs (``docs/results/aloha/run_*.sh``: 30 demos, 2000
 steps at batch 64), not swept.
 
+After its evaluation, every pipeline times its checkpoint (``latency``), and every tokenizer method replays
+its tokenizer on ``--replay-episodes-per-task`` recorded demos per task (``replay``, last: it needs only the
+tokenizer, so ``--resume`` adds it to an older output without repeating the policy's stages).
+
 Outputs in ``--out`` (which must not exist): ``comparison.md`` (the table: method, mean success over
-tasks, per seed, parameters, train and eval wall time, steps, batch, LR), ``comparison.json``,
+tasks with the binomial SE of all its episodes, per seed, parameters, train and eval wall time, steps, batch,
+LR; then the tokenizer table: kind, held-out MSE and raw MAE, replay SR, tokens and labels per chunk,
+malformed decodes; then the costs), ``comparison.json``,
 ``comparison.png`` (bar chart), ``results.md/json/png`` (per-task success by method, via
 ``lerobot_baat.benchmark.report``), ``commands.txt`` (every command run, with its environment),
 ``logs/`` (one log per command) and ``runs/<method>/seed<S>/`` (tokenizer, policy checkpoints, eval).

@@ -60,7 +60,7 @@ def warmup(method: str, steps: int) -> int:
 
 @dataclass
 class Stage:
-    name: str  # tokenizer | replay | train | eval
+    name: str  # tokenizer | train | eval | latency | replay
     cmd: list[str]
     log: Path
     # What the command writes (inside its run folder): removed before a --resume run repeats the stage, so
@@ -189,5 +189,9 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
             p.stages += [train_stage(s, method, seed, run_dir, logs), eval_stage(s, method, seed, run_dir, logs),
                          latency_stage(s, method, seed, run_dir, logs)]
+            # Last: it needs only the tokenizer, so an output from before this stage existed resumes by
+            # adding it, without repeating the policy's stages.
+            if method in AR_METHODS and s.replay_episodes_per_task > 0:
+                p.stages.append(replay_stage(s, method, seed, run_dir, logs, s.replay_episodes_per_task))
             pipelines.append(p)
     return pipelines

@@ -8,6 +8,7 @@ import os
 import platform
 from pathlib import Path
 
+from lerobot_baat.benchmark.closed_loop import binomial_se
 from lerobot_baat.benchmark.compare.commands import Pipeline, recipe, warmup
 from lerobot_baat.benchmark.compare.settings import ALIGN_WEIGHT, DEFAULT_WARMUP, TOKENIZER_KIND, Settings
 
@@ -49,9 +50,12 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
             means = [p.result["mean_success"] for p in ok]
             entry["mean_success"] = sum(means) / len(means)
             entry["std_success"] = (sum((m - entry["mean_success"]) ** 2 for m in means) / len(means)) ** 0.5
+            entry["episodes"] = sum(v["n_episodes"] for p in ok for v in p.result["per_task"].values())
+            entry["binomial_se"] = binomial_se(round(entry["mean_success"] * entry["episodes"]), entry["episodes"])
             for key in ("train_wall_s", "tokenizer_wall_s", "policy_train_wall_s", "eval_wall_s", "tokenizer_cpu_s",
                         "policy_train_cpu_s", "eval_cpu_s", "update_s_per_step", "data_s_per_step",
-                        "eval_s_per_episode", "last_logged_loss", "chunk_latency_ms", "step_latency_ms"):
+                        "eval_s_per_episode", "last_logged_loss", "chunk_latency_ms", "step_latency_ms",
+                        *TOKENIZER_COLUMNS):
                 vals = [p.result[key] for p in ok if p.result.get(key) is not None]
                 entry[key] = sum(vals) / len(vals) if vals else None
             entry["num_total_params"] = ok[0].result.get("num_total_params")
@@ -60,6 +64,11 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
             entry["per_task_mean"] = {t: sum(p.result["per_task"][t]["success_rate"] for p in ok) / len(ok) for t in tasks}
         methods[method] = entry
     return methods
+
+
+# The tokenizer table's numeric columns (per-seed result keys, mean over the seeds that have them).
+TOKENIZER_COLUMNS = ("tokenizer_recon_mse", "tokenizer_mae_raw", "replay_success_rate", "replay_success_rate_tail",
+                     "tokenizer_tokens_per_chunk", "tokenizer_labels_per_chunk", "tokenizer_malformed_rate")
 
 
 def resumed_note(meta: dict) -> str:
@@ -130,7 +139,8 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
                      + (f", lr {s.lr_tokenizer:g}" if s.lr_tokenizer else ""))
     lines += [
         "",
-        "| method | mean success (%) | per seed (%) | params | train wall | eval wall | steps | batch | lr |",
+        ("| method | mean success (%) ± binomial SE | per seed (%) | params | train wall | eval wall | steps | batch "
+         "| lr |"),
         "|---|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
     for method, e in methods.items():
@@ -138,7 +148,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
             lines.append(f"| {method} | failed | - | - | - | - | {e['steps']} | {e['batch_size']} | {e['lr']:g} |")
             continue
         per_seed = ", ".join(f"{100 * r['mean_success']:.1f}" for r in e["per_seed"].values())
-        mean = f"{100 * e['mean_success']:.1f}" + (f" ± {100 * e['std_success']:.1f}" if len(e["per_seed"]) > 1 else "")
+        mean = f"{100 * e['mean_success']:.1f} ± {100 * e['binomial_se']:.1f} ({e['episodes']} episodes)"
         train = fmt_s(e["train_wall_s"])
         if e.get("tokenizer_wall_s"):
             train += f" (tokenizer {fmt_s(e['tokenizer_wall_s'])})"
@@ -149,6 +159,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     failed = {m: e["failed"] for m, e in methods.items() if e["failed"]}
     if failed:
         lines += ["", "Failed runs (see logs/): " + "; ".join(f"{m} seeds {list(f)}" for m, f in failed.items())]
+    lines += tokenizer_table(methods)
     lines += ["", (
         "Costs. Wall times grow with other load on the machine; CPU times (user + system of each command, "
         "1 torch thread) are what an idle core needs. Per step: lerobot-train's own log (model update / data "
@@ -171,6 +182,35 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
             )
     lines += ["", "Per-task success rates: results.md / results.png. Commands: commands.txt.", ""]
     path.write_text("\n".join(lines))
+
+
+def tokenizer_table(methods: dict) -> list[str]:
+    """The methods with a tokenizer (BAAT's AR policy on each kind): what their tokens cost and keep."""
+    rows = [(m, e) for m, e in methods.items() if "mean_success" in e and e.get("tokenizer_tokens_per_chunk")]
+    if not rows:
+        return []
+    lines = ["", (
+        "Tokenizers (mean over the training seeds). Recon MSE: held-out, in each kind's own normalized units "
+        "(z-scores for baat, [-1, 1] ranges for bin / fast / oat), so compare kinds on the raw-unit MAE per action "
+        "element (held-out windows). Replay SR: recorded demos whose tokenizer round trip (executed history) "
+        "succeeds when replayed from their seeds, strict / within 8 more steps. Tokens per chunk: the AR policy's "
+        "sequential steps (FAST: mean BPE tokens); labels per chunk: with the factors predicted in parallel. "
+        "Malformed: FAST sequences that do not decode to a chunk (fixed-length kinds cannot be malformed)."
+    ), "",
+        ("| method | kind | recon MSE | MAE (raw) | replay SR (%) strict / +8 | tokens per chunk | labels per chunk "
+         "| malformed (%) |"),
+        "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for method, e in rows:
+        kinds = {r.get("tokenizer_kind", "baat") for r in e["per_seed"].values()}
+        replay = "-" if e.get("replay_success_rate") is None else (
+            f"{100 * e['replay_success_rate']:.1f} / "
+            + ("-" if e.get("replay_success_rate_tail") is None else f"{100 * e['replay_success_rate_tail']:.1f}"))
+        malformed = "-" if e.get("tokenizer_malformed_rate") is None else f"{100 * e['tokenizer_malformed_rate']:.2f}"
+        lines.append(
+            f"| {method} | {', '.join(sorted(kinds))} | {fmt_num(e, 'tokenizer_recon_mse', 4)} "
+            f"| {fmt_num(e, 'tokenizer_mae_raw', 4)} | {replay} | {fmt_num(e, 'tokenizer_tokens_per_chunk', 1)} "
+            f"| {fmt_num(e, 'tokenizer_labels_per_chunk', 1)} | {malformed} |")
+    return lines
 
 
 def write_plot(doc: dict, path: Path, title: str) -> None:

@@ -184,7 +184,8 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
         }
         if p.method in AR_METHODS:
             tok_dir = tokenizer_dir(s, p.method, p.run_dir)
-            p.result.update(tokenizer_result_fields(json.loads((tok_dir / "metrics.json").read_text())))
+            p.result.update(tokenizer_result_fields(json.loads((tok_dir / "metrics.json").read_text()),
+                                                    json.loads((tok_dir / "config.json").read_text())["config"]))
             p.result["tokenizer_path"] = str(tok_dir)
         if any(st.name == "replay" for st in p.stages):  # replay_stage's output
             replay = json.loads((p.run_dir / "replay_sr.json").read_text())
@@ -205,19 +206,26 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
     return p
 
 
-def tokenizer_result_fields(metrics: dict) -> dict:
-    """The tokenizer's held-out numbers a result row keeps: its MSE and, for a FAST tokenizer, its mean and
-    p99 tokens per chunk and its share of malformed decodes (metrics.json "fast")."""
-    out = {"tokenizer_recon_mse": metrics.get("recon_mse_normalized")}
+def tokenizer_result_fields(metrics: dict, config: dict) -> dict:
+    """The tokenizer's numbers a result row keeps, from its metrics.json and config.json ("config"): its
+    held-out MSE (in its kind's normalized units) and mean absolute error per action element (raw units, so
+    comparable across kinds), its tokens per chunk (AR steps: the slots, or for FAST the mean BPE tokens,
+    with their p99 and the share of malformed decodes, metrics.json "fast") and labels per chunk (steps x
+    factors predicted in parallel)."""
+    out = {"tokenizer_kind": config.get("kind", "baat"), "tokenizer_recon_mse": metrics.get("recon_mse_normalized")}
     boundary = metrics.get("boundary") or {}
+    if boundary.get("mae_per_dim"):
+        out["tokenizer_mae_raw"] = sum(boundary["mae_per_dim"]) / len(boundary["mae_per_dim"])
+    out["tokenizer_tokens_per_chunk"] = float(config["num_slots"])
+    out["tokenizer_labels_per_chunk"] = float(config["num_slots"] * len(config["fsq_levels"]))
     # Offline boundary jumps (eq. 7, raw units, held-out episodes, ground-truth history) and the arm MAE.
     for key in ("boundary_jump_p50", "boundary_jump_p95", "boundary_jump_p99", "boundary_jump_gt_p95",
                 "mae_residual_dims", "num_boundaries"):
         if boundary.get(key) is not None:
             out[f"tokenizer_{key}"] = boundary[key]
     fast = metrics.get("fast")
-    if fast:
-        out["tokenizer_tokens_per_chunk"] = fast["tokens_per_chunk"]["mean"]
+    if fast:  # variable length: one factor per token, up to num_slots tokens
+        out["tokenizer_tokens_per_chunk"] = out["tokenizer_labels_per_chunk"] = fast["tokens_per_chunk"]["mean"]
         out["tokenizer_tokens_p99"] = fast["tokens_per_chunk"]["p99"]
         out["tokenizer_malformed_rate"] = fast["malformed_rate"]
     return out

@@ -169,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     for method in (m for m in AR_METHODS if m not in ABLATION_VARIANTS):
         p.add_argument(f"--{method.replace('_', '-')}-tokenizer", type=Path,
                        help=f"reuse this trained tokenizer for {method} (skips its tokenizer training and its cost)")
+    p.add_argument("--replay-episodes-per-task", type=int, default=3,
+                   help="recorded demos per task whose tokenizer round trip every tokenizer method replays for its "
+                        "replay SR (0: no replay stage)")
     p.add_argument("--dry-run", action="store_true", help="check inputs and write commands.txt without running")
     p.add_argument("--resume", action="store_true",
                    help="--out may be an earlier harness output: a stage that finished there with the same command "
@@ -203,6 +206,8 @@ class Settings:
     tokenizers: dict[str, Path] = field(default_factory=dict)  # method -> pre-trained tokenizer to reuse
     # kind -> its tokenizer preset file, for the TRAINED_KIND methods that train one here
     kind_tokenizer_configs: dict[str, Path] = field(default_factory=dict)
+    # recorded demos per task each tokenizer method's replay stage replays (0: no replay stage)
+    replay_episodes_per_task: int = 0
     dry_run: bool = False
     resume: bool = False  # reuse the stages that finished in `out` with the same command
 
@@ -256,6 +261,8 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         raise ValueError(f"--tokenizer-steps: expected an integer >= 1, got {args.tokenizer_steps}")
     if num_workers < 0:
         raise ValueError(f"--num-workers: expected an integer >= 0, got {num_workers}")
+    if args.replay_episodes_per_task < 0:
+        raise ValueError(f"--replay-episodes-per-task: expected an integer >= 0, got {args.replay_episodes_per_task}")
     if args.eval_seed < 0:
         raise ValueError(f"--eval-seed: expected an integer >= 0, got {args.eval_seed}")
     episode_length = args.episode_length if args.episode_length is not None else preset.episode_length
@@ -298,7 +305,8 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         eval_episodes=episodes, eval_batch_size=eval_batch, eval_seed=args.eval_seed,
         episode_length=episode_length, num_workers=num_workers, jobs=args.jobs, lrs=lrs,
         lr_tokenizer=args.lr_tokenizer, tokenizer_config=tok_cfg, baat_config=baat_cfg, tokenizers=tokenizers,
-        kind_tokenizer_configs=kind_cfgs, dry_run=args.dry_run, resume=args.resume,
+        kind_tokenizer_configs=kind_cfgs, replay_episodes_per_task=args.replay_episodes_per_task,
+        dry_run=args.dry_run, resume=args.resume,
     )
 
 
