@@ -175,7 +175,7 @@ def test_sweep_points_skip_the_replay_stage_and_the_flag_is_checked(sweep, compa
     assert not (tmp_path / "bad").exists()
 
 
-def test_report_gives_binomial_error_and_each_tokenizer_row(compare):
+def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     """comparison.md: success with the binomial SE of all of a method's episodes, and a tokenizer table with
     the MSE, raw MAE, replay SR, tokens and labels per chunk and malformed decodes of each tokenizer method."""
     from types import SimpleNamespace
@@ -184,7 +184,8 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare):
         per_task = {"a": {"success_rate": successes[0] / 10, "n_episodes": 10},
                     "b": {"success_rate": successes[1] / 10, "n_episodes": 10}}
         return compare.Pipeline(method, seed, None, result={"mean_success": sum(successes) / 20, "per_task": per_task,
-                                                             "train_wall_s": 1.0, "eval_wall_s": 1.0, **fields})
+                                                             "train_wall_s": 1.0, "eval_wall_s": 1.0,
+                                                             "policy_train_cpu_s": 3.0, **fields})
     baat_fields = {"tokenizer_kind": "baat", "tokenizer_recon_mse": 0.02, "tokenizer_mae_raw": 0.04,
                    "replay_success_rate": 0.4, "replay_success_rate_tail": 0.6, "tokenizer_tokens_per_chunk": 16.0,
                    "tokenizer_labels_per_chunk": 64.0}
@@ -202,6 +203,25 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare):
     assert table[-2] == "| baat | baat | 0.0200 | 0.0400 | 45.0 / 60.0 | 16.0 | 64.0 | - |"
     assert table[-1] == "| baat_fast | fast | 0.0010 | 0.0020 | - | 20.0 | 19.0 | 1.00 |"
     assert not any(row.startswith("| act ") for row in table)
+    # The whole comparison.md, with a bin row beside the fast one (fixed-length kinds have no p99 or malformed).
+    bin_fields = {**baat_fields, "tokenizer_kind": "bin", "tokenizer_tokens_per_chunk": 20.0,
+                  "tokenizer_labels_per_chunk": 80.0}
+    pipelines.append(run("baat_bin", 1, (1, 1), **bin_fields))
+    pipelines[2].result["tokenizer_tokens_p99"] = 30.0
+    s.methods.insert(2, "baat_bin")
+    s.__dict__.update(embodiment=SimpleNamespace(title="MetaWorld-state", episode_length=500), preset="cpu",
+                      repo_id="local/x", dataset_root="/d", tasks="a,b", task_names=["a", "b"], eval_episodes=10,
+                      eval_seeds=list(range(1000, 1010)), episode_length=None, seeds=[1, 2], num_workers=0, jobs=1,
+                      tokenizer_steps=None, lr_tokenizer=None)
+    meta = {"dataset": {"episodes_per_task": {"a": 10, "b": 10}, "recorded_seed_range": [0, 9]},
+            "machine": {"processor": "x", "cpus": 2, "torch": "t", "lerobot": "l"}, "load_start": [0], "load_end": [0],
+            "started": "now", "total_wall_s": 1.0, "reused_tokenizers": {}, "tokenizer_config": "cfg.yaml"}
+    path = tmp_path / "comparison.md"
+    compare.report.write_markdown(s, {"settings": meta, "methods": compare.report.summarize(s, pipelines)}, path)
+    text = path.read_text()
+    assert "| baat | 70.0 ± 7.2 (40 episodes) | 60.0, 80.0 |" in text
+    assert "| baat_bin | bin | 0.0200 | 0.0400 | 40.0 / 60.0 | 20.0 | 80.0 | - |" in text
+    assert "held-out 21.0 tokens per chunk (p99 30), 1.00 percent malformed decodes" in text
 
 
 # ------------------------------------------------------------------ the ALOHA embodiment

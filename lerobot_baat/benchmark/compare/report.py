@@ -124,7 +124,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     for method in (m for m in s.methods if m in TOKENIZER_KIND):
         line = (f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
                 "with its defaults (no BAAT preset, no tokenizer steps)")
-        rows = [r for r in methods.get(method, {}).get("per_seed", {}).values() if r.get("tokenizer_tokens_per_chunk")]
+        rows = [r for r in methods.get(method, {}).get("per_seed", {}).values() if r.get("tokenizer_tokens_p99") is not None]
         if rows:
             line += "; held-out " + ", ".join(
                 f"{r['tokenizer_tokens_per_chunk']:.1f} tokens per chunk (p99 {r['tokenizer_tokens_p99']:g}), "
