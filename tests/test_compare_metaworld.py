@@ -200,11 +200,11 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     assert methods["baat"]["binomial_se"] == pytest.approx((0.7 * 0.3 / 40) ** 0.5)  # 0.0725, not the seeds' std 0.1
     assert methods["act"]["binomial_se"] == pytest.approx(0.5 / 20 ** 0.5)
     table = compare.report.tokenizer_table(methods)
-    assert table[-2] == "| baat | baat | 0.0200 | 0.0400 | 45.0 / 60.0 | 16.0 | 64.0 | - |"
-    assert table[-1] == "| baat_fast | fast | 0.0010 | 0.0020 | - | 20.0 | 19.0 | 1.00 |"
+    assert table[-2] == "| baat | baat | 0.02 | 0.0400 | 45.0 / 60.0 | 16.0 | 64.0 | - |"
+    assert table[-1] == "| baat_fast | fast | 0.001 | 0.0020 | - | 20.0 | 19.0 | 1.00 |"
     assert not any(row.startswith("| act ") for row in table)
     # The whole comparison.md, with a bin row beside the fast one (fixed-length kinds have no p99 or malformed).
-    bin_fields = {**baat_fields, "tokenizer_kind": "bin", "tokenizer_tokens_per_chunk": 20.0,
+    bin_fields = {**baat_fields, "tokenizer_kind": "bin", "tokenizer_recon_mse": 7.9e-6, "tokenizer_tokens_per_chunk": 20.0,
                   "tokenizer_labels_per_chunk": 80.0}
     pipelines.append(run("baat_bin", 1, (1, 1), **bin_fields))
     pipelines[2].result["tokenizer_tokens_p99"] = 30.0
@@ -220,7 +220,7 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     compare.report.write_markdown(s, {"settings": meta, "methods": compare.report.summarize(s, pipelines)}, path)
     text = path.read_text()
     assert "| baat | 70.0 ± 7.2 (40 episodes) | 60.0, 80.0 |" in text
-    assert "| baat_bin | bin | 0.0200 | 0.0400 | 40.0 / 60.0 | 20.0 | 80.0 | - |" in text
+    assert "| baat_bin | bin | 7.9e-06 | 0.0400 | 40.0 / 60.0 | 20.0 | 80.0 | - |" in text
     assert "held-out 21.0 tokens per chunk (p99 30), 1.00 percent malformed decodes" in text
 
 

@@ -205,9 +205,10 @@ def tokenizer_table(methods: dict) -> list[str]:
         replay = "-" if e.get("replay_success_rate") is None else (
             f"{100 * e['replay_success_rate']:.1f} / "
             + ("-" if e.get("replay_success_rate_tail") is None else f"{100 * e['replay_success_rate_tail']:.1f}"))
+        mse = e.get("tokenizer_recon_mse")  # 3 significant digits: a bin code's is ~1e-5
         malformed = "-" if e.get("tokenizer_malformed_rate") is None else f"{100 * e['tokenizer_malformed_rate']:.2f}"
         lines.append(
-            f"| {method} | {', '.join(sorted(kinds))} | {fmt_num(e, 'tokenizer_recon_mse', 4)} "
+            f"| {method} | {', '.join(sorted(kinds))} | {'-' if mse is None else f'{mse:.3g}'} "
             f"| {fmt_num(e, 'tokenizer_mae_raw', 4)} | {replay} | {fmt_num(e, 'tokenizer_tokens_per_chunk', 1)} "
             f"| {fmt_num(e, 'tokenizer_labels_per_chunk', 1)} | {malformed} |")
     return lines
