@@ -10,6 +10,11 @@ import math
 import sys
 from pathlib import Path
 
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
 from lerobot_baat.benchmark.closed_loop import binomial_se
 from lerobot_baat.benchmark.envs.metaworld_state import task_list
 from lerobot_baat.benchmark.report import load_eval_info, mean_success
@@ -98,8 +103,8 @@ def baat_on(seeds):
     return p, binomial_se(round(p * n), n), {t: mean(r[t]["success_rate"] for r in res) for t in tasks}
 
 
-lines = ["| method | tokens | MT50 success % ± binomial SE (episodes) | per seed | vs baat on the same seeds: tasks "
-         "better / worse / tied | - baat, same seeds (± SE) | fresh chunk / per step (ms) |", "|---|---|---|---|---|---:|---:|"]
+lines = [("| method | tokens | MT50 success % ± binomial SE (episodes) | per seed | vs baat on the same seeds: tasks "
+          "better / worse / tied | - baat, same seeds (± SE) | fresh chunk / per step (ms) |"), "|---|---|---|---|---|---:|---:|"]
 for method, r in rows.items():
     o = r["per_task"]
     b_p, b_se, base = baat_on(r["seeds"])  # on the same training seeds
@@ -113,8 +118,8 @@ for method, r in rows.items():
     lines.append(f"| {method} | {kind} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "
                  f"| {', '.join(f'{100 * v:.1f}' for v in r['per_seed'].values())} | {vs} | {diff} "
                  f"| {f(r['chunk_latency_ms'], '.1f')} / {f(r['step_latency_ms'], '.2f')} |")
-lines += ["", "| method | kind | recon MSE (own units) | MAE raw | replay SR % strict / +8 steps | tokens per chunk "
-          "| labels per chunk | malformed % | tokenizer steps |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+lines += ["", ("| method | kind | recon MSE (own units) | MAE raw | replay SR % strict / +8 steps | tokens per chunk "
+                "| labels per chunk | malformed % | tokenizer steps |"), "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
 for method, r in rows.items():
     t = r.get("tokenizer")
     if not t:
@@ -129,11 +134,6 @@ for r in rows.values():
     r.pop("per_seed_task")
 (here / "summary.json").write_text(json.dumps(rows, indent=1))
 print("\n".join(lines))
-
-import matplotlib  # noqa: E402
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 
 fig, ax = plt.subplots(figsize=(7, 3.6))
 names = list(rows)
