@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from lerobot_baat.benchmark.closed_loop import binomial_se
+from lerobot_baat.benchmark.compare.running import tokenizer_result_fields
 from lerobot_baat.benchmark.envs.metaworld_state import task_list
 from lerobot_baat.benchmark.report import load_eval_info, mean_success
 
@@ -72,11 +73,10 @@ for method, (runs, replay_of) in METHODS.items():
         if not (tdir / "metrics.json").exists():
             continue
         m, c = json.loads((tdir / "metrics.json").read_text()), json.loads((tdir / "config.json").read_text())["config"]
-        mae = m["boundary"]["mae_per_dim"]
-        t = {"kind": c.get("kind", "baat"), "recon_mse": m["recon_mse_normalized"], "mae_raw": sum(mae) / len(mae),
-             "tokens_per_chunk": m["fast"]["tokens_per_chunk"]["mean"] if m.get("fast") else c["num_slots"],
-             "labels_per_chunk": m["fast"]["tokens_per_chunk"]["mean"] if m.get("fast") else c["num_slots"] * len(c["fsq_levels"]),
-             "malformed_rate": m["fast"]["malformed_rate"] if m.get("fast") else None, "train_steps": m.get("train_steps")}
+        r = tokenizer_result_fields(m, c)  # the harness's own reading of a tokenizer's files
+        t = {"kind": r["tokenizer_kind"], "recon_mse": r["tokenizer_recon_mse"], "mae_raw": r.get("tokenizer_mae_raw"),
+             "tokens_per_chunk": r["tokenizer_tokens_per_chunk"], "labels_per_chunk": r["tokenizer_labels_per_chunk"],
+             "malformed_rate": r.get("tokenizer_malformed_rate"), "train_steps": m.get("train_steps")}
         rp = replay_of(s) if replay_of else None
         if rp is not None and rp.exists():
             r = json.loads(rp.read_text())
