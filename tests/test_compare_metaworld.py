@@ -118,6 +118,34 @@ def test_beta1_rows_change_only_the_loss_transition(compare, demos, tmp_path):
     assert "baat_beta1" not in compare.settings.DEFAULT_METHODS
 
 
+def test_kind_names_are_the_ar_policy_on_that_kind(compare, demos, tmp_path):
+    """`--methods bin,fast,oat,baat` (the paper's row names) runs baat_bin / baat_fast / baat_oat; naming a method
+    twice through an alias is refused, naming the flag."""
+    def resolve(methods):
+        return compare.resolve_settings(compare.build_parser().parse_args(args_for(demos, tmp_path / "o", "--methods", methods)))
+
+    assert resolve("bin,fast,oat,baat,act").methods == ["baat_bin", "baat_fast", "baat_oat", "baat", "act"]
+    with pytest.raises(ValueError, match="--methods: a method is named twice"):
+        resolve("bin,baat_bin")
+    assert not (tmp_path / "o").exists()
+
+
+def test_nested_row_changes_only_the_nested_dropout(compare, demos, tmp_path):
+    """baat_nested (opt-in) is baat's recipe with --tokenizer.nested_dropout=uniform and nothing else."""
+    out = tmp_path / "nested"
+    assert compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,baat_nested")) == 0
+    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+
+    def flags(m, tool):
+        c = next(c for c in cmds if c[0].endswith(tool) and f"/{m}/" in " ".join(c))
+        return {a.replace(f"/{m}/", "/M/").replace(f"--job_name={m}_", "--job_name=M_") for a in c}
+
+    assert flags("baat_nested", "lerobot-baat-train-tokenizer") ^ flags("baat", "lerobot-baat-train-tokenizer") == {
+        "--tokenizer.nested_dropout=uniform"}
+    assert flags("baat_nested", "lerobot-train") == flags("baat", "lerobot-train")
+    assert "baat_nested" not in compare.settings.DEFAULT_METHODS
+
+
 # ------------------------------------------------------------------ scripts/sweep_lr_metaworld.py
 def test_grid_parsing_names_the_field(sweep):
     assert sweep.parse_grid(["act=1e-4,3e-4", "mlp_bc=0.001"]) == {"act": [1e-4, 3e-4], "mlp_bc": [1e-3]}

@@ -40,6 +40,9 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   register tokens, nested dropout, single-pass decoder, MSE; no history, no alignment) from
   ``configs/tokenizer_oat_<preset>.yaml``, BAAT's tokenizer preset with the attention backbone;
   ``--tokenizer-steps`` and ``--lr-tokenizer`` apply to it as to baat's.
+* ``bin``, ``fast``, ``oat`` in ``--methods`` name ``baat_bin``, ``baat_fast``, ``baat_oat`` (the paper's row names).
+* ``baat_nested`` (opt-in): ``baat`` with ``--tokenizer.nested_dropout=uniform`` (OAT's nested dropout on BAAT's
+  own MLP tokenizer, alignment and history-conditioned diffusion decoder: ordered codes).
 
 BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``

@@ -25,6 +25,9 @@ BAAT_VARIANTS: dict[str, dict[str, object]] = {
     "baat": {}, "baat_noalign": {"align_weight": 0.0}, "baat_exec8": {},
     # the fidelity setting of the loss (README "Reconstruction fidelity"): half the MSE, a weaker policy
     "baat_beta1": {"smooth_l1_beta": 1.0}, "baat_beta1_noalign": {"smooth_l1_beta": 1.0, "align_weight": 0.0},
+    # OAT's nested dropout on BAAT's own tokenizer (every prefix of slots trained to decode; README "Result
+    # (2026-12-21)"): ordered codes, BAAT's encoder, alignment and history-conditioned diffusion decoder kept
+    "baat_nested": {"nested_dropout": "uniform"},
 }
 ABLATION_VARIANTS: dict[str, dict[str, object]] = {
     "baat_align0p03": {"align_weight": 0.03},  # Table V: lambda_align
@@ -38,13 +41,17 @@ ABLATION_VARIANTS: dict[str, dict[str, object]] = {
 }
 BAAT_VARIANTS.update(ABLATION_VARIANTS)
 METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast",
-           "baat_oat", "baat_beta1", "baat_beta1_noalign", *ABLATION_VARIANTS)
+           "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested", *ABLATION_VARIANTS)
+# `--methods` also takes each tokenizer kind's own name for BAAT's AR policy on it (the paper's row names:
+# `--methods bin,fast,oat,baat`); the outputs use the method's name.
+METHOD_ALIASES = {"bin": "baat_bin", "fast": "baat_fast", "oat": "baat_oat"}
 # What `--methods` runs when not given (the other tokenizer kinds, the beta-1 rows and the ablation rows are opt-in).
-OPT_IN_METHODS = ("baat_bin", "baat_fast", "baat_oat", "baat_beta1", "baat_beta1_noalign", *ABLATION_VARIANTS)
+OPT_IN_METHODS = ("baat_bin", "baat_fast", "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested",
+                  *ABLATION_VARIANTS)
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in OPT_IN_METHODS)
 # Longest first, so that `--jobs 2` packs the pipelines well.
-RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", "baat_beta1", "baat_beta1_noalign", *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast",
-             "act", "act_exec8", "mlp_bc")
+RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", "baat_beta1", "baat_beta1_noalign", "baat_nested",
+             *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
 # The lambda_align of every method that trains a BAAT tokenizer.
 ALIGN_WEIGHT = {m: float(o.get("align_weight", DEFAULT_ALIGN_WEIGHT)) for m, o in BAAT_VARIANTS.items()}
 
@@ -150,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output folder (must not exist, unless --resume)")
     p.add_argument("--preset", default="cpu",
                    help=f"default steps, batch, episodes: {({e: sorted(v) for e, v in PRESETS.items()})}")
-    p.add_argument("--methods", default=",".join(DEFAULT_METHODS), help=f"comma list among {','.join(METHODS)}")
+    p.add_argument("--methods", default=",".join(DEFAULT_METHODS), help=f"comma list among {','.join(METHODS)} (or the kind names {','.join(METHOD_ALIASES)})")
     p.add_argument("--seeds", default="1000", help="training seeds, comma list (one full run per seed)")
     p.add_argument("--steps", type=int, help="policy training steps for every method (default: preset)")
     p.add_argument("--batch-size", type=int, help="batch size for every policy (default: preset)")
@@ -241,10 +248,13 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     preset = PRESETS[emb.name][args.preset]
     tasks = args.tasks if args.tasks is not None else emb.default_tasks
     task_names = emb.task_list(tasks, "--tasks")
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    methods = [METHOD_ALIASES.get(m.strip(), m.strip()) for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
-        raise ValueError(f"--methods: expected a comma list among {list(METHODS)}, got {args.methods!r}")
+        raise ValueError(f"--methods: expected a comma list among {list(METHODS)} (or the kind names "
+                         f"{list(METHOD_ALIASES)}), got {args.methods!r}")
+    if len(set(methods)) != len(methods):
+        raise ValueError(f"--methods: a method is named twice (aliases {METHOD_ALIASES} included), got {args.methods!r}")
     seeds = parse_int_list(args.seeds, "seeds")
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds: expected distinct seeds, got {seeds}")
