@@ -196,6 +196,39 @@ def test_tokenizer_path_overfits_one_batch_with_labels_in_range(tiny_dataset, sa
         assert labels[..., m].min() >= 0 and labels[..., m].max() < k
 
 
+def test_ordinal_target_std_trains_soft_distributions_around_the_right_level(tiny_dataset, saved_tokenizer):
+    """policy.ordinal_target_std reaches the loss: overfitting one batch with HL-Gauss targets (std 0.75 levels)
+    keeps the argmax on the true level but leaves about half the mass beside it, where one-hot targets
+    (std 0) put nearly all of it there. FAST's BPE ids are not ordered, so the option is refused for them."""
+    from lerobot_baat.policy.configuration_baat import BAATConfig
+    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+
+    def p_true_after_overfitting(std):
+        torch.manual_seed(0)
+        cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, ordinal_target_std=std)
+        policy, pre, _, ds = build(tiny_dataset, cfg)
+        batch = pre(next(batches(ds, 8)))
+        optimizer, scheduler = make_optim(policy, total_steps=1000)
+        policy.train()
+        for _ in range(150):
+            loss, out = policy.forward(batch)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+        assert min(out[f"acc_f{m}"] for m in range(4)) > 0.95, out
+        with torch.no_grad():
+            labels = batch[LABELS_KEY] if LABELS_KEY in batch else policy.labeler.labels(batch["action"][:, 1:], batch.get("index"))
+            logits = policy.ar(policy._encode_observation(batch), labels)
+            return torch.stack([lg.softmax(-1).gather(-1, labels[..., m : m + 1]).mean()
+                                for m, lg in enumerate(logits)]).mean().item()
+
+    assert p_true_after_overfitting(0.0) > 0.9
+    assert 0.35 < p_true_after_overfitting(0.75) < 0.7
+    with pytest.raises(ValueError, match="ordinal_target_std > 0 needs a tokenizer kind with ordered labels"):
+        BAATConfig(ordinal_target_std=0.5, tokenizer=BAATTokenizerConfig(kind="fast"))
+
+
 def test_tokenizer_path_conflicts_and_bad_paths(tiny_dataset, saved_tokenizer, tmp_path):
     with pytest.raises(ValueError, match="tokenizer.horizon: given 12, tokenizer has 8"):
         tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=tiny_tokenizer_config(horizon=12))
@@ -417,6 +450,7 @@ def test_cameras_and_state_only_batches():
         ({"dim_feedforward": 0}, "dim_feedforward must be >= 1, got 0"),
         ({"dropout": 1.0}, r"dropout must be in \[0, 1\), got 1.0"),
         ({"n_obs_steps": 2}, "n_obs_steps must be 1"),
+        ({"ordinal_target_std": -0.5}, r"ordinal_target_std must be >= 0 \(0 = one-hot targets\), got -0.5"),
     ],
 )
 def test_config_validation_errors(overrides, message):

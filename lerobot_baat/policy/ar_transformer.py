@@ -26,12 +26,33 @@ generation early once `done`, filling the remaining slots with its `pad_label`.
 from __future__ import annotations
 
 import logging
+import math
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 logger = logging.getLogger(__name__)
+
+
+def ordinal_soft_targets(labels: Tensor, num_levels: int, std: float) -> Tensor:
+    """HL-Gauss targets over ordered levels (Imani & White 2018; Farebrother et al. 2024, "Stop Regressing").
+
+    The target of label c is the mass that N(c, std^2) (in level units) puts on each level's unit-wide bin
+    [j - 1/2, j + 1/2], renormalized over the K levels (the tails beyond the end bins are dropped), so that a
+    prediction one level off costs less than one three levels off.
+
+    Args:
+        labels: (...) integer labels in [0, K).
+        num_levels: K.
+        std: > 0, in levels.
+    Returns:
+        (..., K) float32 probabilities.
+    """
+    edges = torch.arange(num_levels + 1, device=labels.device, dtype=torch.float32) - 0.5  # (K + 1,)
+    cdf = 0.5 * (1.0 + torch.erf((edges - labels[..., None].float()) / (std * math.sqrt(2.0))))  # (..., K + 1)
+    mass = cdf[..., 1:] - cdf[..., :-1]  # (..., K)
+    return mass / mass.sum(-1, keepdim=True)
 
 
 class KVCache:
@@ -318,7 +339,8 @@ class FactorizedARTransformer(nn.Module):
         return self._logits(h)
 
     def loss(
-        self, logits: list[Tensor], labels: Tensor, reduction: str = "mean", mask: Tensor | None = None
+        self, logits: list[Tensor], labels: Tensor, reduction: str = "mean", mask: Tensor | None = None,
+        target_std: float = 0.0,
     ) -> tuple[Tensor, list[float]]:
         """Factorized NLL of eq. (8): mean over the L * M factor labels of -log p(c_l^(m)).
 
@@ -328,6 +350,8 @@ class FactorizedARTransformer(nn.Module):
             reduction: "mean" gives a scalar (also averaged over B); "none" gives (B,) per-sample losses.
             mask: (B, L) bool, the slots that are targets (None = all): each sample's loss is the mean over
                 its kept slots' factors, and the accuracy counts kept slots only.
+            target_std: 0 = one-hot targets (eq. 8); > 0 = the cross-entropy against `ordinal_soft_targets`
+                of that std in levels (for labels that index ordered values, e.g. FSQ levels or bins).
         Returns:
             loss: scalar or (B,).
             per_factor_accuracy: M floats, the argmax accuracy of each factor over B * L.
@@ -343,10 +367,18 @@ class FactorizedARTransformer(nn.Module):
                     f"got shape {tuple(lg.shape)}"
                 )
         self._check_labels(labels, labels.shape[0])
+        if not target_std >= 0.0:
+            raise ValueError(f"target_std must be >= 0 (0 = one-hot targets), got {target_std}")
+
+        def target(m: int, k: int) -> Tensor:  # (B, L) class indices, or (B, K_m, L) probabilities
+            if target_std == 0.0:
+                return labels[..., m]
+            return ordinal_soft_targets(labels[..., m], k, target_std).transpose(1, 2)
+
         nll = torch.stack(
             [
-                F.cross_entropy(lg.float().transpose(1, 2), labels[..., m], reduction="none")  # (B, L)
-                for m, lg in enumerate(logits)
+                F.cross_entropy(lg.float().transpose(1, 2), target(m, k), reduction="none")  # (B, L)
+                for m, (lg, k) in enumerate(zip(logits, self.levels, strict=True))
             ],
             dim=-1,
         )  # (B, L, M)

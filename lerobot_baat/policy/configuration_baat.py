@@ -69,6 +69,10 @@ class BAATConfig(PreTrainedConfig):
     # Feed-forward width; 4 * dim_model is common.
     dim_feedforward: int = 2048
     dropout: float = 0.1
+    # Training targets of each factor: 0 = one-hot (the cross-entropy of eq. 8); > 0 = HL-Gauss soft targets,
+    # a Gaussian of this std in levels around the true level (`ordinal_soft_targets`), so that a near miss
+    # costs less than a far one. Kinds with ordered labels only ("baat", "oat", "bin").
+    ordinal_target_std: float = 0.0
 
     # ---- decoding at inference ----
     # "greedy" (argmax per factor), "sample" (temperature / top-k per factor) or "expected" (the greedy
@@ -137,6 +141,11 @@ class BAATConfig(PreTrainedConfig):
         if self.decoding == "expected" and self.tokenizer.kind == "fast":
             raise ValueError("BAATConfig.decoding='expected' needs a tokenizer kind with ordered labels ('baat', "
                              "'oat', 'bin'), got tokenizer.kind='fast' (BPE ids have no mean)")
+        if not self.ordinal_target_std >= 0.0:
+            raise ValueError(f"BAATConfig.ordinal_target_std must be >= 0 (0 = one-hot targets), got {self.ordinal_target_std}")
+        if self.ordinal_target_std > 0 and self.tokenizer.kind == "fast":
+            raise ValueError("BAATConfig.ordinal_target_std > 0 needs a tokenizer kind with ordered labels ('baat', 'oat', "
+                             f"'bin'), got tokenizer.kind='fast' with ordinal_target_std={self.ordinal_target_std}")
         if self.temperature <= 0:
             raise ValueError(f"BAATConfig.temperature must be > 0, got {self.temperature}")
         if self.top_k is not None and self.top_k < 1:

@@ -321,7 +321,8 @@ class BAATPolicy(PreTrainedPolicy):
         prefix = self._encode_observation(batch)  # (B, P, d)
         labels = labels.to(prefix.device)
         logits = self.ar(prefix, labels)  # M x (B, L, K_m)
-        loss, acc = self.ar.loss(logits, labels, reduction=reduction, mask=self.tokenizer.label_mask(labels))
+        loss, acc = self.ar.loss(logits, labels, reduction=reduction, mask=self.tokenizer.label_mask(labels),
+                                 target_std=self.config.ordinal_target_std)
         stats = {"ar_loss": float(loss.detach().mean()), "stage": 2}
         stats.update({f"acc_f{m}": a for m, a in enumerate(acc)})
         return loss, stats
