@@ -146,6 +146,26 @@ def test_nested_row_changes_only_the_nested_dropout(compare, demos, tmp_path):
     assert "baat_nested" not in compare.settings.DEFAULT_METHODS
 
 
+def test_hlgauss_row_changes_only_the_policy_targets_and_reuses_baats_tokenizer(compare, demos, tmp_path):
+    """baat_hlgauss (opt-in) trains baat's policy with --policy.ordinal_target_std=0.75 and nothing else, on
+    --baat-tokenizer when given (no tokenizer stage of its own)."""
+    tok = tmp_path / "tok"
+    tok.mkdir()
+    (tok / "config.json").write_text("{}")
+    out = tmp_path / "hl"
+    assert compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,baat_hlgauss", "--baat-tokenizer", str(tok))) == 0
+    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+    assert not [c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer")]
+
+    def train(m):
+        c = next(c for c in cmds if c[0].endswith("lerobot-train") and f"/{m}/" in " ".join(c))
+        return {a.replace(f"/{m}/", "/M/").replace(f"--job_name={m}_", "--job_name=M_") for a in c}
+
+    assert train("baat_hlgauss") ^ train("baat") == {"--policy.ordinal_target_std=0.75"}
+    assert f"--policy.tokenizer_path={tok.resolve()}" in train("baat_hlgauss")
+    assert "baat_hlgauss" not in compare.settings.DEFAULT_METHODS
+
+
 # ------------------------------------------------------------------ scripts/sweep_lr_metaworld.py
 def test_grid_parsing_names_the_field(sweep):
     assert sweep.parse_grid(["act=1e-4,3e-4", "mlp_bc=0.001"]) == {"act": [1e-4, 3e-4], "mlp_bc": [1e-3]}

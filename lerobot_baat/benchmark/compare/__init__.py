@@ -43,6 +43,8 @@ method and training seed the script runs LeRobot's own command-line tools as sub
 * ``bin``, ``fast``, ``oat`` in ``--methods`` name ``baat_bin``, ``baat_fast``, ``baat_oat`` (the paper's row names).
 * ``baat_nested`` (opt-in): ``baat`` with ``--tokenizer.nested_dropout=uniform`` (OAT's nested dropout on BAAT's
   own MLP tokenizer, alignment and history-conditioned diffusion decoder: ordered codes).
+* ``baat_hlgauss`` (opt-in): ``baat`` whose policy trains on HL-Gauss soft targets
+  (``--policy.ordinal_target_std=0.75``); it reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
 
 BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``

@@ -14,13 +14,14 @@ from lerobot_baat.benchmark.compare.settings import (
     AR_METHODS,
     DEFAULT_WARMUP,
     DIFFUSION_FLAGS,
-    EXEC_STEPS,
     MLP_BC_FLAGS,
+    POLICY_OVERRIDES,
     REPLAY_TAIL_STEPS,
     RUN_ORDER,
     TOKENIZER_KIND,
     TRAINED_KIND,
     Settings,
+    flag_value,
     tokenizer_overrides,
 )
 
@@ -144,9 +145,9 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     ]
     if lr_key in DEFAULT_WARMUP:
         cmd.append(f"--policy.scheduler_warmup_steps={warmup(lr_key, s.steps)}")
-    if method in EXEC_STEPS:
-        cmd = [c for c in cmd if not c.startswith("--policy.n_action_steps=")]
-        cmd.append(f"--policy.n_action_steps={EXEC_STEPS[method]}")
+    for name, value in POLICY_OVERRIDES.get(method, {}).items():
+        cmd = [c for c in cmd if not c.startswith(f"--policy.{name}=")]
+        cmd.append(f"--policy.{name}={flag_value(value)}")
     return Stage("train", cmd, logs / f"{method}_s{seed}_train.log", (run_dir / "train", run_dir / "token_cache"))
 
 

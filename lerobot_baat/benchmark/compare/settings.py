@@ -28,6 +28,7 @@ BAAT_VARIANTS: dict[str, dict[str, object]] = {
     # OAT's nested dropout on BAAT's own tokenizer (every prefix of slots trained to decode; README "Result
     # (2026-12-21)"): ordered codes, BAAT's encoder, alignment and history-conditioned diffusion decoder kept
     "baat_nested": {"nested_dropout": "uniform"},
+    "baat_hlgauss": {},  # baat's tokenizer; its policy trains on soft targets (POLICY_OVERRIDES)
 }
 ABLATION_VARIANTS: dict[str, dict[str, object]] = {
     "baat_align0p03": {"align_weight": 0.03},  # Table V: lambda_align
@@ -41,17 +42,17 @@ ABLATION_VARIANTS: dict[str, dict[str, object]] = {
 }
 BAAT_VARIANTS.update(ABLATION_VARIANTS)
 METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast",
-           "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested", *ABLATION_VARIANTS)
+           "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested", "baat_hlgauss", *ABLATION_VARIANTS)
 # `--methods` also takes each tokenizer kind's own name for BAAT's AR policy on it (the paper's row names:
 # `--methods bin,fast,oat,baat`); the outputs use the method's name.
 METHOD_ALIASES = {"bin": "baat_bin", "fast": "baat_fast", "oat": "baat_oat"}
 # What `--methods` runs when not given (the other tokenizer kinds, the beta-1 rows and the ablation rows are opt-in).
 OPT_IN_METHODS = ("baat_bin", "baat_fast", "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested",
-                  *ABLATION_VARIANTS)
+                  "baat_hlgauss", *ABLATION_VARIANTS)
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in OPT_IN_METHODS)
 # Longest first, so that `--jobs 2` packs the pipelines well.
 RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", "baat_beta1", "baat_beta1_noalign", "baat_nested",
-             *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
+             "baat_hlgauss", *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
 # The lambda_align of every method that trains a BAAT tokenizer.
 ALIGN_WEIGHT = {m: float(o.get("align_weight", DEFAULT_ALIGN_WEIGHT)) for m, o in BAAT_VARIANTS.items()}
 
@@ -77,8 +78,17 @@ TRAINED_KIND = {"baat_oat": "oat"}
 AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND, *TRAINED_KIND)
 # Replays also count success within this many more steps of the padded demonstration (replay_sr --tail_steps).
 REPLAY_TAIL_STEPS = 8
-# Our replanning rows: the same policy executing 8 of its 20 steps before replanning (twice as often).
-EXEC_STEPS = {"baat_exec8": 8, "act_exec8": 8}
+# A recipe's policy stage changed: method -> {field of the policy's config: value}, given to lerobot-train as
+# `--policy.<field>=<value>` in place of the recipe's own value. Our replanning rows execute 8 of their 20 steps
+# before replanning (twice as often); baat_hlgauss trains on HL-Gauss soft targets of std 0.75 levels
+# (`--policy.ordinal_target_std`; 0.75 bin widths is the std Farebrother et al. 2024 recommend).
+POLICY_OVERRIDES: dict[str, dict[str, object]] = {
+    "baat_exec8": {"n_action_steps": 8}, "act_exec8": {"n_action_steps": 8},
+    "baat_hlgauss": {"ordinal_target_std": 0.75},
+}
+# The methods whose policy trains on baat's own tokenizer (its variants of the policy stage): they reuse
+# --baat-tokenizer when it is given.
+SHARES_BAAT_TOKENIZER = ("baat_exec8", "baat_hlgauss")
 # The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
 LR_METHODS = ("baat", "act", "diffusion", "mlp_bc")
 DEFAULT_LRS = {
@@ -298,8 +308,9 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
                     f"--{method.replace('_', '-')}-tokenizer: expected a tokenizer folder with config.json, got {str(path)!r}"
                 )
             tokenizers[method] = path.resolve()
-    if "baat" in tokenizers:  # baat_exec8 is baat's policy replanning more often: same tokenizer
-        tokenizers.setdefault("baat_exec8", tokenizers["baat"])
+    if "baat" in tokenizers:  # the policy-stage variants of baat: the same tokenizer
+        for method in SHARES_BAAT_TOKENIZER:
+            tokenizers.setdefault(method, tokenizers["baat"])
     # The presets are files only (configs/): a missing one is an error, not a fallback.
     trains_tokenizer = any(m in ALIGN_WEIGHT and m not in tokenizers for m in methods)
     tok_cfg = emb.tokenizer_config(CONFIGS_DIR, args.preset) if trains_tokenizer else None
