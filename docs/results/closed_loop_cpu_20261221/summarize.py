@@ -1,0 +1,113 @@
+"""Session 9's side-by-side closed-loop run (2026-12-21): baat, act and two BAAT variants, trained and evaluated
+today by one harness invocation per training seed (run3.sh), on MT50 x 10 smooth-noise demos recorded with the
+recorder's seeds, AR recipe at lr 1e-2, ACT at 3e-4, 3000 steps at batch 64, training seeds 1000 / 1001,
+lerobot-eval seeds 1000-1009, 16 of 20 executed. The 2026-12-18 baat and act rows (another venv: torch 2.11.0+cu130
+then, the CPU wheel now) are shown beside them.
+Usage:  python summarize.py OUTPUTS_DIR   (the folder run.sh / run3.sh wrote: outputs/s9)
+Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+from lerobot_baat.benchmark.closed_loop import binomial_se
+from lerobot_baat.benchmark.envs.metaworld_state import task_list
+from lerobot_baat.benchmark.report import load_eval_info, mean_success
+
+root = Path(sys.argv[1])
+here = Path(__file__).resolve().parent
+tasks = task_list("mt50")
+SEEDS = (1000, 1001)
+BASE = json.loads((here.parent / "comparison_cpu_20261218" / "results.json").read_text())["results"]
+# row -> (what it is, seed -> per-task results or None)
+# row -> (what it is, seed -> its run folder or its per-task results, seed -> its tokenizer folder or None)
+ROWS = {
+    "baat": ("BAAT (today)", lambda s: root / f"side_s{s}/runs/baat/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
+    "act": ("LeRobot ACT (today)", lambda s: root / f"side_s{s}/runs/act/seed{s}", None),
+    "baat_nested": ("BAAT tokenizer + nested dropout (uniform)", lambda s: root / f"side_s{s}/runs/baat_nested/seed{s}",
+                    lambda s: root / f"tok_nd/seed{s}/tokenizer"),
+    "baat_hlgauss": ("BAAT policy on HL-Gauss targets (std 0.75)", lambda s: root / f"side_s{s}/runs/baat_hlgauss/seed{s}",
+                     lambda s: root / f"tok/seed{s}/tokenizer"),
+    "baat_20261218": ("BAAT, 2026-12-18 run (other venv)", lambda s: BASE[f"baat x16 s{s}"], None),
+    "act_20261218": ("LeRobot ACT, 2026-12-18 run (other venv)", lambda s: BASE[f"act x16 s{s}"], None),
+}
+
+
+def per_task(src):
+    if isinstance(src, dict):
+        return src
+    ev = src / "eval"
+    return load_eval_info(ev, "mt50") if ev.exists() and any(ev.rglob("eval_info.json")) else None
+
+
+def pooled(res: list[dict]) -> tuple[float, float, int]:
+    n = sum(v["n_episodes"] for r in res for v in r.values())
+    p = sum(mean_success(r) for r in res) / len(res)
+    return p, binomial_se(round(p * n), n), n
+
+
+RES: dict[str, dict[int, dict]] = {}  # row -> seed -> per-task results
+rows = {}
+for name, (what, source, tokenizer) in ROWS.items():
+    RES[name] = {s: r for s in SEEDS if (r := per_task(source(s))) is not None}
+    if not RES[name]:
+        continue
+    p, se, n = pooled(list(RES[name].values()))
+    row = rows[name] = {"what": what, "seeds": list(RES[name]), "per_seed": {s: mean_success(r) for s, r in RES[name].items()},
+                        "mean_success": p, "binomial_se": se, "episodes": n}
+    files = {"tokenizer_recon_mse": ({s: tokenizer(s) / "metrics.json" for s in RES[name]} if tokenizer else {}, "recon_mse_normalized"),
+             "replay_sr": ({s: source(s) / "replay_sr.json" for s in RES[name] if isinstance(source(s), Path)},
+                           "replay_success_rate")}
+    for key, (paths, field) in files.items():
+        found = {s: json.loads(f.read_text())[field] for s, f in paths.items() if f.exists()}
+        if found:
+            row[key] = found
+
+
+def task_means(name: str, seeds: list[int]) -> dict[str, float]:
+    return {t: sum(RES[name][s][t]["success_rate"] for s in seeds) / len(seeds) for t in tasks}
+
+
+def versus(name: str, ref: str) -> str:
+    """Difference to a reference row on the same training seeds (± SE of the difference), and per-task counts."""
+    common = [s for s in RES[name] if s in RES[ref]]
+    if name == ref or not common:
+        return ""
+    (pr, ser, _), (pb, seb, _) = (pooled([RES[k][s] for s in common]) for k in (name, ref))
+    rt, bt = task_means(name, common), task_means(ref, common)
+    better, worse = sum(rt[t] > bt[t] for t in tasks), sum(rt[t] < bt[t] for t in tasks)
+    rows[name][f"vs_{ref}"] = {"difference": pr - pb, "se": math.hypot(ser, seb), "better": better, "worse": worse}
+    return f"{100 * (pr - pb):+.1f} ± {100 * math.hypot(ser, seb):.1f} ({better} / {worse} / {len(tasks) - better - worse})"
+
+
+lines = [("| row | what | MT50 success % ± binomial SE (episodes) | per seed | vs baat (tasks better / worse / tied) "
+          "| vs act (tasks better / worse / tied) |"), "|---|---|---|---|---|---|"]
+for name, r in rows.items():
+    lines.append(f"| {name} | {r['what']} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "
+                 f"| {', '.join(f'{100 * v:.1f}' for v in r['per_seed'].values())} "
+                 f"| {versus(name, 'baat')} | {versus(name, 'act')} |")
+for name, r in rows.items():
+    if r.get("tokenizer_recon_mse") or r.get("replay_sr"):
+        lines.append(f"\n{name}: tokenizer held-out MSE per seed {r.get('tokenizer_recon_mse')}, replay SR per seed {r.get('replay_sr')}")
+(here / "summary.md").write_text("\n".join(lines) + "\n")
+(here / "summary.json").write_text(json.dumps(rows, indent=1))
+print("\n".join(lines))
+
+fig, ax = plt.subplots(figsize=(7, 3.6))
+names = list(rows)
+ax.bar(range(len(names)), [100 * rows[m]["mean_success"] for m in names],
+       yerr=[100 * rows[m]["binomial_se"] for m in names], color="tab:blue", alpha=0.8, capsize=4)
+for i, m in enumerate(names):
+    ax.scatter([i] * len(rows[m]["per_seed"]), [100 * v for v in rows[m]["per_seed"].values()], color="black", s=12, zorder=3)
+ax.set_xticks(range(len(names)), names)
+ax.set_ylabel("MT50 success (%)")
+ax.set_ylim(0, 100)
+ax.set_title("MT50, 3000 steps, 2 seeds (bars: binomial SE; dots: seeds)")
+fig.tight_layout()
+fig.savefig(here / "summary.png", dpi=120)
