@@ -172,6 +172,20 @@ def saved_tokenizer(tiny_dataset, tmp_path_factory):
     return str(out / "tokenizer")
 
 
+def overfit_one_batch(policy, batch, steps=150):
+    """lerobot-train's update on one batch, `steps` times; the last step's output dict."""
+    optimizer, scheduler = make_optim(policy, total_steps=1000)
+    policy.train()
+    for _ in range(steps):
+        loss, out = policy.forward(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        scheduler.step()
+        policy.update()
+    return out
+
+
 def test_tokenizer_path_overfits_one_batch_with_labels_in_range(tiny_dataset, saved_tokenizer):
     from lerobot_baat.policy.configuration_baat import BAATConfig
 
@@ -180,15 +194,7 @@ def test_tokenizer_path_overfits_one_batch_with_labels_in_range(tiny_dataset, sa
     policy, pre, _, ds = build(tiny_dataset, cfg)
     assert not any(p.requires_grad for p in policy.tokenizer.parameters())
     batch = pre(next(batches(ds, 8)))
-    optimizer, scheduler = make_optim(policy, total_steps=1000)
-    policy.train()
-    for _ in range(150):
-        loss, out = policy.forward(batch)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        scheduler.step()
-        policy.update()
+    out = overfit_one_batch(policy, batch)
     assert min(out[f"acc_f{m}"] for m in range(4)) > 0.95, out
     policy.config.decoding, policy.config.top_k, policy.config.temperature = "sample", 3, 2.0
     labels = policy.predict_labels(obs_batch(64), generator=torch.Generator().manual_seed(0))
@@ -208,14 +214,7 @@ def test_ordinal_target_std_trains_soft_distributions_around_the_right_level(tin
         cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, ordinal_target_std=std)
         policy, pre, _, ds = build(tiny_dataset, cfg)
         batch = pre(next(batches(ds, 8)))
-        optimizer, scheduler = make_optim(policy, total_steps=1000)
-        policy.train()
-        for _ in range(150):
-            loss, out = policy.forward(batch)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            scheduler.step()
+        out = overfit_one_batch(policy, batch)
         assert min(out[f"acc_f{m}"] for m in range(4)) > 0.95, out
         with torch.no_grad():
             labels = batch[LABELS_KEY] if LABELS_KEY in batch else policy.labeler.labels(batch["action"][:, 1:], batch.get("index"))

@@ -94,6 +94,33 @@ def write_report(results: dict[str, dict[str, dict]], out_dir: str | Path, title
     return {"markdown": md, "json": js, "png": png}
 
 
+def plot_mean_success(rows: dict[str, dict], labels: list[str], path: str | Path, title: str) -> Path:
+    """One bar per row: its mean success with the binomial SE as error bar, and a dot per training seed.
+
+    rows: name -> {"mean_success", "binomial_se", "per_seed": {seed: success}} (fractions); labels: one tick
+    label per row, in the same order."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(rows)
+    fig, ax = plt.subplots(figsize=(max(7, 1.2 * len(names)), 3.6))
+    ax.bar(range(len(names)), [100 * rows[m]["mean_success"] for m in names],
+           yerr=[100 * rows[m]["binomial_se"] for m in names], color="tab:blue", alpha=0.8, capsize=4)
+    for i, m in enumerate(names):
+        seeds = list(rows[m]["per_seed"].values())
+        ax.scatter([i] * len(seeds), [100 * v for v in seeds], color="black", s=12, zorder=3)
+    ax.set_xticks(range(len(names)), labels, fontsize=8)
+    ax.set_ylabel("MT50 success (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
 def main() -> None:
     logging.basicConfig(level=logging.INFO, force=True)
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -10,15 +10,10 @@ import math
 import sys
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
 from lerobot_baat.benchmark.closed_loop import binomial_se
 from lerobot_baat.benchmark.compare.running import tokenizer_result_fields
 from lerobot_baat.benchmark.envs.metaworld_state import task_list
-from lerobot_baat.benchmark.report import load_eval_info, mean_success
+from lerobot_baat.benchmark.report import load_eval_info, mean_success, plot_mean_success
 
 root = Path(sys.argv[1])
 here = Path(__file__).resolve().parent
@@ -135,15 +130,5 @@ for r in rows.values():
 (here / "summary.json").write_text(json.dumps(rows, indent=1))
 print("\n".join(lines))
 
-fig, ax = plt.subplots(figsize=(7, 3.6))
-names = list(rows)
-ax.bar(range(len(names)), [100 * rows[m]["mean_success"] for m in names],
-       yerr=[100 * rows[m]["binomial_se"] for m in names], color="tab:blue", alpha=0.8, capsize=4)
-for i, m in enumerate(names):
-    ax.scatter([i] * len(rows[m]["per_seed"]), [100 * v for v in rows[m]["per_seed"].values()], color="black", s=12, zorder=3)
-ax.set_xticks(range(len(names)), [f"{m}\n({rows[m].get('tokenizer', {}).get('kind', 'ACT')})" for m in names])
-ax.set_ylabel("MT50 success (%)")
-ax.set_ylim(0, 100)
-ax.set_title("Same AR policy on four tokenizers, and ACT (bars: binomial SE; dots: seeds)")
-fig.tight_layout()
-fig.savefig(here / "summary.png", dpi=120)
+plot_mean_success(rows, [f"{m}\n({rows[m].get('tokenizer', {}).get('kind', 'ACT')})" for m in rows], here / "summary.png",
+                  "Same AR policy on four tokenizers, and ACT (bars: binomial SE; dots: seeds)")
