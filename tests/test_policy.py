@@ -337,8 +337,8 @@ def test_stage_counter_travels_with_the_weights(trained_checkpoints):
 
 
 def test_trained_policy_reloaded_with_processors_acts_identically(trained_checkpoints):
-    """A trained policy and its processors, reloaded from disk, give identical select_action outputs
-    over several chunks (so through the executed history too)."""
+    """A trained policy and its processors, reloaded from disk, give the same select_action outputs (to float
+    rounding) over several chunks (so through the executed history too)."""
     from lerobot.policies.factory import make_pre_post_processors
 
     ck = trained_checkpoints
@@ -365,7 +365,9 @@ def test_trained_policy_reloaded_with_processors_acts_identically(trained_checkp
                 assert torch.equal(seen2[key], seen[key]) and not torch.equal(seen[key], obs[key]), key
             expected = post(policy.select_action(seen, generator=torch.Generator().manual_seed(t)))
             actual = post2(loaded.select_action(seen2, generator=torch.Generator().manual_seed(t)))
-            assert torch.equal(actual, expected), (decoding, t)
+            # Same weights (checked bit for bit by the load) can round differently in the last bit: torch's CPU
+            # wheel (2.11.0) gave 1.5e-8 between the two copies; a wrong weight or statistic moves actions >> 1e-6.
+            torch.testing.assert_close(actual, expected, rtol=0, atol=1e-6, msg=f"{decoding} step {t}")
             emitted.append(expected)
         assert not torch.equal(emitted[0], emitted[6]) and not torch.equal(emitted[6], emitted[12])
     policy.config.decoding = "greedy"
