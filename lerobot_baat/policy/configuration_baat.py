@@ -30,6 +30,8 @@ from lerobot_baat.tokenizer.config import BAATTokenizerConfig, reconcile_tokeniz
 
 DECODING_MODES = ("greedy", "sample", "expected")
 RTC_HISTORY_MODES = ("first_leftover", "junction", "none")
+# Tokenizer kinds whose labels index ordered values (FSQ levels, bins); FAST's BPE ids do not.
+ORDERED_LABEL_KINDS = ("baat", "oat", "bin")
 
 
 @PreTrainedConfig.register_subclass("baat")
@@ -138,14 +140,12 @@ class BAATConfig(PreTrainedConfig):
             )
         if self.decoding not in DECODING_MODES:
             raise ValueError(f"BAATConfig.decoding must be one of {list(DECODING_MODES)}, got {self.decoding!r}")
-        if self.decoding == "expected" and self.tokenizer.kind == "fast":
-            raise ValueError("BAATConfig.decoding='expected' needs a tokenizer kind with ordered labels ('baat', "
-                             "'oat', 'bin'), got tokenizer.kind='fast' (BPE ids have no mean)")
+        if self.decoding == "expected":
+            self._require_ordered_labels("decoding='expected'", "BPE ids have no mean")
         if not self.ordinal_target_std >= 0.0:
             raise ValueError(f"BAATConfig.ordinal_target_std must be >= 0 (0 = one-hot targets), got {self.ordinal_target_std}")
-        if self.ordinal_target_std > 0 and self.tokenizer.kind == "fast":
-            raise ValueError("BAATConfig.ordinal_target_std > 0 needs a tokenizer kind with ordered labels ('baat', 'oat', "
-                             f"'bin'), got tokenizer.kind='fast' with ordinal_target_std={self.ordinal_target_std}")
+        if self.ordinal_target_std > 0:
+            self._require_ordered_labels("ordinal_target_std > 0", f"ordinal_target_std={self.ordinal_target_std}")
         if self.temperature <= 0:
             raise ValueError(f"BAATConfig.temperature must be > 0, got {self.temperature}")
         if self.top_k is not None and self.top_k < 1:
@@ -170,6 +170,12 @@ class BAATConfig(PreTrainedConfig):
         if self.n_obs_steps != 1:
             raise ValueError(f"BAATConfig.n_obs_steps must be 1 (single-frame observations), got {self.n_obs_steps}")
         self.check_action_normalization()
+
+    def _require_ordered_labels(self, setting: str, detail: str) -> None:
+        """`setting` reads each factor's labels as ordered values (levels, bins): refuse kinds whose are not."""
+        if self.tokenizer.kind not in ORDERED_LABEL_KINDS:
+            raise ValueError(f"BAATConfig.{setting} needs a tokenizer kind with ordered labels {ORDERED_LABEL_KINDS}, "
+                             f"got tokenizer.kind={self.tokenizer.kind!r} ({detail})")
 
     def check_action_normalization(self) -> None:
         """ACTION must be IDENTITY in `normalization_mapping`: the tokenizer alone normalizes actions.
