@@ -20,7 +20,6 @@ here = Path(__file__).resolve().parent
 tasks = task_list("mt50")
 SEEDS = (1000, 1001)
 BASE = json.loads((here.parent / "comparison_cpu_20261218" / "results.json").read_text())["results"]
-# row -> (what it is, seed -> per-task results or None)
 # row -> (what it is, seed -> its run folder or its per-task results, seed -> its tokenizer folder or None)
 ROWS = {
     "baat": ("BAAT (today)", lambda s: root / f"side_s{s}/runs/baat/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
