@@ -5,7 +5,9 @@ commands they would run (the full runs are documented commands, see the README; 
 
 import importlib
 import json
+import os
 import shlex
+from pathlib import Path
 
 import pytest
 from baat_testing import record_reach_demos
@@ -262,7 +264,8 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
                       eval_seeds=list(range(1000, 1010)), episode_length=None, seeds=[1, 2], num_workers=0, jobs=1,
                       tokenizer_steps=None, lr_tokenizer=None)
     meta = {"dataset": {"episodes_per_task": {"a": 10, "b": 10}, "recorded_seed_range": [0, 9]},
-            "machine": {"processor": "x", "cpus": 2, "torch": "t", "lerobot": "l"}, "load_start": [0], "load_end": [0],
+            "machine": {"processor": "x", "cpu_model": "CPU-9", "cpus": 2, "torch": "t", "lerobot": "l", "numpy": "n",
+                        "mujoco": "m"}, "load_start": [0], "load_end": [0],
             "started": "now", "total_wall_s": 1.0, "reused_tokenizers": {}, "tokenizer_config": "cfg.yaml"}
     path = tmp_path / "comparison.md"
     compare.report.write_markdown(s, {"settings": meta, "methods": compare.report.summarize(s, pipelines)}, path)
@@ -270,6 +273,23 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     assert "| baat | 70.0 ± 7.2 (40 episodes) | 60.0, 80.0 |" in text
     assert "| baat_bin | bin | 7.9e-06 | 0.0400 | 40.0 / 60.0 | 20.0 | 80.0 | - |" in text
     assert "held-out 21.0 tokens per chunk (p99 30), 1.00 percent malformed decodes" in text
+    assert "- machine: x (CPU-9), 2 CPUs, torch t, lerobot l, numpy n, mujoco m; load average" in text
+
+
+def test_machine_info_names_the_cpu_model_and_the_numeric_packages(compare):
+    """Two runs in one venv on different hosts differ (2026-12-21): the record names the host's CPU model and
+    the versions of torch, numpy and mujoco, read from this machine."""
+    from importlib.metadata import version
+
+    import torch
+
+    info = compare.machine_info()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        models = [ln.split(":", 1)[1].strip() for ln in cpuinfo.read_text().splitlines() if ln.startswith("model name")]
+        assert info["cpu_model"] == models[0]
+    assert (info["torch"], info["numpy"], info["mujoco"]) == (torch.__version__, version("numpy"), version("mujoco"))
+    assert f"({info['cpu_model']}), {os.cpu_count()} CPUs, torch {torch.__version__}" in compare.machine_line(info)
 
 
 # ------------------------------------------------------------------ the ALOHA embodiment

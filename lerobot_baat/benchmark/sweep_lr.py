@@ -114,8 +114,7 @@ def write_markdown(s: compare.Settings, doc: dict, path: Path) -> None:
         (f"- training: {s.steps} steps at batch {s.batch_size}, training seeds {', '.join(map(str, s.seeds))}, "
          f"warm-up min(default, steps/10), {s.jobs} pipeline(s) at a time, 1 torch thread per process"),
         f"- BAAT: policy stage only, on the tokenizer {meta['reused_tokenizers'].get('baat', '-')}",
-        (f"- machine: {meta['machine']['processor']}, {meta['machine']['cpus']} CPUs, torch {meta['machine']['torch']}, "
-         f"lerobot {meta['machine']['lerobot']}; started {meta['started']}, total wall time {compare.fmt_s(meta['total_wall_s'])}"),
+        (f"- machine: {compare.machine_line(meta['machine'])}; started {meta['started']}, total wall time {compare.fmt_s(meta['total_wall_s'])}"),
         "", "| method | lr | mean success (%) | last logged loss | train wall | eval wall | best |",
         "|---|---:|---:|---:|---:|---:|:-:|",
     ]

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # session 9 (2026-12-21): the side-by-side closed-loop run, one harness invocation per training seed (both at
-# once), every row trained and evaluated today in this venv (torch 2.11.0 CPU wheel): baat and act (today's
+# once), every row trained and evaluated today in this venv (torch 2.11.0+cu130): baat and act (today's
 # baselines), baat_nested (tokenizer + nested dropout, trained by run.sh with the harness's flags) and
 # baat_hlgauss (baat's tokenizer, policy on HL-Gauss targets); 3000 steps at batch 64, tuned lrs, eval seeds 1000-1009.
 set -uo pipefail

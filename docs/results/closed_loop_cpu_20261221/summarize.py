@@ -1,8 +1,8 @@
 """Session 9's side-by-side closed-loop run (2026-12-21): baat, act and two BAAT variants, trained and evaluated
 today by one harness invocation per training seed (run3.sh), on MT50 x 10 smooth-noise demos recorded with the
 recorder's seeds, AR recipe at lr 1e-2, ACT at 3e-4, 3000 steps at batch 64, training seeds 1000 / 1001,
-lerobot-eval seeds 1000-1009, 16 of 20 executed. The 2026-12-18 baat and act rows (another venv: torch 2.11.0+cu130
-then, the CPU wheel now) are shown beside them.
+lerobot-eval seeds 1000-1009, 16 of 20 executed. The 2026-12-18 baat and act rows (another venv and host, the same
+torch build 2.11.0+cu130) are shown beside them.
 Usage:  python summarize.py OUTPUTS_DIR   (the folder run.sh / run3.sh wrote: outputs/s9)
 Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
 

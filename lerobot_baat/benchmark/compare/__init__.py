@@ -104,7 +104,7 @@ import sys
 import time
 
 from lerobot_baat.benchmark.compare.commands import Pipeline, build_pipelines
-from lerobot_baat.benchmark.compare.report import fmt_s, machine_info, summarize, write_markdown, write_plot
+from lerobot_baat.benchmark.compare.report import fmt_s, machine_info, machine_line, summarize, write_markdown, write_plot
 from lerobot_baat.benchmark.compare.running import run_pipelines, start_output
 from lerobot_baat.benchmark.compare.settings import (
     ACT_FLAGS,
@@ -183,6 +183,6 @@ if __name__ == "__main__":
 
 __all__ = [  # what scripts/sweep_lr_metaworld.py and the tests use
     "ACT_FLAGS", "LR_METHODS", "PRESETS", "REPO_ROOT", "RUN_ORDER", "Pipeline", "Settings", "build_parser",
-    "build_pipelines", "check_eval_seeds", "fmt_s", "machine_info", "main", "resolve_settings", "run_pipelines",
+    "build_pipelines", "check_eval_seeds", "fmt_s", "machine_info", "machine_line", "main", "resolve_settings", "run_pipelines",
     "start_output", "summarize",
 ]

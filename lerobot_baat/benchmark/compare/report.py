@@ -14,20 +14,41 @@ from lerobot_baat.benchmark.compare.settings import ALIGN_WEIGHT, DEFAULT_WARMUP
 
 logger = logging.getLogger("compare_metaworld")
 
+def cpu_model() -> str:
+    """The CPU's model name (Linux: /proc/cpuinfo), else platform's processor: two runs of the same venv on
+    different hosts can differ in their last bits and in speed, so the report names the host's CPU."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:  # pragma: no cover - not Linux
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine_info() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
     import torch
 
-    try:
-        lerobot_version = version("lerobot")
-    except PackageNotFoundError:  # pragma: no cover - metadata missing
-        lerobot_version = "?"
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:  # pragma: no cover - metadata missing
+            return "?"
+
     return {
         "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(), "torch": torch.__version__, "lerobot": lerobot_version,
+        "cpu_model": cpu_model(), "cpus": os.cpu_count(), "torch": torch.__version__,
+        "lerobot": installed("lerobot"), "numpy": installed("numpy"), "mujoco": installed("mujoco"),
         "python": platform.python_version(),
     }
+
+
+def machine_line(m: dict) -> str:
+    """The machine as the reports print it (older outputs lack the CPU model and numpy / mujoco versions)."""
+    return (f"{m['processor']} ({m.get('cpu_model', '?')}), {m['cpus']} CPUs, torch {m['torch']}, lerobot "
+            f"{m['lerobot']}, numpy {m.get('numpy', '?')}, mujoco {m.get('mujoco', '?')}")
 
 
 def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
@@ -113,8 +134,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
             f"{s.num_workers}, {s.jobs} pipeline(s) at a time, 1 torch thread per process"
         ),
         (
-            f"- machine: {meta['machine']['processor']}, {meta['machine']['cpus']} CPUs, torch "
-            f"{meta['machine']['torch']}, lerobot {meta['machine']['lerobot']}; load average at start "
+            f"- machine: {machine_line(meta['machine'])}; load average at start "
             f"{meta['load_start']}, end {meta['load_end']}"
         ),
         f"- started {meta['started']}, total wall time {fmt_s(meta['total_wall_s'])}{resumed_note(meta)}",
