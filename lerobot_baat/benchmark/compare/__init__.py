@@ -104,7 +104,14 @@ import sys
 import time
 
 from lerobot_baat.benchmark.compare.commands import Pipeline, build_pipelines
-from lerobot_baat.benchmark.compare.report import fmt_s, machine_info, machine_line, summarize, write_markdown, write_plot
+from lerobot_baat.benchmark.compare.report import (
+    fmt_s,
+    machine_info,
+    machine_line,
+    summarize,
+    write_markdown,
+    write_plot,
+)
 from lerobot_baat.benchmark.compare.running import run_pipelines, start_output
 from lerobot_baat.benchmark.compare.settings import (
     ACT_FLAGS,
