@@ -231,8 +231,8 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     from types import SimpleNamespace
 
     def run(method, seed, successes, **fields):  # 2 tasks x 10 episodes
-        per_task = {"a": {"success_rate": successes[0] / 10, "n_episodes": 10},
-                    "b": {"success_rate": successes[1] / 10, "n_episodes": 10}}
+        per_task = {t: {"success_rate": k / 10, "n_episodes": 10, "successes": [True] * k + [False] * (10 - k)}
+                    for t, k in zip("ab", successes)}
         return compare.Pipeline(method, seed, None, result={"mean_success": sum(successes) / 20, "per_task": per_task,
                                                              "train_wall_s": 1.0, "eval_wall_s": 1.0,
                                                              "policy_train_cpu_s": 3.0, **fields})
@@ -253,6 +253,18 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     assert table[-2] == "| baat | baat | 0.02 | 0.0400 | 45.0 / 60.0 | 16.0 | 64.0 | - |"
     assert table[-1] == "| baat_fast | fast | 0.001 | 0.0020 | - | 20.0 | 19.0 | 1.00 |"
     assert not any(row.startswith("| act ") for row in table)
+    # Paired with baat on the seeds both ran: act (10, 0) vs baat (5, 7) at seed 1: 5 episodes only act
+    # solved, 7 only baat; baat_fast solved a subset of baat's at both seeds (16 only baat, of 40).
+    act_paired = dict(methods["act"]["paired_vs_baat"])
+    assert act_paired.pop("seeds") == ["1"]
+    assert act_paired == pytest.approx({"episodes": 20, "a_only": 5, "b_only": 7, "difference": -0.1,
+                                        "se": ((12 / 20 - 0.01) / 20) ** 0.5, "mcnemar_z": -2 / 12 ** 0.5})
+    assert methods["baat_fast"]["paired_vs_baat"]["difference"] == pytest.approx(-0.4)
+    assert methods["baat_fast"]["paired_vs_baat"]["mcnemar_z"] == pytest.approx(-4.0)
+    assert "paired_vs_baat" not in methods["baat"]
+    paired = compare.report.paired_table(methods)
+    assert paired[-2:] == ["| baat_fast | -40.0 ± 7.7 (40 episodes) | 0 / 16 | -4.00 | 1, 2 |",
+                           "| act | -10.0 ± 17.2 (20 episodes) | 5 / 7 | -0.58 | 1 |"]
     # The whole comparison.md, with a bin row beside the fast one (fixed-length kinds have no p99 or malformed).
     bin_fields = {**baat_fields, "tokenizer_kind": "bin", "tokenizer_recon_mse": 7.9e-6, "tokenizer_tokens_per_chunk": 20.0,
                   "tokenizer_labels_per_chunk": 80.0}
@@ -271,6 +283,7 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     compare.report.write_markdown(s, {"settings": meta, "methods": compare.report.summarize(s, pipelines)}, path)
     text = path.read_text()
     assert "| baat | 70.0 ± 7.2 (40 episodes) | 60.0, 80.0 |" in text
+    assert "| act | -10.0 ± 17.2 (20 episodes) | 5 / 7 | -0.58 | 1 |" in text  # the paired table
     assert "| baat_bin | bin | 7.9e-06 | 0.0400 | 40.0 / 60.0 | 20.0 | 80.0 | - |" in text
     assert "held-out 21.0 tokens per chunk (p99 30), 1.00 percent malformed decodes" in text
     assert "- machine: x (CPU-9), 2 CPUs, torch t, lerobot l, numpy n, mujoco m; load average" in text

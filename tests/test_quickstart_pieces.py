@@ -12,7 +12,7 @@ from baat_testing import tiny_tokenizer_config
 
 from lerobot_baat.benchmark.record_metaworld import RecordMetaworldConfig, record_metaworld
 from lerobot_baat.benchmark.replay_sr import reconstruct_episode, replay_success_rate
-from lerobot_baat.benchmark.report import load_eval_info, write_report
+from lerobot_baat.benchmark.report import load_eval_info, paired_difference, write_report
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 
 QUICKSTART = Path(__file__).resolve().parents[1] / "scripts" / "quickstart.sh"
@@ -74,10 +74,34 @@ def test_report_from_eval_info(tmp_path):
     (tmp_path / "eval" / "eval_info.json").write_text(json.dumps(info))
     per_task = load_eval_info(tmp_path / "eval", "mt10")
     assert per_task["reach-v3"]["success_rate"] == 0.5 and per_task["push-v3"]["success_rate"] == 1.0
+    assert per_task["reach-v3"]["successes"] == [True, False]  # in episode order, for paired comparisons
     paths = write_report({"baat": per_task}, tmp_path / "out", "t", ["note"])
     assert "| **mean** | **75.0** |" in paths["markdown"].read_text()
     assert paths["png"].stat().st_size > 1000
     assert json.loads(paths["json"].read_text())["mean_success"]["baat"] == 0.75
+
+
+def test_paired_difference_counts_each_episode_once_against_its_twin():
+    """a - b over the same episodes: (a_only - b_only) / n, the standard error of the per-episode differences,
+    McNemar's z; keyed episodes must match on both sides."""
+    a = {("s1", "reach"): [1, 1, 0, 0, 1], ("s1", "push"): [0, 0, 1]}
+    b = {("s1", "reach"): [1, 0, 1, 0, 0], ("s1", "push"): [0, 1, 1]}
+    p = paired_difference(a, b)
+    assert (p["episodes"], p["a_only"], p["b_only"]) == (8, 2, 2)
+    assert p["difference"] == 0.0 and p["mcnemar_z"] == 0.0 and p["se"] == pytest.approx((4 / 8) ** 0.5 / 8 ** 0.5)
+    rng = np.random.default_rng(0)
+    a = {t: list(rng.random(50) < 0.6) for t in "xyz"}
+    b = {t: list((rng.random(50) < 0.5) | np.array(a[t]) & (rng.random(50) < 0.8)) for t in "xyz"}
+    d = np.concatenate([np.array(a[t], float) - np.array(b[t], float) for t in "xyz"])
+    p = paired_difference(a, b)
+    assert p["difference"] == pytest.approx(d.mean()) and p["se"] == pytest.approx(d.std() / len(d) ** 0.5)
+    assert p["mcnemar_z"] == pytest.approx(d.sum() / np.abs(d).sum() ** 0.5) and p["mcnemar_z"] != 0
+    q = paired_difference(b, a)  # the sign follows the order of the arguments
+    assert q["difference"] == pytest.approx(-p["difference"]) and (q["a_only"], q["b_only"]) == (p["b_only"], p["a_only"])
+    with pytest.raises(ValueError, match=r"expected the same keys on both sides, got \['w'\]"):
+        paired_difference({**a, "w": [True]}, b)
+    with pytest.raises(ValueError, match="paired episodes of x: expected as many episodes on both sides, got 50 and 49"):
+        paired_difference(a, {**b, "x": b["x"][:49]})
 
 
 def test_quickstart_argument_errors(tmp_path):
@@ -95,7 +119,7 @@ def test_report_from_aloha_eval_info(tmp_path):
     (tmp_path / "eval").mkdir()
     (tmp_path / "eval" / "eval_info.json").write_text(json.dumps(info))
     per_task = load_eval_info(tmp_path / "eval", "transfer_cube", "aloha")
-    assert per_task == {"transfer_cube": {"success_rate": 0.75, "n_episodes": 4}}
+    assert per_task == {"transfer_cube": {"success_rate": 0.75, "n_episodes": 4, "successes": [True, False, True, True]}}
     with pytest.raises(ValueError, match="unknown MetaWorld task"):
         load_eval_info(tmp_path / "eval", "transfer_cube")  # the default embodiment is MetaWorld
     paths = write_report({"baat": per_task}, tmp_path / "out", "t")

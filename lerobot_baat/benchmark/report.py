@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+from collections.abc import Hashable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +34,9 @@ def find_eval_info(eval_dir: str | Path) -> Path:
 
 
 def load_eval_info(eval_dir: str | Path, tasks: str, embodiment: str | Embodiment = "metaworld") -> dict[str, dict]:
-    """task name -> {"success_rate": float in [0, 1], "n_episodes": int}; ``tasks`` is the evaluated
-    ``--env.task`` of ``embodiment`` (a name of lerobot_baat.benchmark.embodiments.EMBODIMENTS, or one of them)."""
+    """task name -> {"success_rate": float in [0, 1], "n_episodes": int, "successes": [bool per episode]};
+    ``tasks`` is the evaluated ``--env.task`` of ``embodiment`` (a name of
+    lerobot_baat.benchmark.embodiments.EMBODIMENTS, or one of them)."""
     if isinstance(embodiment, str):
         embodiment = get_embodiment(embodiment)
     info = json.loads(find_eval_info(eval_dir).read_text())
@@ -44,7 +46,8 @@ def load_eval_info(eval_dir: str | Path, tasks: str, embodiment: str | Embodimen
         suite, tid = entry["task_group"], int(entry["task_id"])
         name = names[suite][tid] if suite in names and tid < len(names[suite]) else f"{suite}/{tid}"
         successes = [float(s) for s in entry["metrics"].get("successes", [])]
-        out[name] = {"success_rate": float(np.mean(successes)) if successes else float("nan"), "n_episodes": len(successes)}
+        out[name] = {"success_rate": float(np.mean(successes)) if successes else float("nan"), "n_episodes": len(successes),
+                     "successes": [bool(s) for s in successes]}
     if not out:
         raise ValueError(f"{find_eval_info(eval_dir)} has no per-task results (was it written by lerobot-eval?)")
     return out
@@ -52,6 +55,33 @@ def load_eval_info(eval_dir: str | Path, tasks: str, embodiment: str | Embodimen
 
 def mean_success(per_task: dict[str, dict]) -> float:
     return float(np.mean([v["success_rate"] for v in per_task.values()]))
+
+
+def paired_difference(a: Mapping[Hashable, Sequence[bool]], b: Mapping[Hashable, Sequence[bool]]) -> dict:
+    """Success rate of ``a`` minus ``b`` over the same evaluation episodes, with its paired standard error and
+    McNemar's z. ``a`` and ``b`` map the same keys (a task, or (training seed, task)) to per-episode successes
+    in episode order: lerobot-eval starts episode i of a task from the same seed for every policy, so pairing
+    removes each episode's own difficulty from the noise, which the two rows' binomial errors count twice.
+
+    Per episode d = a - b in {-1, 0, 1}: difference = mean(d) = (a_only - b_only) / n, se = std(d) / sqrt(n),
+    McNemar z = (a_only - b_only) / sqrt(a_only + b_only) (0 where no episode differs)."""
+    if set(a) != set(b):
+        raise ValueError(f"paired episodes: expected the same keys on both sides, got {sorted(map(str, set(a) ^ set(b)))} "
+                         "on one side only")
+    a_only = b_only = n = 0
+    for key, sa in a.items():
+        sb = b[key]
+        if len(sa) != len(sb):
+            raise ValueError(f"paired episodes of {key}: expected as many episodes on both sides, got {len(sa)} and {len(sb)}")
+        n += len(sa)
+        a_only += sum(bool(x) and not bool(y) for x, y in zip(sa, sb))
+        b_only += sum(bool(y) and not bool(x) for x, y in zip(sa, sb))
+    if n == 0:
+        raise ValueError("paired episodes: expected at least one episode, got none")
+    diff = (a_only - b_only) / n
+    se = max((a_only + b_only) / n - diff**2, 0.0) ** 0.5 / n**0.5
+    z = (a_only - b_only) / (a_only + b_only) ** 0.5 if a_only + b_only else 0.0
+    return {"episodes": n, "a_only": a_only, "b_only": b_only, "difference": diff, "se": se, "mcnemar_z": z}
 
 
 def write_report(results: dict[str, dict[str, dict]], out_dir: str | Path, title: str, notes: list[str] | None = None) -> dict[str, Path]:

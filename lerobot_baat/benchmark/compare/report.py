@@ -84,7 +84,33 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
             tasks = ok[0].result["per_task"]
             entry["per_task_mean"] = {t: sum(p.result["per_task"][t]["success_rate"] for p in ok) / len(ok) for t in tasks}
         methods[method] = entry
+    add_paired(methods)
     return methods
+
+
+PAIRED_REFERENCE = "baat"  # each method's paired difference is taken against this one, where both ran
+
+
+def episode_successes(entry: dict, seeds: list[str]) -> dict[tuple[str, str], list[bool]]:
+    """(training seed, task) -> per-episode successes of a summarized method, for the given seeds."""
+    return {(seed, t): v["successes"] for seed in seeds for t, v in entry["per_seed"][seed]["per_task"].items()}
+
+
+def add_paired(methods: dict) -> None:
+    """entry["paired_vs_baat"]: the method minus baat over the same training seeds and evaluation episodes
+    (lerobot_baat.benchmark.report.paired_difference), for every method that shares a seed with baat."""
+    from lerobot_baat.benchmark.report import paired_difference
+
+    ref = methods.get(PAIRED_REFERENCE, {})
+    for method, e in methods.items():
+        if method == PAIRED_REFERENCE or "mean_success" not in e or "mean_success" not in ref:
+            continue
+        seeds = [s for s in e["per_seed"] if s in ref["per_seed"]]
+        if not seeds or any("successes" not in v for m in (e, ref) for s in seeds
+                            for v in m["per_seed"][s]["per_task"].values()):
+            continue  # results from before per-episode successes were kept
+        e[f"paired_vs_{PAIRED_REFERENCE}"] = {"seeds": seeds, **paired_difference(episode_successes(e, seeds),
+                                                                                  episode_successes(ref, seeds))}
 
 
 # The tokenizer table's numeric columns (per-seed result keys, mean over the seeds that have them).
@@ -176,6 +202,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
             f"| {method} | {mean} | {per_seed} | {fmt_params(e['num_total_params'])} | {train} | {fmt_s(e['eval_wall_s'])} "
             f"| {e['steps']} | {e['batch_size']} | {e['lr']:g} |"
         )
+    lines += paired_table(methods)
     failed = {m: e["failed"] for m, e in methods.items() if e["failed"]}
     if failed:
         lines += ["", "Failed runs (see logs/): " + "; ".join(f"{m} seeds {list(f)}" for m, f in failed.items())]
@@ -202,6 +229,25 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
             )
     lines += ["", "Per-task success rates: results.md / results.png. Commands: commands.txt.", ""]
     path.write_text("\n".join(lines))
+
+
+def paired_table(methods: dict) -> list[str]:
+    """Each method against baat on the same evaluation episodes (add_paired)."""
+    key = f"paired_vs_{PAIRED_REFERENCE}"
+    rows = [(m, e[key]) for m, e in methods.items() if key in e]
+    if not rows:
+        return []
+    lines = ["", (
+        f"Paired with {PAIRED_REFERENCE} (the same training seeds and evaluation episodes: lerobot-eval starts episode i "
+        f"of a task from the same seed for every method, so each episode's own difficulty cancels): the difference "
+        f"in points ± its paired standard error, the episodes only this method / only {PAIRED_REFERENCE} solved, "
+        "McNemar's z (|z| > 2: unlikely by chance)."
+    ), "", f"| method | - {PAIRED_REFERENCE} (points) ± paired SE | only method / only {PAIRED_REFERENCE} | McNemar z | seeds |",
+        "|---|---:|---:|---:|---|"]
+    for m, p in rows:
+        lines.append(f"| {m} | {100 * p['difference']:+.1f} ± {100 * p['se']:.1f} ({p['episodes']} episodes) "
+                     f"| {p['a_only']} / {p['b_only']} | {p['mcnemar_z']:+.2f} | {', '.join(p['seeds'])} |")
+    return lines
 
 
 def tokenizer_table(methods: dict) -> list[str]:
