@@ -13,7 +13,7 @@ from pathlib import Path
 
 from lerobot_baat.benchmark.closed_loop import binomial_se
 from lerobot_baat.benchmark.envs.metaworld_state import task_list
-from lerobot_baat.benchmark.report import load_eval_info, mean_success, plot_mean_success
+from lerobot_baat.benchmark.report import load_eval_info, mean_success, paired_difference, plot_mean_success
 
 root = Path(sys.argv[1])
 here = Path(__file__).resolve().parent
@@ -77,10 +77,19 @@ def versus(name: str, ref: str) -> str:
     rt, bt = task_means(name, common), task_means(ref, common)
     better, worse = sum(rt[t] > bt[t] for t in tasks), sum(rt[t] < bt[t] for t in tasks)
     rows[name][f"vs_{ref}"] = {"difference": pr - pb, "se": math.hypot(ser, seb), "better": better, "worse": worse}
-    return f"{100 * (pr - pb):+.1f} ± {100 * math.hypot(ser, seb):.1f} ({better} / {worse} / {len(tasks) - better - worse})"
+    text = f"{100 * (pr - pb):+.1f} ± {100 * math.hypot(ser, seb):.1f} ({better} / {worse} / {len(tasks) - better - worse})"
+    if all("successes" in v for k in (name, ref) for s in common for v in RES[k][s].values()):
+        # the same evaluation episodes (seeds 1000-1009 of every task): paired SE and McNemar z
+        pair = paired_difference(*({(s, t): RES[k][s][t]["successes"] for s in common for t in tasks} for k in (name, ref)))
+        rows[name][f"paired_vs_{ref}"] = pair
+        text += f"; paired ± {100 * pair['se']:.1f}, {pair['a_only']} / {pair['b_only']} episodes, z {pair['mcnemar_z']:+.2f}"
+    return text
 
 
-lines = [("| row | what | MT50 success % ± binomial SE (episodes) | per seed | vs baat (tasks better / worse / tied) "
+lines = ["vs baat / vs act: the difference ± the SE of two independent binomials (tasks better / worse / tied); paired: "
+         "on the same evaluation episodes (lerobot-eval seeds 1000-1009 of every task), its SE, the episodes only this "
+         "row / only the reference solved, McNemar's z.", "",
+         ("| row | what | MT50 success % ± binomial SE (episodes) | per seed | vs baat (tasks better / worse / tied) "
           "| vs act (tasks better / worse / tied) |"), "|---|---|---|---|---|---|"]
 for name, r in rows.items():
     lines.append(f"| {name} | {r['what']} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "

@@ -241,7 +241,8 @@ def paired_table(methods: dict) -> list[str]:
         f"Paired with {PAIRED_REFERENCE} (the same training seeds and evaluation episodes: lerobot-eval starts episode i "
         f"of a task from the same seed for every method, so each episode's own difficulty cancels): the difference "
         f"in points ± its paired standard error, the episodes only this method / only {PAIRED_REFERENCE} solved, "
-        "McNemar's z (|z| > 2: unlikely by chance)."
+        "McNemar's z (|z| > 2: unlikely by the evaluation episodes' chance). It counts the evaluation's noise only, "
+        "not the spread between training seeds (compare the per-seed column)."
     ), "", f"| method | - {PAIRED_REFERENCE} (points) ± paired SE | only method / only {PAIRED_REFERENCE} | McNemar z | seeds |",
         "|---|---:|---:|---:|---|"]
     for m, p in rows:
