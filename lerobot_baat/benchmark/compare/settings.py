@@ -92,8 +92,10 @@ SHARES_BAAT_TOKENIZER = ("baat_exec8", "baat_hlgauss")
 # The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
 LR_METHODS = ("baat", "act", "diffusion", "mlp_bc")
 DEFAULT_LRS = {
-    # Tuned by scripts/sweep_lr_metaworld.py on the cpu preset, 2026-12-13 (docstring; docs/results/lr_sweep/).
-    "metaworld": {"baat": 1e-2, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
+    # Tuned by scripts/sweep_lr_metaworld.py on the cpu preset, 2026-12-13 at 1000 steps (docs/results/lr_sweep/);
+    # baat and act re-checked at the comparison's 3000 steps on 2026-12-21 (docs/results/lr_sweep_3000_20261221/:
+    # baat 1e-3 58.7% > 3e-3 56.7% > 1e-2 50.0%, act 3e-4 52.7% > 1e-4 45.3%, tuning seeds 2000-2002).
+    "metaworld": {"baat": 1e-3, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
     # Not swept. baat 1e-3 and act 3e-4: docs/results/aloha/run_baat.sh, run_act.sh (2026-12-15, 30
     # transfer-cube demos, 2000 steps at batch 64); mlp_bc 1e-2: the floor of issue 12's ALOHA measurement;
     # diffusion: MetaWorld's tuned value (never run on ALOHA).
