@@ -369,7 +369,7 @@ def test_metaworld_keeps_its_own_presets_and_learning_rates(compare, demos, tmp_
     (tok,) = cmds["lerobot-baat-train-tokenizer"]
     assert f"--config_path={compare.REPO_ROOT / 'configs' / 'tokenizer_smoke.yaml'}" in tok
     baat, act = sorted(cmds["lerobot-train"], key=lambda c: "--policy.type=act" in c)
-    assert {"--steps=30", "--batch_size=32", "--num_workers=0", "--policy.optimizer_lr=0.001"} <= set(baat)
+    assert {"--steps=30", "--batch_size=32", "--num_workers=0", "--policy.optimizer_lr=0.01"} <= set(baat)
     assert f"--config_path={compare.REPO_ROOT / 'configs' / 'baat_metaworld_smoke.yaml'}" in baat
     assert "--policy.optimizer_lr=0.0003" in act
     assert all("--env.episode_length=200" in c and "--env.type=metaworld_state" in c for c in cmds["lerobot-eval"])

@@ -3,7 +3,9 @@ today by one harness invocation per training seed (run3.sh), on MT50 x 10 smooth
 recorder's seeds, AR recipe at lr 1e-2, ACT at 3e-4, 3000 steps at batch 64, training seeds 1000 / 1001,
 lerobot-eval seeds 1000-1009, 16 of 20 executed. The 2026-12-18 baat and act rows (another venv and host, the same
 torch build 2.11.0+cu130) are shown beside them.
-Usage:  python summarize.py OUTPUTS_DIR   (the folder run.sh / run3.sh wrote: outputs/s9)
+Session 10 (same day, same venv) adds baat_hlgauss to those outputs (run5.sh, --resume) and BAAT's policy at lr
+1e-3 (the 3000-step re-check's pick; run7.sh into its own outputs).
+Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR]   (outputs/s9 [outputs/s10])
 Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
 
 import json
@@ -16,6 +18,7 @@ from lerobot_baat.benchmark.envs.metaworld_state import task_list
 from lerobot_baat.benchmark.report import load_eval_info, mean_success, paired_difference, plot_mean_success
 
 root = Path(sys.argv[1])
+root10 = Path(sys.argv[2]) if len(sys.argv) > 2 else root.parent / "s10"
 here = Path(__file__).resolve().parent
 tasks = task_list("mt50")
 SEEDS = (1000, 1001)
@@ -28,6 +31,8 @@ ROWS = {
                     lambda s: root / f"tok_nd/seed{s}/tokenizer"),
     "baat_hlgauss": ("BAAT policy on HL-Gauss targets (std 0.75)", lambda s: root / f"side_s{s}/runs/baat_hlgauss/seed{s}",
                      lambda s: root / f"tok/seed{s}/tokenizer"),
+    "baat_lr1e-3": ("BAAT at lr 1e-3 (the 3000-step re-check's pick; session 10)",
+                    lambda s: root10 / f"baat_lr0.001_s{s}/runs/baat/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
     "baat_20261218": ("BAAT, 2026-12-18 run (other venv)", lambda s: BASE[f"baat x16 s{s}"], None),
     "act_20261218": ("LeRobot ACT, 2026-12-18 run (other venv)", lambda s: BASE[f"act x16 s{s}"], None),
 }
