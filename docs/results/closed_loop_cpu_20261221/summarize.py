@@ -3,7 +3,7 @@ today by one harness invocation per training seed (run3.sh), on MT50 x 10 smooth
 recorder's seeds, AR recipe at lr 1e-2, ACT at 3e-4, 3000 steps at batch 64, training seeds 1000 / 1001,
 lerobot-eval seeds 1000-1009, 16 of 20 executed. The 2026-12-18 baat and act rows (another venv and host, the same
 torch build 2.11.0+cu130) are shown beside them.
-Session 10 (same day, same venv) adds baat_hlgauss to those outputs (run5.sh, --resume) and BAAT's policy at lr
+Session 10 (same day, same venv) adds baat_hlgauss to those outputs (../lr_sweep_3000_20261221/run5.sh, --resume) and BAAT's policy at lr
 1e-3 (the 3000-step re-check's pick; run7.sh into its own outputs).
 Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR]   (outputs/s9 [outputs/s10])
 Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
