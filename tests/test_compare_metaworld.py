@@ -166,6 +166,25 @@ def test_hlgauss_row_changes_only_the_policy_targets_and_reuses_baats_tokenizer(
     assert train("baat_hlgauss") ^ train("baat") == {"--policy.ordinal_target_std=0.75"}
     assert f"--policy.tokenizer_path={tok.resolve()}" in train("baat_hlgauss")
     assert "baat_hlgauss" not in compare.settings.DEFAULT_METHODS
+    # baat's replay stage measures the shared tokenizer; the variant does not replay it again ...
+    replays = [n for n in (out / "commands.txt").read_text().splitlines() if n.endswith(" replay (dry run)")]
+    assert [n.split(" seed ")[0] for n in replays] == ["# baat"]
+    # ... unless baat is not in the invocation.
+    alone = tmp_path / "hl_alone"
+    assert compare.main(args_for(demos, alone, "--dry-run", "--methods", "baat_hlgauss", "--baat-tokenizer", str(tok))) == 0
+    assert "# baat_hlgauss seed 1000 replay (dry run)" in (alone / "commands.txt").read_text().splitlines()
+    # The report gives the variant baat's replay numbers of the same seed.
+    s = compare.resolve_settings(compare.build_parser().parse_args(
+        args_for(demos, tmp_path / "hl_s", "--methods", "baat,baat_hlgauss", "--baat-tokenizer", str(tok))))
+    per_task = {"a": {"success_rate": 0.5, "n_episodes": 2, "successes": [True, False]}}
+    base = {"per_task": per_task, "mean_success": 0.5, "train_wall_s": 1.0, "eval_wall_s": 1.0, "policy_train_cpu_s": 1.0}
+    pipelines = [compare.Pipeline("baat", 1, None, result={**base, "replay_success_rate": 0.6, "replay_episodes": 9,
+                                                          "replay_ground_truth_success_rate": 1.0,
+                                                          "replay_success_rate_tail": 0.8}),
+                 compare.Pipeline("baat_hlgauss", 1, None, result=dict(base))]
+    methods = compare.report.summarize(s, pipelines)
+    assert (methods["baat_hlgauss"]["replay_success_rate"], methods["baat_hlgauss"]["replay_success_rate_tail"]) == (0.6, 0.8)
+    assert pipelines[1].result["replay_episodes"] == 9
 
 
 # ------------------------------------------------------------------ scripts/sweep_lr_metaworld.py

@@ -18,6 +18,7 @@ from lerobot_baat.benchmark.compare.settings import (
     POLICY_OVERRIDES,
     REPLAY_TAIL_STEPS,
     RUN_ORDER,
+    SHARES_BAAT_TOKENIZER,
     TOKENIZER_KIND,
     TRAINED_KIND,
     Settings,
@@ -179,6 +180,14 @@ def latency_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path
     return Stage("latency", cmd, logs / f"{method}_s{seed}_latency.log", (run_dir / "latency.json",))
 
 
+def shares_baats_replay(s: Settings, method: str) -> bool:
+    """A policy-stage variant of baat (SHARES_BAAT_TOKENIZER) on the very tokenizer baat reuses, in the same
+    invocation as baat: baat's replay stage measures that tokenizer, so the variant takes baat's replay numbers
+    (report.summarize) instead of replaying it again."""
+    return (method in SHARES_BAAT_TOKENIZER and "baat" in s.methods and "baat" in s.tokenizers
+            and s.tokenizers.get(method) == s.tokenizers["baat"])
+
+
 def build_pipelines(s: Settings) -> list[Pipeline]:
     logs = s.out / "logs"
     pipelines = []
@@ -192,7 +201,7 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
                          latency_stage(s, method, seed, run_dir, logs)]
             # Last: it needs only the tokenizer, so an output from before this stage existed resumes by
             # adding it, without repeating the policy's stages.
-            if method in AR_METHODS and s.replay_episodes_per_task > 0:
+            if method in AR_METHODS and s.replay_episodes_per_task > 0 and not shares_baats_replay(s, method):
                 p.stages.append(replay_stage(s, method, seed, run_dir, logs, s.replay_episodes_per_task))
             pipelines.append(p)
     return pipelines

@@ -9,7 +9,8 @@ import platform
 from pathlib import Path
 
 from lerobot_baat.benchmark.closed_loop import binomial_se
-from lerobot_baat.benchmark.compare.commands import Pipeline, recipe, warmup
+from lerobot_baat.benchmark.compare.commands import Pipeline, recipe, shares_baats_replay, warmup
+from lerobot_baat.benchmark.compare.running import REPLAY_FIELDS
 from lerobot_baat.benchmark.compare.settings import ALIGN_WEIGHT, DEFAULT_WARMUP, TOKENIZER_KIND, Settings
 
 logger = logging.getLogger("compare_metaworld")
@@ -52,6 +53,10 @@ def machine_line(m: dict) -> str:
 
 
 def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
+    baat_done = {p.seed: p.result for p in pipelines if p.method == "baat" and p.error is None}
+    for p in pipelines:  # variants on baat's reused tokenizer take baat's replay of it (shares_baats_replay)
+        if p.error is None and p.seed in baat_done and shares_baats_replay(s, p.method):
+            p.result.update({k: baat_done[p.seed][k] for k in REPLAY_FIELDS if k in baat_done[p.seed]})
     methods = {}
     for method in s.methods:
         runs = [p for p in pipelines if p.method == method]

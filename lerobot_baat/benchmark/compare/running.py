@@ -155,6 +155,11 @@ def parse_train_log(path: Path) -> dict:
     return out
 
 
+# A pipeline's result fields from its replay stage (replay_sr.json's replay_success_rate, n_episodes,
+# ground_truth_replay_success_rate, replay_success_rate_tail).
+REPLAY_FIELDS = ("replay_success_rate", "replay_episodes", "replay_ground_truth_success_rate", "replay_success_rate_tail")
+
+
 def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: CommandLog, bar: tqdm) -> Pipeline:
     from lerobot_baat.benchmark.report import find_eval_info, load_eval_info
 
@@ -189,10 +194,9 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
             p.result["tokenizer_path"] = str(tok_dir)
         if any(st.name == "replay" for st in p.stages):  # replay_stage's output
             replay = json.loads((p.run_dir / "replay_sr.json").read_text())
-            p.result["replay_success_rate"] = replay["replay_success_rate"]
-            p.result["replay_episodes"] = replay["n_episodes"]
-            p.result["replay_ground_truth_success_rate"] = replay["ground_truth_replay_success_rate"]
-            p.result["replay_success_rate_tail"] = replay.get("replay_success_rate_tail")
+            p.result.update(zip(REPLAY_FIELDS, (replay["replay_success_rate"], replay["n_episodes"],
+                                                replay["ground_truth_replay_success_rate"],
+                                                replay.get("replay_success_rate_tail")), strict=True))
         if any(st.name == "latency" for st in p.stages):  # latency_stage's output
             latency = json.loads((p.run_dir / "latency.json").read_text())
             p.result["chunk_latency_ms"] = latency["chunk_ms"]
