@@ -148,14 +148,16 @@ def test_nested_row_changes_only_the_nested_dropout(compare, demos, tmp_path):
     assert "baat_nested" not in compare.settings.DEFAULT_METHODS
 
 
-def test_hlgauss_row_changes_only_the_policy_targets_and_reuses_baats_tokenizer(compare, demos, tmp_path):
-    """baat_hlgauss (opt-in) trains baat's policy with --policy.ordinal_target_std=0.75 and nothing else, on
-    --baat-tokenizer when given (no tokenizer stage of its own)."""
+@pytest.mark.parametrize("method, flag", [("baat_hlgauss", "--policy.ordinal_target_std=0.75"),
+                                          ("baat_deep", "--policy.n_layers=4")])
+def test_policy_stage_rows_change_only_their_flag_and_reuse_baats_tokenizer(compare, demos, tmp_path, method, flag):
+    """baat_hlgauss / baat_deep (opt-in) train baat's policy with one flag changed (soft targets / 4 AR layers)
+    and nothing else, on --baat-tokenizer when given (no tokenizer stage of their own)."""
     tok = tmp_path / "tok"
     tok.mkdir()
     (tok / "config.json").write_text("{}")
     out = tmp_path / "hl"
-    assert compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,baat_hlgauss", "--baat-tokenizer", str(tok))) == 0
+    assert compare.main(args_for(demos, out, "--dry-run", "--methods", f"baat,{method}", "--baat-tokenizer", str(tok))) == 0
     cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
     assert not [c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer")]
 
@@ -163,27 +165,27 @@ def test_hlgauss_row_changes_only_the_policy_targets_and_reuses_baats_tokenizer(
         c = next(c for c in cmds if c[0].endswith("lerobot-train") and f"/{m}/" in " ".join(c))
         return {a.replace(f"/{m}/", "/M/").replace(f"--job_name={m}_", "--job_name=M_") for a in c}
 
-    assert train("baat_hlgauss") ^ train("baat") == {"--policy.ordinal_target_std=0.75"}
-    assert f"--policy.tokenizer_path={tok.resolve()}" in train("baat_hlgauss")
-    assert "baat_hlgauss" not in compare.settings.DEFAULT_METHODS
+    assert train(method) ^ train("baat") == {flag}
+    assert f"--policy.tokenizer_path={tok.resolve()}" in train(method)
+    assert method not in compare.settings.DEFAULT_METHODS
     # baat's replay stage measures the shared tokenizer; the variant does not replay it again ...
     replays = [n for n in (out / "commands.txt").read_text().splitlines() if n.endswith(" replay (dry run)")]
     assert [n.split(" seed ")[0] for n in replays] == ["# baat"]
     # ... unless baat is not in the invocation.
     alone = tmp_path / "hl_alone"
-    assert compare.main(args_for(demos, alone, "--dry-run", "--methods", "baat_hlgauss", "--baat-tokenizer", str(tok))) == 0
-    assert "# baat_hlgauss seed 1000 replay (dry run)" in (alone / "commands.txt").read_text().splitlines()
+    assert compare.main(args_for(demos, alone, "--dry-run", "--methods", method, "--baat-tokenizer", str(tok))) == 0
+    assert f"# {method} seed 1000 replay (dry run)" in (alone / "commands.txt").read_text().splitlines()
     # The report gives the variant baat's replay numbers of the same seed.
     s = compare.resolve_settings(compare.build_parser().parse_args(
-        args_for(demos, tmp_path / "hl_s", "--methods", "baat,baat_hlgauss", "--baat-tokenizer", str(tok))))
+        args_for(demos, tmp_path / "hl_s", "--methods", f"baat,{method}", "--baat-tokenizer", str(tok))))
     per_task = {"a": {"success_rate": 0.5, "n_episodes": 2, "successes": [True, False]}}
     base = {"per_task": per_task, "mean_success": 0.5, "train_wall_s": 1.0, "eval_wall_s": 1.0, "policy_train_cpu_s": 1.0}
     pipelines = [compare.Pipeline("baat", 1, None, result={**base, "replay_success_rate": 0.6, "replay_episodes": 9,
                                                           "replay_ground_truth_success_rate": 1.0,
                                                           "replay_success_rate_tail": 0.8}),
-                 compare.Pipeline("baat_hlgauss", 1, None, result=dict(base))]
+                 compare.Pipeline(method, 1, None, result=dict(base))]
     methods = compare.report.summarize(s, pipelines)
-    assert (methods["baat_hlgauss"]["replay_success_rate"], methods["baat_hlgauss"]["replay_success_rate_tail"]) == (0.6, 0.8)
+    assert (methods[method]["replay_success_rate"], methods[method]["replay_success_rate_tail"]) == (0.6, 0.8)
     assert pipelines[1].result["replay_episodes"] == 9
 
 

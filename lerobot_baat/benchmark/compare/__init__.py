@@ -45,8 +45,10 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   own MLP tokenizer, alignment and history-conditioned diffusion decoder: ordered codes).
 * ``baat_hlgauss`` (opt-in): ``baat`` whose policy trains on HL-Gauss soft targets
   (``--policy.ordinal_target_std=0.75``); it reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
+* ``baat_deep`` (opt-in): ``baat`` whose AR transformer has 4 layers (``--policy.n_layers=4``, BAATConfig's own
+  default; the cpu preset has 2); it reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
 
-BAAT's CPU preset has ~2.1M parameters (1.1M frozen tokenizer + 1.0M policy). Both baselines would
+BAAT's CPU preset has ~3.6M parameters (2.7M frozen tokenizer + 1.0M policy, 0.4M of it the 2 AR layers). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``
 entry), so the script adds ``ENV`` with the mode each uses for the robot state (ACT: MEAN_STD,
 Diffusion: MIN_MAX); everything else is the policies' own recipe (ACT: AdamW, constant LR;
