@@ -5,7 +5,9 @@ lerobot-eval seeds 1000-1009, 16 of 20 executed. The 2026-12-18 baat and act row
 torch build 2.11.0+cu130) are shown beside them.
 Session 10 (same day, same venv) adds baat_hlgauss to those outputs (../lr_sweep_3000_20261221/run5.sh, --resume) and BAAT's policy at lr
 1e-3 (the 3000-step re-check's pick; run7.sh into its own outputs).
-Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR]   (outputs/s9 [outputs/s10])
+Session 11 (same venv and data) adds baat_deep (baat's policy with 4 AR layers, seeds 1000 / 1001, run_s11_deep.sh)
+and OAT's second training seed (baat_oat, seed 1001 only, run_s11_oat.sh), each into its own outputs.
+Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR [SESSION11_DIR]]   (outputs/s9 [outputs/s10 [outputs/s11]])
 Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
 
 import json
@@ -19,6 +21,7 @@ from lerobot_baat.benchmark.report import load_eval_info, mean_success, paired_d
 
 root = Path(sys.argv[1])
 root10 = Path(sys.argv[2]) if len(sys.argv) > 2 else root.parent / "s10"
+root11 = Path(sys.argv[3]) if len(sys.argv) > 3 else root.parent / "s11"
 here = Path(__file__).resolve().parent
 tasks = task_list("mt50")
 SEEDS = (1000, 1001)
@@ -33,6 +36,10 @@ ROWS = {
                      lambda s: root / f"tok/seed{s}/tokenizer"),
     "baat_lr1e-3": ("BAAT at lr 1e-3 (the 3000-step re-check's pick; session 10)",
                     lambda s: root10 / f"baat_lr0.001_s{s}/runs/baat/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
+    "baat_deep": ("BAAT policy with 4 AR layers (the cpu preset has 2; session 11)",
+                  lambda s: root11 / f"deep_s{s}/runs/baat_deep/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
+    "baat_oat": ("BAAT's AR policy on OAT tokens (seed 1001 only; session 11)",
+                 lambda s: root11 / f"oat_s{s}/runs/baat_oat/seed{s}", lambda s: root11 / f"tok_oat/seed{s}/tokenizer"),
     "baat_20261218": ("BAAT, 2026-12-18 run (other venv)", lambda s: BASE[f"baat x16 s{s}"], None),
     "act_20261218": ("LeRobot ACT, 2026-12-18 run (other venv)", lambda s: BASE[f"act x16 s{s}"], None),
 }
