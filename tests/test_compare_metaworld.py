@@ -149,10 +149,11 @@ def test_nested_row_changes_only_the_nested_dropout(compare, demos, tmp_path):
 
 
 @pytest.mark.parametrize("method, flag", [("baat_hlgauss", "--policy.ordinal_target_std=0.75"),
-                                          ("baat_deep", "--policy.n_layers=4")])
+                                          ("baat_deep", "--policy.n_layers=4"),
+                                          ("baat_ema", "--policy.ema_decay=0.998")])
 def test_policy_stage_rows_change_only_their_flag_and_reuse_baats_tokenizer(compare, demos, tmp_path, method, flag):
-    """baat_hlgauss / baat_deep (opt-in) train baat's policy with one flag changed (soft targets / 4 AR layers)
-    and nothing else, on --baat-tokenizer when given (no tokenizer stage of their own)."""
+    """baat_hlgauss / baat_deep / baat_ema (opt-in) train baat's policy with one flag changed (soft targets / 4 AR
+    layers / a weight average) and nothing else, on --baat-tokenizer when given (no tokenizer stage of their own)."""
     tok = tmp_path / "tok"
     tok.mkdir()
     (tok / "config.json").write_text("{}")

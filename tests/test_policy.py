@@ -228,6 +228,51 @@ def test_ordinal_target_std_trains_soft_distributions_around_the_right_level(tin
         BAATConfig(ordinal_target_std=0.5, tokenizer=BAATTokenizerConfig(kind="fast"))
 
 
+def test_ema_decay_averages_stage_two_weights_acts_with_them_and_saves_them(tiny_dataset, tmp_path):
+    """policy.ema_decay = 0.75: the average follows avg <- 0.75 avg + 0.25 w over the stage-2 steps only (the
+    first copies w; stage-1 steps leave it untouched); in eval mode the labels' probabilities are those of a
+    policy holding the averaged weights, not the raw ones; training uses the raw ones; a reload from disk holds
+    the same average and acts identically."""
+    torch.manual_seed(0)
+    policy, pre, _, ds = build(tiny_dataset, tiny_policy_config(tokenizer_steps=2, ema_decay=0.75))
+    optimizer, scheduler = make_optim(policy, total_steps=10)
+    it = batches(ds, 16)
+    train_steps(policy, pre, optimizer, scheduler, it, 2)  # stage 1
+    assert int(policy.ema.n_averaged) == 0
+    raw = policy._policy_network()
+    expected = None
+    for _ in range(4):  # stage 2
+        train_steps(policy, pre, optimizer, scheduler, it, 1)
+        w = {k: v.clone() for k, v in raw.named_parameters()}
+        expected = w if expected is None else {k: 0.75 * expected[k] + 0.25 * w[k] for k in w}
+    assert int(policy.ema.n_averaged) == 4
+    averaged = dict(policy.ema.module.named_parameters())
+    for k, v in expected.items():
+        torch.testing.assert_close(averaged[k], v, rtol=0, atol=1e-6, msg=k)
+    assert max((averaged[k] - v).abs().max().item() for k, v in raw.named_parameters()) > 1e-3
+
+    def probs(p):
+        p.eval()
+        return p.predict_labels(obs_batch(4), return_probs=True)[1]
+
+    holding_average = copy.deepcopy(policy)
+    holding_average.ema = None
+    holding_average._policy_network().load_state_dict(policy.ema.module.state_dict())
+    holding_raw = copy.deepcopy(policy)
+    holding_raw.ema = None
+    torch.testing.assert_close(probs(policy), probs(holding_average), rtol=0, atol=1e-6)
+    assert (probs(policy) - probs(holding_raw)).abs().max() > 1e-3
+    policy.train()
+    assert policy._acting_network()["ar"] is policy.ar  # training (and its loss) uses the raw weights
+
+    policy.save_pretrained(tmp_path / "ckpt")
+    again = BAATPolicy.from_pretrained(tmp_path / "ckpt")
+    assert int(again.ema.n_averaged) == 4
+    torch.testing.assert_close(probs(again), probs(policy), rtol=0, atol=0)
+    with pytest.raises(ValueError, match=r"ema_decay must be in \[0, 1\) \(0 = off\), got 1.0"):
+        tiny_policy_config(ema_decay=1.0)
+
+
 def test_tokenizer_path_conflicts_and_bad_paths(tiny_dataset, saved_tokenizer, tmp_path):
     with pytest.raises(ValueError, match="tokenizer.horizon: given 12, tokenizer has 8"):
         tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=tiny_tokenizer_config(horizon=12))

@@ -122,6 +122,11 @@ class BAATConfig(PreTrainedConfig):
     optimizer_grad_clip_norm: float = 1.0
     # Warm-up steps at the start of each stage (cosine decay to 10% after it, per stage).
     scheduler_warmup_steps: int = 500
+    # Exponential moving average of the policy's weights (observation encoder and AR transformer) over the
+    # stage-2 optimizer steps: avg <- ema_decay * avg + (1 - ema_decay) * w after each step (`update()`), and
+    # acting (select_action, predict_action_chunk) uses the average once it has one step. 0 = off. The
+    # checkpoint holds both the raw weights (what training resumes) and the average (`ema.*` keys).
+    ema_decay: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -167,6 +172,8 @@ class BAATConfig(PreTrainedConfig):
                 raise ValueError(f"BAATConfig.{name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"BAATConfig.dropout must be in [0, 1), got {self.dropout}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"BAATConfig.ema_decay must be in [0, 1) (0 = off), got {self.ema_decay}")
         if self.n_obs_steps != 1:
             raise ValueError(f"BAATConfig.n_obs_steps must be 1 (single-frame observations), got {self.n_obs_steps}")
         self.check_action_normalization()

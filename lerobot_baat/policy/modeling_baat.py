@@ -45,7 +45,7 @@ from typing import Self
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
-from torch import Tensor
+from torch import Tensor, nn
 
 from lerobot_baat.policy.ar_transformer import FactorizedARTransformer
 from lerobot_baat.policy.configuration_baat import BAATConfig
@@ -59,6 +59,7 @@ from lerobot_baat.tokenizer.base import (
     normalization_from_stats,
 )
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig, reconcile_tokenizer_config
+from lerobot_baat.tokenizer.ema import make_ema
 
 logger = logging.getLogger(__name__)
 
@@ -130,6 +131,9 @@ class BAATPolicy(PreTrainedPolicy):
             dropout=config.dropout,
             max_prefix_len=max(64, self.obs_encoder.num_tokens(self._image_shapes()) + 1),
         )
+        # The weight average that acts (config.ema_decay; None when off). Integer buffers (the AR model's
+        # label offsets) cannot be averaged, so buffers are copied.
+        self.ema = make_ema(self._policy_network(), config.ema_decay, average_buffers=False)
         # Optimizer steps taken so far: decides the stage and travels with the checkpoint.
         self.register_buffer("train_step", torch.zeros((), dtype=torch.long))
         self.labeler = TokenLabeler(self.tokenizer, config.token_cache_dir)
@@ -213,8 +217,23 @@ class BAATPolicy(PreTrainedPolicy):
         return self.config.trains_tokenizer and int(self.train_step) < self.config.tokenizer_steps
 
     def update(self) -> None:
-        """Called by lerobot-train after every optimizer step."""
+        """Called by lerobot-train after every optimizer step: count it and, in stage 2, move the weight
+        average (the step just taken trained the policy when the stage was 2 before counting it)."""
+        policy_step = not self.in_tokenizer_stage
         self.train_step += 1
+        if self.ema is not None and policy_step:
+            self.ema.update_parameters(self._policy_network())
+
+    def _policy_network(self) -> nn.ModuleDict:
+        """The trained weights of stage 2 (not registered: the encoder and AR model are already submodules)."""
+        return nn.ModuleDict({"obs_encoder": self.obs_encoder, "ar": self.ar})
+
+    def _acting_network(self) -> nn.Module:
+        """The network that predicts the labels: the weight average when config.ema_decay > 0 and it has
+        averaged a step and the policy is not training, else the raw weights."""
+        if self.ema is not None and not self.training and int(self.ema.n_averaged) > 0:
+            return self.ema.module
+        return self._policy_network()
 
     def _ensure_frozen(self) -> None:
         """Stage 2 entry: freeze the tokenizer and tokenize the dataset once (idempotent)."""
@@ -263,8 +282,8 @@ class BAATPolicy(PreTrainedPolicy):
             if not torch.isfinite(x).all():
                 raise ValueError(f"Observation {key!r} contains NaN or inf values")
 
-    def _encode_observation(self, batch: dict) -> Tensor:
-        """-> (B, P, dim_model) conditioning tokens."""
+    def _encode_observation(self, batch: dict, obs_encoder: nn.Module | None = None) -> Tensor:
+        """-> (B, P, dim_model) conditioning tokens (from `obs_encoder`, default the raw one)."""
         task = batch.get("task")
         b = next(batch[k] for k in self.config.input_features).shape[0]
         if self.config.use_task:
@@ -275,7 +294,7 @@ class BAATPolicy(PreTrainedPolicy):
                 task = [""] * b
             elif isinstance(task, str):
                 task = [task] * b
-        return self.obs_encoder(
+        return (obs_encoder or self.obs_encoder)(
             state=batch.get(OBS_STATE) if self.config.robot_state_feature else None,
             env_state=batch.get(OBS_ENV_STATE) if self.config.env_state_feature else None,
             images={k: batch[k] for k in self.config.image_features} or None,
@@ -340,10 +359,11 @@ class BAATPolicy(PreTrainedPolicy):
         """Observation batch -> labels (B, L, M) by autoregressive decoding (KV cache); with `return_probs`,
         also each slot's label distributions (B, L, M, K_max) (`FactorizedARTransformer.generate`)."""
         self._check_observation(batch)
-        prefix = self._encode_observation(batch)
+        network = self._acting_network()
+        prefix = self._encode_observation(batch, network["obs_encoder"])
         greedy = self.config.decoding != "sample"  # "expected" follows the greedy labels
         constraint = self.tokenizer.decoding_constraint(prefix.shape[0], prefix.device, self.config.constrained_decoding)
-        return self.ar.generate(
+        return network["ar"].generate(
             prefix, temperature=0.0 if greedy else self.config.temperature,
             top_k=None if greedy else self.config.top_k, generator=generator, constraint=constraint,
             return_probs=return_probs,

@@ -48,6 +48,7 @@ from lerobot_baat.tokenizer.chunks import (
     split_episodes,
 )
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.ema import make_ema
 from lerobot_baat.tokenizer.metrics import evaluate_tokenizer
 from lerobot_baat.tokenizer.schedule import warmup_cosine
 
@@ -159,16 +160,6 @@ def resolve_device(name: str | None) -> torch.device:
     from lerobot.utils.device_utils import auto_select_torch_device
 
     return auto_select_torch_device()
-
-
-def make_ema(tokenizer: ActionTokenizer, decay: float):
-    """The weight average of `--ema_decay` (None when 0): after every step, avg <- decay avg + (1 - decay) w
-    (the first update copies w)."""
-    if decay <= 0:
-        return None
-    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
-
-    return AveragedModel(tokenizer, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
 
 
 def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, scheduler, generator, ema=None) -> None:
