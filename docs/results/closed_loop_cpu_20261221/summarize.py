@@ -7,7 +7,10 @@ Session 10 (same day, same venv) adds baat_hlgauss to those outputs (../lr_sweep
 1e-3 (the 3000-step re-check's pick; run7.sh into its own outputs).
 Session 11 (same venv and data) adds baat_deep (baat's policy with 4 AR layers, seeds 1000 / 1001, run_s11_deep.sh)
 and OAT's second training seed (baat_oat, seed 1001 only, run_s11_oat.sh), each into its own outputs.
-Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR [SESSION11_DIR]]   (outputs/s9 [outputs/s10 [outputs/s11]])
+Session 12 (same venv and data) adds baat_ema (baat's policy acting with a weight average, seeds 1000 / 1001,
+run_s12_ema.sh) and the seed-1001 runs of two ablation rows, baat_noalign and baat_pair_l2 (run_s12_abl.sh).
+Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR [SESSION11_DIR [SESSION12_DIR]]]
+        (outputs/s9 [outputs/s10 [outputs/s11 [outputs/s12]]])
 Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
 
 import json
@@ -22,6 +25,7 @@ from lerobot_baat.benchmark.report import load_eval_info, mean_success, paired_d
 root = Path(sys.argv[1])
 root10 = Path(sys.argv[2]) if len(sys.argv) > 2 else root.parent / "s10"
 root11 = Path(sys.argv[3]) if len(sys.argv) > 3 else root.parent / "s11"
+root12 = Path(sys.argv[4]) if len(sys.argv) > 4 else root.parent / "s12"
 here = Path(__file__).resolve().parent
 tasks = task_list("mt50")
 SEEDS = (1000, 1001)
@@ -40,6 +44,14 @@ ROWS = {
                   lambda s: root11 / f"deep_s{s}/runs/baat_deep/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
     "baat_oat": ("BAAT's AR policy on OAT tokens (seed 1001 only; session 11)",
                  lambda s: root11 / f"oat_s{s}/runs/baat_oat/seed{s}", lambda s: root11 / f"tok_oat/seed{s}/tokenizer"),
+    "baat_ema": ("BAAT policy acting with a weight average (ema_decay 0.998; session 12)",
+                 lambda s: root12 / f"ema_s{s}/runs/baat_ema/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
+    "baat_noalign": ("Table V: BAAT tokenizer without alignment (lambda 0; seed 1001 only; session 12)",
+                     lambda s: root12 / f"abl_s{s}/runs/baat_noalign/seed{s}",
+                     lambda s: root12 / f"abl_s{s}/runs/baat_noalign/seed{s}/tokenizer/tokenizer"),
+    "baat_pair_l2": ("Table VI: pointwise L2 pairs instead of Soft-DTW (seed 1001 only; session 12)",
+                     lambda s: root12 / f"abl_s{s}/runs/baat_pair_l2/seed{s}",
+                     lambda s: root12 / f"abl_s{s}/runs/baat_pair_l2/seed{s}/tokenizer/tokenizer"),
     "baat_20261218": ("BAAT, 2026-12-18 run (other venv)", lambda s: BASE[f"baat x16 s{s}"], None),
     "act_20261218": ("LeRobot ACT, 2026-12-18 run (other venv)", lambda s: BASE[f"act x16 s{s}"], None),
 }
