@@ -8,7 +8,7 @@ Session 10 (same day, same venv) adds baat_hlgauss to those outputs (../lr_sweep
 Session 11 (same venv and data) adds baat_deep (baat's policy with 4 AR layers, seeds 1000 / 1001, run_s11_deep.sh)
 and OAT's second training seed (baat_oat, seed 1001 only, run_s11_oat.sh), each into its own outputs.
 Session 12 (same venv and data) adds baat_ema (baat's policy acting with a weight average, seeds 1000 / 1001,
-run_s12_ema.sh) and the seed-1001 runs of two ablation rows, baat_noalign and baat_pair_l2 (run_s12_abl.sh).
+run_s12_ema.sh) and the seed-1001 runs of the seven ablation rows that had one seed (run_s12_abl.sh, run_s12_abl2.sh).
 Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR [SESSION11_DIR [SESSION12_DIR]]]
         (outputs/s9 [outputs/s10 [outputs/s11 [outputs/s12]]])
 Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
@@ -46,15 +46,23 @@ ROWS = {
                  lambda s: root11 / f"oat_s{s}/runs/baat_oat/seed{s}", lambda s: root11 / f"tok_oat/seed{s}/tokenizer"),
     "baat_ema": ("BAAT policy acting with a weight average (ema_decay 0.998; session 12)",
                  lambda s: root12 / f"ema_s{s}/runs/baat_ema/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
-    "baat_noalign": ("Table V: BAAT tokenizer without alignment (lambda 0; seed 1001 only; session 12)",
-                     lambda s: root12 / f"abl_s{s}/runs/baat_noalign/seed{s}",
-                     lambda s: root12 / f"abl_s{s}/runs/baat_noalign/seed{s}/tokenizer/tokenizer"),
-    "baat_pair_l2": ("Table VI: pointwise L2 pairs instead of Soft-DTW (seed 1001 only; session 12)",
-                     lambda s: root12 / f"abl_s{s}/runs/baat_pair_l2/seed{s}",
-                     lambda s: root12 / f"abl_s{s}/runs/baat_pair_l2/seed{s}/tokenizer/tokenizer"),
     "baat_20261218": ("BAAT, 2026-12-18 run (other venv)", lambda s: BASE[f"baat x16 s{s}"], None),
     "act_20261218": ("LeRobot ACT, 2026-12-18 run (other venv)", lambda s: BASE[f"act x16 s{s}"], None),
 }
+
+# The ablation rows' seed-1001 runs of session 12 (run_s12_abl.sh -> abl_s1001, run_s12_abl2.sh -> abl2_s1001), each
+# with its own tokenizer; inserted before the 2026-12-18 rows.
+ABLATIONS = {"baat_noalign": ("Table V: lambda 0 (no alignment)", "abl"), "baat_align0p03": ("Table V: lambda 0.03", "abl2"),
+             "baat_align0p3": ("Table V: lambda 0.3", "abl2"), "baat_pair_l2": ("Table VI: pointwise L2 pairs", "abl"),
+             "baat_pair_cross_task": ("Table VI: Soft-DTW, cross-task pairs only", "abl2"),
+             "baat_pair_divergence": ("Table VI: Soft-DTW divergence cost", "abl2"),
+             "baat_dec_flow": ("Table VII: flow-matching decoder", "abl2")}
+_older = {k: ROWS.pop(k) for k in ("baat_20261218", "act_20261218")}
+for _m, (_what, _dir) in ABLATIONS.items():
+    ROWS[_m] = (f"{_what} (seed 1001 only; session 12)",
+                lambda s, m=_m, d=_dir: root12 / f"{d}_s{s}/runs/{m}/seed{s}",
+                lambda s, m=_m, d=_dir: root12 / f"{d}_s{s}/runs/{m}/seed{s}/tokenizer/tokenizer")
+ROWS.update(_older)
 
 
 def per_task(src):
