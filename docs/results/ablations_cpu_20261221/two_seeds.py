@@ -50,7 +50,7 @@ for table, spec in SEED1000["tables"].items():
                "s1000": SEED1000["methods"][m]["mean_success"]}
         row["d1000"], row["se1000"] = unpaired(row["s1000"], preset1000)
         run = root12 / f"{SESSION12_DIRS.get(m, '-')}_s1001/runs/{m}/seed1001"
-        if m in SESSION12_DIRS and (run / "eval").exists():
+        if m in SESSION12_DIRS and any((run / "eval").rglob("eval_info.json")):
             res = load_eval_info(run / "eval", "mt50")
             pair = paired_difference({t: res[t]["successes"] for t in tasks}, {t: baat1001[t]["successes"] for t in tasks})
             row.update(s1001=mean_success(res), d1001=pair["difference"], se1001=pair["se"], paired=True,
