@@ -294,7 +294,7 @@ class BAATPolicy(PreTrainedPolicy):
                 task = [""] * b
             elif isinstance(task, str):
                 task = [task] * b
-        return (obs_encoder or self.obs_encoder)(
+        return (self.obs_encoder if obs_encoder is None else obs_encoder)(
             state=batch.get(OBS_STATE) if self.config.robot_state_feature else None,
             env_state=batch.get(OBS_ENV_STATE) if self.config.env_state_feature else None,
             images={k: batch[k] for k in self.config.image_features} or None,

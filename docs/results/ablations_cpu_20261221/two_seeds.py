@@ -29,8 +29,6 @@ tasks = task_list("mt50")
 SEED1000 = json.loads((old / "ablations.json").read_text())
 S7_1001 = json.loads((old / "seed1001" / "comparison.json").read_text())["methods"]
 PRESET_S5_1001 = json.loads((here.parent / "comparison_cpu_20261218" / "results.json").read_text())["results"]["baat x16 s1001"]
-SESSION12_DIRS = {"baat_noalign": "abl", "baat_pair_l2": "abl", "baat_align0p03": "abl2", "baat_align0p3": "abl2",
-                  "baat_pair_cross_task": "abl2", "baat_pair_divergence": "abl2", "baat_dec_flow": "abl2"}
 N = 500  # episodes per row and seed (MT50 x 10)
 
 
@@ -49,8 +47,9 @@ for table, spec in SEED1000["tables"].items():
         row = {"table": table, "method": m, "label": r["label"], "paper_policy_sr": r["paper"].get("policy_sr"),
                "s1000": SEED1000["methods"][m]["mean_success"]}
         row["d1000"], row["se1000"] = unpaired(row["s1000"], preset1000)
-        run = root12 / f"{SESSION12_DIRS.get(m, '-')}_s1001/runs/{m}/seed1001"
-        if m in SESSION12_DIRS and any((run / "eval").rglob("eval_info.json")):
+        # session 12's run of the row: in whichever of its harness outputs (abl_s1001, abl2_s1001) ran it
+        run = next((r for r in sorted(root12.glob(f"abl*_s1001/runs/{m}/seed1001")) if any((r / "eval").rglob("eval_info.json"))), None)
+        if run is not None:
             res = load_eval_info(run / "eval", "mt50")
             pair = paired_difference({t: res[t]["successes"] for t in tasks}, {t: baat1001[t]["successes"] for t in tasks})
             row.update(s1001=mean_success(res), d1001=pair["difference"], se1001=pair["se"], paired=True,

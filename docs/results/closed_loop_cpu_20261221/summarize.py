@@ -30,6 +30,13 @@ here = Path(__file__).resolve().parent
 tasks = task_list("mt50")
 SEEDS = (1000, 1001)
 BASE = json.loads((here.parent / "comparison_cpu_20261218" / "results.json").read_text())["results"]
+
+
+def ablation_run(method: str, seed: int) -> Path:
+    """Session 12's run folder of an ablation row (a path that does not exist when no output ran it)."""
+    return next(iter(sorted(root12.glob(f"abl*_s{seed}/runs/{method}/seed{seed}"))), root12 / f"abl_s{seed}/runs/{method}/seed{seed}")
+
+
 # row -> (what it is, seed -> its run folder or its per-task results, seed -> its tokenizer folder or None)
 ROWS = {
     "baat": ("BAAT (today)", lambda s: root / f"side_s{s}/runs/baat/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
@@ -46,23 +53,19 @@ ROWS = {
                  lambda s: root11 / f"oat_s{s}/runs/baat_oat/seed{s}", lambda s: root11 / f"tok_oat/seed{s}/tokenizer"),
     "baat_ema": ("BAAT policy acting with a weight average (ema_decay 0.998; session 12)",
                  lambda s: root12 / f"ema_s{s}/runs/baat_ema/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
+    # the ablation rows' seed-1001 runs of session 12, each with its own tokenizer, in whichever of its harness
+    # outputs (run_s12_abl.sh -> abl_s1001, run_s12_abl2.sh -> abl2_s1001) ran it
+    **{m: (f"{what} (seed 1001 only; session 12)", lambda s, m=m: ablation_run(m, s),
+           lambda s, m=m: ablation_run(m, s) / "tokenizer/tokenizer")
+       for m, what in (("baat_noalign", "Table V: lambda 0 (no alignment)"), ("baat_align0p03", "Table V: lambda 0.03"),
+                       ("baat_align0p3", "Table V: lambda 0.3"), ("baat_pair_l2", "Table VI: pointwise L2 pairs"),
+                       ("baat_pair_cross_task", "Table VI: Soft-DTW, cross-task pairs only"),
+                       ("baat_pair_divergence", "Table VI: Soft-DTW divergence cost"),
+                       ("baat_dec_flow", "Table VII: flow-matching decoder"))},
     "baat_20261218": ("BAAT, 2026-12-18 run (other venv)", lambda s: BASE[f"baat x16 s{s}"], None),
     "act_20261218": ("LeRobot ACT, 2026-12-18 run (other venv)", lambda s: BASE[f"act x16 s{s}"], None),
 }
 
-# The ablation rows' seed-1001 runs of session 12 (run_s12_abl.sh -> abl_s1001, run_s12_abl2.sh -> abl2_s1001), each
-# with its own tokenizer; inserted before the 2026-12-18 rows.
-ABLATIONS = {"baat_noalign": ("Table V: lambda 0 (no alignment)", "abl"), "baat_align0p03": ("Table V: lambda 0.03", "abl2"),
-             "baat_align0p3": ("Table V: lambda 0.3", "abl2"), "baat_pair_l2": ("Table VI: pointwise L2 pairs", "abl"),
-             "baat_pair_cross_task": ("Table VI: Soft-DTW, cross-task pairs only", "abl2"),
-             "baat_pair_divergence": ("Table VI: Soft-DTW divergence cost", "abl2"),
-             "baat_dec_flow": ("Table VII: flow-matching decoder", "abl2")}
-_older = {k: ROWS.pop(k) for k in ("baat_20261218", "act_20261218")}
-for _m, (_what, _dir) in ABLATIONS.items():
-    ROWS[_m] = (f"{_what} (seed 1001 only; session 12)",
-                lambda s, m=_m, d=_dir: root12 / f"{d}_s{s}/runs/{m}/seed{s}",
-                lambda s, m=_m, d=_dir: root12 / f"{d}_s{s}/runs/{m}/seed{s}/tokenizer/tokenizer")
-ROWS.update(_older)
 
 
 def per_task(src):
