@@ -1,12 +1,12 @@
 """Tables V-VIII's rows at two training seeds (issue 9). Seed 1000 is the 2026-12-18 ablation run
 (../ablations_cpu_20261218/ablations.json: session 5's recording, another venv); seed 1001 is session 7's run for
 the transformer decoder and no-history rows (../ablations_cpu_20261218/seed1001/, same recording as seed 1000)
-and session 12's for the seven others (outputs/s12/abl_s1001 and abl2_s1001: session 9's recording of the same
-recipe, session 9's venv). Each row is compared with the preset (baat) at the same seed on the same data: at
-seed 1000 and for session 7's rows unpaired (± the SE of two binomials), for session 12's rows paired on the
+and sessions 12 / 13's for the seven others (outputs/s12/abl_s1001, abl2_s1001 and outputs/s13/abl3_s1001: session
+9's recording of the same recipe, session 9's venv). Each row is compared with the preset (baat) at the same seed on the same data: at
+seed 1000 and for session 7's rows unpaired (± the SE of two binomials), for sessions 12 / 13's rows paired on the
 same evaluation episodes against session 9's baat at seed 1001 (outputs/s9/side_s1001; ± the paired SE).
 The two within-seed differences are averaged (± half the root sum of their squared SEs).
-Usage:  python two_seeds.py OUTPUTS_S12 OUTPUTS_S9      Writes two_seeds.md / two_seeds.json / two_seeds.png here."""
+Usage:  python two_seeds.py OUTPUTS_S12 [OUTPUTS_S13 ...] OUTPUTS_S9      Writes two_seeds.md / two_seeds.json / two_seeds.png here."""
 
 import json
 import math
@@ -22,7 +22,7 @@ from lerobot_baat.benchmark.closed_loop import binomial_se  # noqa: E402
 from lerobot_baat.benchmark.envs.metaworld_state import task_list  # noqa: E402
 from lerobot_baat.benchmark.report import load_eval_info, mean_success, paired_difference  # noqa: E402
 
-root12, root9 = Path(sys.argv[1]), Path(sys.argv[2])
+*roots, root9 = (Path(a) for a in sys.argv[1:])  # the session-12/13 outputs holding abl*_s1001, then session 9's
 here = Path(__file__).resolve().parent
 old = here.parent / "ablations_cpu_20261218"
 tasks = task_list("mt50")
@@ -47,8 +47,9 @@ for table, spec in SEED1000["tables"].items():
         row = {"table": table, "method": m, "label": r["label"], "paper_policy_sr": r["paper"].get("policy_sr"),
                "s1000": SEED1000["methods"][m]["mean_success"]}
         row["d1000"], row["se1000"] = unpaired(row["s1000"], preset1000)
-        # session 12's run of the row: in whichever of its harness outputs (abl_s1001, abl2_s1001) ran it
-        run = next((r for r in sorted(root12.glob(f"abl*_s1001/runs/{m}/seed1001")) if any((r / "eval").rglob("eval_info.json"))), None)
+        # the seed-1001 run of the row: in whichever harness output (abl_s1001, abl2_s1001, abl3_s1001) ran it
+        run = next((r for r in sorted(p for root in roots for p in root.glob(f"abl*_s1001/runs/{m}/seed1001"))
+                    if any((r / "eval").rglob("eval_info.json"))), None)
         if run is not None:
             res = load_eval_info(run / "eval", "mt50")
             pair = paired_difference({t: res[t]["successes"] for t in tasks}, {t: baat1001[t]["successes"] for t in tasks})

@@ -9,8 +9,10 @@ Session 11 (same venv and data) adds baat_deep (baat's policy with 4 AR layers, 
 and OAT's second training seed (baat_oat, seed 1001 only, run_s11_oat.sh), each into its own outputs.
 Session 12 (same venv and data) adds baat_ema (baat's policy acting with a weight average, seeds 1000 / 1001,
 run_s12_ema.sh) and the seed-1001 runs of the seven ablation rows that had one seed (run_s12_abl.sh, run_s12_abl2.sh).
-Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR [SESSION11_DIR [SESSION12_DIR]]]
-        (outputs/s9 [outputs/s10 [outputs/s11 [outputs/s12]]])
+Session 13 (same venv and data) adds baat and act at twice the step budget (6000 steps, seed 1000, one invocation,
+run_s13.sh) and the last ablation row's seed 1001 (cross-task pairs, same script).
+Usage:  python summarize.py OUTPUTS_DIR [SESSION10_DIR [SESSION11_DIR [SESSION12_DIR [SESSION13_DIR]]]]
+        (outputs/s9 [outputs/s10 [outputs/s11 [outputs/s12 [outputs/s13]]]])
 Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
 
 import json
@@ -26,6 +28,7 @@ root = Path(sys.argv[1])
 root10 = Path(sys.argv[2]) if len(sys.argv) > 2 else root.parent / "s10"
 root11 = Path(sys.argv[3]) if len(sys.argv) > 3 else root.parent / "s11"
 root12 = Path(sys.argv[4]) if len(sys.argv) > 4 else root.parent / "s12"
+root13 = Path(sys.argv[5]) if len(sys.argv) > 5 else root.parent / "s13"
 here = Path(__file__).resolve().parent
 tasks = task_list("mt50")
 SEEDS = (1000, 1001)
@@ -33,8 +36,9 @@ BASE = json.loads((here.parent / "comparison_cpu_20261218" / "results.json").rea
 
 
 def ablation_run(method: str, seed: int) -> Path:
-    """Session 12's run folder of an ablation row (a path that does not exist when no output ran it)."""
-    return next(iter(sorted(root12.glob(f"abl*_s{seed}/runs/{method}/seed{seed}"))), root12 / f"abl_s{seed}/runs/{method}/seed{seed}")
+    """Session 12's or 13's run folder of an ablation row (a path that does not exist when no output ran it)."""
+    found = sorted(p for r in (root12, root13) for p in r.glob(f"abl*_s{seed}/runs/{method}/seed{seed}"))
+    return found[0] if found else root12 / f"abl_s{seed}/runs/{method}/seed{seed}"
 
 
 # row -> (what it is, seed -> its run folder or its per-task results, seed -> its tokenizer folder or None)
@@ -53,9 +57,12 @@ ROWS = {
                  lambda s: root11 / f"oat_s{s}/runs/baat_oat/seed{s}", lambda s: root11 / f"tok_oat/seed{s}/tokenizer"),
     "baat_ema": ("BAAT policy acting with a weight average (ema_decay 0.998; session 12)",
                  lambda s: root12 / f"ema_s{s}/runs/baat_ema/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
-    # the ablation rows' seed-1001 runs of session 12, each with its own tokenizer, in whichever of its harness
-    # outputs (run_s12_abl.sh -> abl_s1001, run_s12_abl2.sh -> abl2_s1001) ran it
-    **{m: (f"{what} (seed 1001 only; session 12)", lambda s, m=m: ablation_run(m, s),
+    "baat_6000": ("BAAT at twice the step budget (6000 steps; session 13)",
+                  lambda s: root13 / f"steps6000_s{s}/runs/baat/seed{s}", lambda s: root / f"tok/seed{s}/tokenizer"),
+    "act_6000": ("LeRobot ACT at twice the step budget (6000 steps; session 13)", lambda s: root13 / f"steps6000_s{s}/runs/act/seed{s}", None),
+    # the ablation rows' seed-1001 runs of sessions 12 and 13, each with its own tokenizer, in whichever harness
+    # output (run_s12_abl.sh -> abl_s1001, run_s12_abl2.sh -> abl2_s1001, run_s13.sh -> abl3_s1001) ran it
+    **{m: (f"{what} (seed 1001 only; session {12 if m != 'baat_pair_cross_task' else 13})", lambda s, m=m: ablation_run(m, s),
            lambda s, m=m: ablation_run(m, s) / "tokenizer/tokenizer")
        for m, what in (("baat_noalign", "Table V: lambda 0 (no alignment)"), ("baat_align0p03", "Table V: lambda 0.03"),
                        ("baat_align0p3", "Table V: lambda 0.3"), ("baat_pair_l2", "Table VI: pointwise L2 pairs"),
@@ -130,6 +137,8 @@ for name, r in rows.items():
     lines.append(f"| {name} | {r['what']} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "
                  f"| {', '.join(f'{100 * v:.1f}' for v in r['per_seed'].values())} "
                  f"| {versus(name, 'baat')} | {versus(name, 'act')} |")
+if "baat_6000" in rows and "act_6000" in rows:  # the equal larger budget, side by side in one invocation
+    lines.append(f"\nbaat_6000 vs act_6000 (same seeds, steps, data, evaluation episodes): {versus('baat_6000', 'act_6000')}")
 for name, r in rows.items():
     if r.get("tokenizer_recon_mse") or r.get("replay_sr"):
         lines.append(f"\n{name}: tokenizer held-out MSE per seed {r.get('tokenizer_recon_mse')}, replay SR per seed {r.get('replay_sr')}")
@@ -138,4 +147,4 @@ for name, r in rows.items():
 print("\n".join(lines))
 
 plot_mean_success(rows, list(rows), here / "summary.png",
-                  "MT50, 3000 steps, 2 seeds (bars: binomial SE; dots: seeds)")
+                  "MT50, 3000 steps unless named, 2 seeds where run (bars: binomial SE; dots: seeds)")
