@@ -5,7 +5,9 @@
 # `nice` alone does not do that where the kernel groups processes by session (autogroup: a setsid-started script
 # gets its own group, which the scheduler shares the CPU with as an equal): the group's own nice is what counts.
 # (As run, the group's nice was set by hand 1.5 minutes in, `echo 19 > /proc/<pid>/autogroup`; the line below
-# does the same from the start.)
+# does the same from the start.) Also as run: the baat pipeline's training was paused (SIGSTOP) 12 minutes in and
+# resumed (SIGCONT) once run_s13.sh's cross-task row had finished, so that the longer act pipeline took the first
+# core to come free (the whole schedule ends sooner). A pause changes no result: every step is the same computation.
 set -uo pipefail
 export PYTHONPATH=/work/snap2 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false MUJOCO_GL=egl
 cd /work/snap2
