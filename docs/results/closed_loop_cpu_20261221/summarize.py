@@ -62,7 +62,8 @@ ROWS = {
     "act_6000": ("LeRobot ACT at twice the step budget (6000 steps; session 13)", lambda s: root13 / f"steps6000_s{s}/runs/act/seed{s}", None),
     # the ablation rows' seed-1001 runs of sessions 12 and 13, each with its own tokenizer, in whichever harness
     # output (run_s12_abl.sh -> abl_s1001, run_s12_abl2.sh -> abl2_s1001, run_s13.sh -> abl3_s1001) ran it
-    **{m: (f"{what} (seed 1001 only; session {12 if m != 'baat_pair_cross_task' else 13})", lambda s, m=m: ablation_run(m, s),
+    **{m: (f"{what} (seed 1001 only; session {13 if root13 in ablation_run(m, 1001).parents else 12})",
+           lambda s, m=m: ablation_run(m, s),
            lambda s, m=m: ablation_run(m, s) / "tokenizer/tokenizer")
        for m, what in (("baat_noalign", "Table V: lambda 0 (no alignment)"), ("baat_align0p03", "Table V: lambda 0.03"),
                        ("baat_align0p3", "Table V: lambda 0.3"), ("baat_pair_l2", "Table VI: pointwise L2 pairs"),
