@@ -376,3 +376,15 @@ def test_expected_coords_are_the_mean_bin_centre_and_fast_has_none():
     fast = make_tokenizer(BAATTokenizerConfig(kind="fast", horizon=4, action_dim=2))
     with pytest.raises(ValueError, match="tokenizer kind 'fast': its labels are not ordered values"):
         fast.expected_coords(one_hot)
+
+
+def test_bin_decoding_with_autograd_gives_the_same_chunk_and_a_gradient():
+    """`decode_coords_differentiable` (the policy's action-space loss) is `decode_coords` with autograd: the
+    same raw chunk, and d chunk / d centre is the normalization's scale."""
+    tok = ranged_tokenizer()
+    z = torch.rand(2, tok.config.num_slots, tok.config.num_factors) * 2 - 1
+    z.requires_grad_(True)
+    out = tok.decode_coords_differentiable(z)
+    torch.testing.assert_close(out, tok.decode_coords(z.detach()), rtol=0, atol=0)
+    out.sum().backward()
+    torch.testing.assert_close(z.grad, tok.action_scale.expand_as(z).float(), rtol=0, atol=0)

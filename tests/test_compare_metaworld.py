@@ -150,10 +150,11 @@ def test_nested_row_changes_only_the_nested_dropout(compare, demos, tmp_path):
 
 @pytest.mark.parametrize("method, flag", [("baat_hlgauss", "--policy.ordinal_target_std=0.75"),
                                           ("baat_deep", "--policy.n_layers=4"),
-                                          ("baat_ema", "--policy.ema_decay=0.998")])
+                                          ("baat_ema", "--policy.ema_decay=0.998"),
+                                          ("baat_actloss", "--policy.action_loss_weight=1.0 --policy.decoding=expected")])
 def test_policy_stage_rows_change_only_their_flag_and_reuse_baats_tokenizer(compare, demos, tmp_path, method, flag):
-    """baat_hlgauss / baat_deep / baat_ema (opt-in) train baat's policy with one flag changed (soft targets / 4 AR
-    layers / a weight average) and nothing else, on --baat-tokenizer when given (no tokenizer stage of their own)."""
+    """baat_hlgauss / baat_deep / baat_ema / baat_actloss (opt-in) train baat's policy with its flags changed (soft
+    targets / 4 AR layers / a weight average / the action-space loss and expected decoding) and nothing else, on --baat-tokenizer when given (no tokenizer stage of their own)."""
     tok = tmp_path / "tok"
     tok.mkdir()
     (tok / "config.json").write_text("{}")
@@ -166,7 +167,7 @@ def test_policy_stage_rows_change_only_their_flag_and_reuse_baats_tokenizer(comp
         c = next(c for c in cmds if c[0].endswith("lerobot-train") and f"/{m}/" in " ".join(c))
         return {a.replace(f"/{m}/", "/M/").replace(f"--job_name={m}_", "--job_name=M_") for a in c}
 
-    assert train(method) ^ train("baat") == {flag}
+    assert train(method) ^ train("baat") == set(flag.split())
     assert f"--policy.tokenizer_path={tok.resolve()}" in train(method)
     assert method not in compare.settings.DEFAULT_METHODS
     # baat's replay stage measures the shared tokenizer; the variant does not replay it again ...

@@ -639,3 +639,85 @@ def test_expected_decoding_feeds_the_decoder_the_mean_coordinates(tiny_dataset, 
     assert not torch.allclose(chunk, greedy)  # an untrained policy's distributions are far from one-hot
     with pytest.raises(ValueError, match="decoding='expected' needs a tokenizer kind with ordered labels"):
         BAATConfig(decoding="expected", tokenizer=BAATTokenizerConfig(kind="fast"))
+
+
+def _stage_two_batch(policy, pre, ds, b=8):
+    """A preprocessed stage-2 batch whose last 3 chunk steps are padding in every other row."""
+    batch = pre(next(batches(ds, b)))
+    pad = batch.get("action_is_pad", torch.zeros(batch["action"].shape[:2], dtype=torch.bool)).clone()
+    pad[::2, -3:] = True
+    batch["action_is_pad"] = pad
+    return batch
+
+
+def test_action_loss_adds_the_l1_of_the_decoded_expected_chunk_to_the_cross_entropy(tiny_dataset, saved_tokenizer):
+    """policy.action_loss_weight w: stage 2's loss is the cross-entropy plus w times the mean L1, in the
+    tokenizer's normalized units over the valid steps only, between the demonstrated chunk and the chunk the
+    tokenizer decodes (with the executed history) from the expected coordinates of the teacher-forced label
+    distributions; computed here independently with the public no-grad decoder. w = 0 is eq. (8) alone.
+    FAST's BPE ids have no mean coordinate, and a negative weight is no weight: both refused."""
+    from lerobot_baat.policy.configuration_baat import BAATConfig
+    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+
+    torch.manual_seed(0)
+    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, action_loss_weight=0.5)
+    policy, pre, _, ds = build(tiny_dataset, cfg)
+    batch = _stage_two_batch(policy, pre, ds)
+    policy.eval()  # no dropout anyway; the same numbers in both calls
+    with torch.no_grad():
+        loss, out = policy.forward(batch)
+        policy.config.action_loss_weight = 0.0
+        ce, out_ce = policy.forward(batch)
+        policy.config.action_loss_weight = 0.5
+        tok = policy.tokenizer
+        history, history_mask, chunk, valid = policy._split_action_window(batch)
+        labels = policy.labeler.labels(chunk, batch.get("index"))
+        logits = policy.ar(policy._encode_observation(batch), labels)
+        probs = torch.stack([torch.nn.functional.pad(lg.softmax(-1), (0, 8 - lg.shape[-1])) for lg in logits], dim=2)
+        decoded = tok.decode_coords(tok.expected_coords(probs), history, history_mask)
+        err = (tok.normalize(decoded) - tok.normalize(chunk)).abs().mean(-1)  # (B, H)
+        want = torch.stack([err[i][valid[i]].mean() for i in range(len(err))]).mean()
+    assert not valid.all() and valid.any(dim=1).all()
+    assert "action_loss" not in out_ce and abs(out["ar_loss"] - out_ce["ar_loss"]) < 1e-6
+    torch.testing.assert_close(out["action_loss"], want.item(), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(loss, ce + 0.5 * want, rtol=1e-5, atol=1e-6)
+    assert want.item() > 0.05  # an untrained policy's decoded chunk is far from the demonstration
+    with pytest.raises(ValueError, match="action_loss_weight > 0 needs a tokenizer kind with ordered labels"):
+        BAATConfig(action_loss_weight=1.0, tokenizer=BAATTokenizerConfig(kind="fast"))
+    with pytest.raises(ValueError, match=r"action_loss_weight must be a finite number >= 0 \(0 = off\), got -0.1"):
+        BAATConfig(action_loss_weight=-0.1)
+
+
+def test_action_loss_trains_the_policy_through_the_frozen_decoder(tiny_dataset, saved_tokenizer):
+    """Minimizing the action loss alone (AdamW on the policy, one batch, 40 steps) brings the decoded expected
+    chunk from farther than the tokenizer's own reconstruction of the true labels to closer than it: the
+    gradient reaches the AR model through the decoder; the tokenizer's weights stay bit-identical (frozen)."""
+    from lerobot_baat.policy.action_loss import action_space_loss
+    from lerobot_baat.policy.configuration_baat import BAATConfig
+
+    torch.manual_seed(0)
+    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
+    policy, pre, _, ds = build(tiny_dataset, cfg)
+    batch = _stage_two_batch(policy, pre, ds)
+    tok_before = copy.deepcopy(policy.tokenizer.state_dict())
+    history, history_mask, chunk, valid = policy._split_action_window(batch)
+    labels = policy.labeler.labels(chunk, batch.get("index"))
+    optimizer = torch.optim.AdamW([*policy.obs_encoder.parameters(), *policy.ar.parameters()], lr=3e-3)
+    policy.train()
+    losses = []
+    for _ in range(40):
+        logits = policy.ar(policy._encode_observation(batch), labels)
+        loss = action_space_loss(policy.tokenizer, logits, chunk, valid, history, history_mask)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    with torch.no_grad():  # the same distance for the tokenizer's own reconstruction (one-hot distributions)
+        own = torch.nn.functional.one_hot(labels, 8).float()  # (B, L, M, K_max)
+        floor = action_space_loss(policy.tokenizer, [(own[:, :, m] * 1e4)[..., :k] for m, k in
+                                  enumerate(cfg.tokenizer.fsq_levels)], chunk, valid, history, history_mask).item()
+    # From above the tokenizer's own reconstruction distance to below it (expected coordinates lie between
+    # the levels, where one-hot labels cannot).
+    assert losses[0] > 1.1 * floor and losses[-1] < floor, (floor, losses)
+    for k, v in policy.tokenizer.state_dict().items():
+        assert torch.equal(v, tok_before[k]), k

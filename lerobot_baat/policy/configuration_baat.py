@@ -19,6 +19,7 @@ observations only. See README "Normalization".
 from __future__ import annotations
 
 import dataclasses
+import math
 import uuid
 from dataclasses import dataclass, field
 
@@ -75,6 +76,13 @@ class BAATConfig(PreTrainedConfig):
     # a Gaussian of this std in levels around the true level (`ordinal_soft_targets`), so that a near miss
     # costs less than a far one. Kinds with ordered labels only ("baat", "oat", "bin").
     ordinal_target_std: float = 0.0
+    # Weight of an auxiliary action-space loss added to eq. (8) in stage 2 (ours, not the paper's; 0 = off):
+    # each slot's teacher-forced label distributions give their expected coordinates, the frozen tokenizer
+    # decodes them with the executed history, and the mean L1 distance to the demonstrated chunk (the
+    # tokenizer's normalized units, valid steps) is added (action_loss.py `action_space_loss`). It charges a
+    # wrong label by how far it moves the action; it trains what decoding="expected" executes. Kinds with
+    # ordered labels ("baat", "oat", "bin").
+    action_loss_weight: float = 0.0
 
     # ---- decoding at inference ----
     # "greedy" (argmax per factor), "sample" (temperature / top-k per factor) or "expected" (the greedy
@@ -151,6 +159,10 @@ class BAATConfig(PreTrainedConfig):
             raise ValueError(f"BAATConfig.ordinal_target_std must be >= 0 (0 = one-hot targets), got {self.ordinal_target_std}")
         if self.ordinal_target_std > 0:
             self._require_ordered_labels("ordinal_target_std > 0", f"ordinal_target_std={self.ordinal_target_std}")
+        if not (math.isfinite(self.action_loss_weight) and self.action_loss_weight >= 0.0):
+            raise ValueError(f"BAATConfig.action_loss_weight must be a finite number >= 0 (0 = off), got {self.action_loss_weight}")
+        if self.action_loss_weight > 0:
+            self._require_ordered_labels("action_loss_weight > 0", "its decoding must be differentiable in expected coordinates")
         if self.temperature <= 0:
             raise ValueError(f"BAATConfig.temperature must be > 0, got {self.temperature}")
         if self.top_k is not None and self.top_k < 1:

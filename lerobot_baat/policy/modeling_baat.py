@@ -47,6 +47,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor, nn
 
+from lerobot_baat.policy.action_loss import action_space_loss
 from lerobot_baat.policy.ar_transformer import FactorizedARTransformer
 from lerobot_baat.policy.configuration_baat import BAATConfig
 from lerobot_baat.policy.observation_encoder import ObservationEncoder
@@ -344,6 +345,10 @@ class BAATPolicy(PreTrainedPolicy):
                                  target_std=self.config.ordinal_target_std)
         stats = {"ar_loss": float(loss.detach().mean()), "stage": 2}
         stats.update({f"acc_f{m}": a for m, a in enumerate(acc)})
+        if self.config.action_loss_weight > 0:
+            action_loss = action_space_loss(self.tokenizer, logits, chunk, valid, history, history_mask, reduction)
+            loss = loss + self.config.action_loss_weight * action_loss
+            stats["action_loss"] = float(action_loss.detach().mean())
         return loss, stats
 
     # ------------------------------------------------------------------ inference

@@ -170,6 +170,22 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
 
         `prefix` (B, H, D) raw and `prefix_weights` (B, H) or (H,) in [0, 1]: real-time chunking, the
         decoder inpaints the prefix where its weight is > 0 (`ChunkDecoder.sample`), in normalized units."""
+        return self.decode_coords_differentiable(z_q, history, history_mask, num_steps, generator, num_present,
+                                                 prefix, prefix_weights)
+
+    def decode_coords_differentiable(
+        self,
+        z_q: Tensor,
+        history: Tensor | None = None,
+        history_mask: Tensor | None = None,
+        num_steps: int | None = None,
+        generator: torch.Generator | None = None,
+        num_present: Tensor | int | None = None,
+        prefix: Tensor | None = None,
+        prefix_weights: Tensor | None = None,
+    ) -> Tensor:
+        """`decode_coords` with autograd: the same chunk, differentiable in `z_q` where gradients are on (the
+        tokenizer's own weights stay as they are: frozen in stage 2, so nothing of it trains)."""
         b = z_q.shape[0]
         self.check_history(history, b)
         self.check_prefix(prefix, prefix_weights, b)
@@ -182,8 +198,8 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         self.eval()
         try:
             codes = self.decoder_codes(z_q.float(), num_present)
-            out = self.decoder.sample(codes, hist, mask, num_steps=num_steps, generator=generator,
-                                      prefix=prefix_norm, prefix_weights=weights)
+            out = self.decoder.sample_differentiable(codes, hist, mask, num_steps=num_steps, generator=generator,
+                                                     prefix=prefix_norm, prefix_weights=weights)
         finally:
             self.train(was_training)
         return self.unnormalize(out)

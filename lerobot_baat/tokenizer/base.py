@@ -183,6 +183,13 @@ class ActionTokenizer(nn.Module):
         `supports_prefix` also takes `prefix` (B, H, D) raw and `prefix_weights` (B, H) or (H,) in [0, 1]."""
         raise NotImplementedError
 
+    def decode_coords_differentiable(self, z_q: Tensor, history: Tensor | None = None,
+                                     history_mask: Tensor | None = None) -> Tensor:
+        """`decode_coords` with autograd in `z_q` (BAATConfig.action_loss_weight backpropagates through it);
+        a kind whose decoding is not a differentiable function of its coordinates raises."""
+        raise ValueError(f"tokenizer kind {self.kind!r} does not decode its coordinates differentiably "
+                         "(BAATConfig.action_loss_weight > 0 needs a kind that does: 'baat', 'oat', 'bin')")
+
     def check_prefix(self, prefix: Tensor | None, prefix_weights: Tensor | None, batch: int) -> None:
         """Both or neither; prefix (B, H, D) raw, finite where its weight is > 0; weights (H,) or (B, H)."""
         if prefix is None and prefix_weights is None:

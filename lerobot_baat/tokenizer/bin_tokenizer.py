@@ -67,6 +67,12 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
         self.check_prefix(prefix, prefix_weights, b)
         return self.unnormalize(self.blend_prefix_once(z_q.float(), prefix, prefix_weights))
 
+    def decode_coords_differentiable(self, z_q: Tensor, history: Tensor | None = None,
+                                     history_mask: Tensor | None = None) -> Tensor:
+        """The bin centres, unnormalized: linear in `z_q`, so the same numbers as `decode_coords` with autograd."""
+        self.check_history(history, z_q.shape[0])
+        return self.unnormalize(z_q.float())
+
     def card_lines(self) -> list[str]:
         c = self.config
         return [

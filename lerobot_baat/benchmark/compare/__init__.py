@@ -49,6 +49,9 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   default; the cpu preset has 2); it reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
 * ``baat_ema`` (opt-in): ``baat`` acting with an exponential moving average of its policy weights
   (``--policy.ema_decay=0.998``); it reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
+* ``baat_actloss`` (opt-in): ``baat`` whose policy adds the action-space loss (``--policy.action_loss_weight=1.0``:
+  the L1 of the chunk decoded from the expected coordinates) and decodes those (``--policy.decoding=expected``); it
+  reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
 
 BAAT's CPU preset has ~3.6M parameters (2.7M frozen tokenizer + 1.0M policy, 0.4M of it the 2 AR layers). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``

@@ -31,6 +31,7 @@ BAAT_VARIANTS: dict[str, dict[str, object]] = {
     "baat_hlgauss": {},  # baat's tokenizer; its policy trains on soft targets (POLICY_OVERRIDES)
     "baat_deep": {},  # baat's tokenizer; its AR policy has 4 layers instead of the cpu preset's 2 (POLICY_OVERRIDES)
     "baat_ema": {},  # baat's tokenizer; its policy acts with a weight average (POLICY_OVERRIDES)
+    "baat_actloss": {},  # baat's tokenizer; its policy adds the action-space loss (POLICY_OVERRIDES)
 }
 ABLATION_VARIANTS: dict[str, dict[str, object]] = {
     "baat_align0p03": {"align_weight": 0.03},  # Table V: lambda_align
@@ -44,17 +45,17 @@ ABLATION_VARIANTS: dict[str, dict[str, object]] = {
 }
 BAAT_VARIANTS.update(ABLATION_VARIANTS)
 METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast",
-           "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested", "baat_hlgauss", "baat_deep", "baat_ema", *ABLATION_VARIANTS)
+           "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested", "baat_hlgauss", "baat_deep", "baat_ema", "baat_actloss", *ABLATION_VARIANTS)
 # `--methods` also takes each tokenizer kind's own name for BAAT's AR policy on it (the paper's row names:
 # `--methods bin,fast,oat,baat`); the outputs use the method's name.
 METHOD_ALIASES = {"bin": "baat_bin", "fast": "baat_fast", "oat": "baat_oat"}
 # What `--methods` runs when not given (the other tokenizer kinds, the beta-1 rows and the ablation rows are opt-in).
 OPT_IN_METHODS = ("baat_bin", "baat_fast", "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested",
-                  "baat_hlgauss", "baat_deep", "baat_ema", *ABLATION_VARIANTS)
+                  "baat_hlgauss", "baat_deep", "baat_ema", "baat_actloss", *ABLATION_VARIANTS)
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in OPT_IN_METHODS)
 # Longest first, so that `--jobs 2` packs the pipelines well.
 RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", "baat_beta1", "baat_beta1_noalign", "baat_nested",
-             "baat_deep", "baat_hlgauss", "baat_ema", *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
+             "baat_deep", "baat_hlgauss", "baat_ema", "baat_actloss", *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
 # The lambda_align of every method that trains a BAAT tokenizer.
 ALIGN_WEIGHT = {m: float(o.get("align_weight", DEFAULT_ALIGN_WEIGHT)) for m, o in BAAT_VARIANTS.items()}
 
@@ -87,14 +88,17 @@ REPLAY_TAIL_STEPS = 8
 # transformer has BAATConfig's own depth, 4 layers, where the cpu preset has 2 (ACT's has 2 encoder + 1 decoder);
 # baat_ema acts with an exponential moving average of its weights at decay 0.998 (`--policy.ema_decay`: a horizon
 # of ~500 steps, the last sixth of the comparison's 3000, where the cosine schedule is at 10-17% of its peak lr;
-# not tuned).
+# not tuned); baat_actloss adds the action-space loss at weight 1 (`--policy.action_loss_weight`: the L1 of the decoded
+# expected chunk, normalized units, beside a cross-entropy of ~0.6 per label; not tuned) and decodes what it trains
+# (`--policy.decoding=expected`).
 POLICY_OVERRIDES: dict[str, dict[str, object]] = {
     "baat_exec8": {"n_action_steps": 8}, "act_exec8": {"n_action_steps": 8},
     "baat_hlgauss": {"ordinal_target_std": 0.75}, "baat_deep": {"n_layers": 4}, "baat_ema": {"ema_decay": 0.998},
+    "baat_actloss": {"action_loss_weight": 1.0, "decoding": "expected"},
 }
 # The methods whose policy trains on baat's own tokenizer (its variants of the policy stage): they reuse
 # --baat-tokenizer when it is given.
-SHARES_BAAT_TOKENIZER = ("baat_exec8", "baat_hlgauss", "baat_deep", "baat_ema")
+SHARES_BAAT_TOKENIZER = ("baat_exec8", "baat_hlgauss", "baat_deep", "baat_ema", "baat_actloss")
 # The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
 LR_METHODS = ("baat", "act", "diffusion", "mlp_bc")
 DEFAULT_LRS = {

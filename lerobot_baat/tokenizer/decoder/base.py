@@ -265,6 +265,20 @@ class ChunkDecoder(nn.Module):
         network saw the prefix). The single-pass decoder has no sampler: its one prediction is blended.
         All weights 0, or prefix None, is the un-steered decoding bit for bit.
         """
+        return self.sample_differentiable(z_q, history, history_mask, num_steps, generator, prefix, prefix_weights)
+
+    def sample_differentiable(
+        self,
+        z_q: Tensor,
+        history: Tensor | None = None,
+        history_mask: Tensor | None = None,
+        num_steps: int | None = None,
+        generator: torch.Generator | None = None,
+        prefix: Tensor | None = None,
+        prefix_weights: Tensor | None = None,
+    ) -> Tensor:
+        """`sample` with autograd: the same numbers, differentiable in `z_q` (and in the weights) where the
+        caller has gradients on (the policy's action-space loss backpropagates through the frozen decoder)."""
         self._validate(z_q, history, history_mask)
         weights = self._validate_prefix(z_q, prefix, prefix_weights)
         num_steps = self.num_inference_steps if num_steps is None else num_steps
