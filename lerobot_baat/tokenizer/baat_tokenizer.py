@@ -152,27 +152,6 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             return torch.zeros(batch, self.config.action_dim, device=device), torch.zeros(batch, dtype=torch.bool, device=device)
         return self.normalize(history.float()), torch.ones(batch, dtype=torch.bool, device=device)
 
-    @torch.no_grad()
-    def decode_coords(
-        self,
-        z_q: Tensor,
-        history: Tensor | None = None,
-        history_mask: Tensor | None = None,
-        num_steps: int | None = None,
-        generator: torch.Generator | None = None,
-        num_present: Tensor | int | None = None,
-        prefix: Tensor | None = None,
-        prefix_weights: Tensor | None = None,
-    ) -> Tensor:
-        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default.
-        `num_present` (int or (B,)): decode from the first k slots only, the rest absent (a prefix of an
-        ordered code; meaningful for a tokenizer trained with nested dropout). None = every slot.
-
-        `prefix` (B, H, D) raw and `prefix_weights` (B, H) or (H,) in [0, 1]: real-time chunking, the
-        decoder inpaints the prefix where its weight is > 0 (`ChunkDecoder.sample`), in normalized units."""
-        return self.decode_coords_differentiable(z_q, history, history_mask, num_steps, generator, num_present,
-                                                 prefix, prefix_weights)
-
     def decode_coords_differentiable(
         self,
         z_q: Tensor,
@@ -184,8 +163,14 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         prefix: Tensor | None = None,
         prefix_weights: Tensor | None = None,
     ) -> Tensor:
-        """`decode_coords` with autograd: the same chunk, differentiable in `z_q` where gradients are on (the
-        tokenizer's own weights stay as they are: frozen in stage 2, so nothing of it trains)."""
+        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default, with
+        autograd in `z_q` where the caller has gradients on (the policy's action-space loss; the tokenizer's
+        own weights are frozen in stage 2); `decode_coords` is the same under torch.no_grad().
+        `num_present` (int or (B,)): decode from the first k slots only, the rest absent (a prefix of an
+        ordered code; meaningful for a tokenizer trained with nested dropout). None = every slot.
+
+        `prefix` (B, H, D) raw and `prefix_weights` (B, H) or (H,) in [0, 1]: real-time chunking, the
+        decoder inpaints the prefix where its weight is > 0 (`ChunkDecoder.sample`), in normalized units."""
         b = z_q.shape[0]
         self.check_history(history, b)
         self.check_prefix(prefix, prefix_weights, b)
@@ -203,6 +188,8 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         finally:
             self.train(was_training)
         return self.unnormalize(out)
+
+    decode_coords = torch.no_grad()(decode_coords_differentiable)
 
     def decode_prefix(self, labels: Tensor, num_present: Tensor | int, history: Tensor | None = None) -> Tensor:
         """Labels (B, L, M) -> raw chunk (B, H, D) decoded from the first `num_present` slots only."""

@@ -54,11 +54,12 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
             )
         return (2 * labels.float() + 1) / k - 1
 
-    @torch.no_grad()
-    def decode_coords(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
-                      num_steps: int | None = None, generator: torch.Generator | None = None,
-                      prefix: Tensor | None = None, prefix_weights: Tensor | None = None) -> Tensor:
-        """Bin centres (B, H, D) -> raw chunk (B, H, D). History, num_steps and generator are unused.
+    def decode_coords_differentiable(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
+                                     num_steps: int | None = None, generator: torch.Generator | None = None,
+                                     prefix: Tensor | None = None, prefix_weights: Tensor | None = None) -> Tensor:
+        """Bin centres (B, H, D) -> raw chunk (B, H, D), linear in `z_q` (autograd where the caller has gradients
+        on: the policy's action-space loss); `decode_coords` is the same under torch.no_grad(). History,
+        num_steps and generator are unused.
 
         `prefix` / `prefix_weights` (real-time chunking): nothing is sampled, so the centres are blended
         with the prefix, w * prefix + (1 - w) * centre per step (weight-0 steps are the centres exactly)."""
@@ -67,11 +68,7 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
         self.check_prefix(prefix, prefix_weights, b)
         return self.unnormalize(self.blend_prefix_once(z_q.float(), prefix, prefix_weights))
 
-    def decode_coords_differentiable(self, z_q: Tensor, history: Tensor | None = None,
-                                     history_mask: Tensor | None = None) -> Tensor:
-        """The bin centres, unnormalized: linear in `z_q`, so the same numbers as `decode_coords` with autograd."""
-        self.check_history(history, z_q.shape[0])
-        return self.unnormalize(z_q.float())
+    decode_coords = torch.no_grad()(decode_coords_differentiable)
 
     def card_lines(self) -> list[str]:
         c = self.config

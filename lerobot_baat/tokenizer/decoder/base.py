@@ -239,8 +239,7 @@ class ChunkDecoder(nn.Module):
 
     # ----- inference -----------------------------------------------------------------------------------
 
-    @torch.no_grad()
-    def sample(
+    def sample_differentiable(
         self,
         z_q: Tensor,
         history: Tensor | None = None,
@@ -250,7 +249,9 @@ class ChunkDecoder(nn.Module):
         prefix: Tensor | None = None,
         prefix_weights: Tensor | None = None,
     ) -> Tensor:
-        """Decode (B, L, M) coordinates to a (B, H, D) normalized chunk.
+        """Decode (B, L, M) coordinates to a (B, H, D) normalized chunk, with autograd where the caller has
+        gradients on (the policy's action-space loss backpropagates through the frozen decoder); `sample` is
+        the same under torch.no_grad(), what inference calls.
 
         Deterministic: starts from x = 0 unless a `generator` is given, in which case from Gaussian noise
         drawn with it (same seed, same output). `num_steps` overrides `num_inference_steps`. Runs in the
@@ -265,20 +266,6 @@ class ChunkDecoder(nn.Module):
         network saw the prefix). The single-pass decoder has no sampler: its one prediction is blended.
         All weights 0, or prefix None, is the un-steered decoding bit for bit.
         """
-        return self.sample_differentiable(z_q, history, history_mask, num_steps, generator, prefix, prefix_weights)
-
-    def sample_differentiable(
-        self,
-        z_q: Tensor,
-        history: Tensor | None = None,
-        history_mask: Tensor | None = None,
-        num_steps: int | None = None,
-        generator: torch.Generator | None = None,
-        prefix: Tensor | None = None,
-        prefix_weights: Tensor | None = None,
-    ) -> Tensor:
-        """`sample` with autograd: the same numbers, differentiable in `z_q` (and in the weights) where the
-        caller has gradients on (the policy's action-space loss backpropagates through the frozen decoder)."""
         self._validate(z_q, history, history_mask)
         weights = self._validate_prefix(z_q, prefix, prefix_weights)
         num_steps = self.num_inference_steps if num_steps is None else num_steps
@@ -286,6 +273,8 @@ class ChunkDecoder(nn.Module):
         if weights is not None:  # rows of weight 0 are never read: zero them (lerp of NaN by 0 is NaN)
             prefix = torch.where(weights[:, :, None] > 0, prefix, torch.zeros_like(prefix)).to(z_q.dtype)
         return self._sample(z_q, history, history_mask, num_steps, generator, prefix, weights)
+
+    sample = torch.no_grad()(sample_differentiable)
 
     def _sample(self, z_q, history, history_mask, num_steps, generator, prefix=None, weights=None) -> Tensor:
         """The sampler; `prefix` (B, H, D) and `weights` (B, H) are both None or both given (validated)."""

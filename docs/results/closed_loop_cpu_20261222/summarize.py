@@ -1,0 +1,95 @@
+"""Session 14's closed-loop table (2026-12-22): baat vs baat_actloss (the action-space loss at weight 1 with expected
+decoding) side by side, one harness invocation per training seed (run_s14.sh), on a fresh machine's recording and
+tokenizers (run_s14_prep.sh: session 9's commands); plus, where they ran, baat's own checkpoints evaluated with
+expected decoding alone (run_s14_expected.sh), which separates the loss from the decoding.
+Usage:  python summarize.py OUTPUTS_DIR        (outputs/s14)
+Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
+
+import json
+import re
+import sys
+from pathlib import Path
+
+from lerobot_baat.benchmark.closed_loop import binomial_se
+from lerobot_baat.benchmark.envs.metaworld_state import task_list
+from lerobot_baat.benchmark.report import load_eval_info, mean_success, paired_difference, plot_mean_success
+
+root = Path(sys.argv[1])
+here = Path(__file__).resolve().parent
+tasks = task_list("mt50")
+SEEDS = (1000, 1001)
+# row -> (what it is, seed -> its lerobot-eval output folder, seed -> its lerobot-train log or None)
+ROWS = {
+    "baat": ("BAAT (the harness's recipe: cross-entropy, greedy labels)",
+             lambda s: root / f"actloss_s{s}/runs/baat/seed{s}/eval", lambda s: root / f"actloss_s{s}/logs/baat_s{s}_train.log"),
+    "baat_expected": ("the same checkpoints, decoding=expected (no retraining)",
+                      lambda s: root / f"expected_s{s}/eval", None),
+    "baat_actloss": ("BAAT + action-space loss (weight 1) + decoding=expected",
+                     lambda s: root / f"actloss_s{s}/runs/baat_actloss/seed{s}/eval",
+                     lambda s: root / f"actloss_s{s}/logs/baat_actloss_s{s}_train.log"),
+}
+PAIRS = [("baat_actloss", "baat"), ("baat_expected", "baat"), ("baat_actloss", "baat_expected")]
+
+
+def last_logged(log: Path | None, key: str) -> float | None:
+    """The last value of `key:` in a lerobot-train log (None when the log or the key is missing)."""
+    if log is None or not log.exists():
+        return None
+    found = re.findall(rf"\b{key}:([0-9.]+)", log.read_text(errors="replace"))
+    return float(found[-1]) if found else None
+
+
+RES = {}
+for name, (_, ev, _) in ROWS.items():
+    per_seed = {s: load_eval_info(ev(s), "mt50") for s in SEEDS if ev(s).exists() and any(ev(s).rglob("eval_info.json"))}
+    if per_seed:
+        RES[name] = per_seed
+
+rows = {}
+for name, per_seed in RES.items():
+    what, _, log = ROWS[name]
+    n = sum(v["n_episodes"] for r in per_seed.values() for v in r.values())
+    k = sum(sum(v["successes"]) for r in per_seed.values() for v in r.values())
+    rows[name] = {
+        "what": what, "seeds": list(per_seed), "per_seed": {s: mean_success(r) for s, r in per_seed.items()},
+        "mean_success": k / n, "binomial_se": binomial_se(k, n), "episodes": n,
+        "ar_loss": {s: last_logged(log(s) if log else None, "ar_loss") for s in per_seed},
+        "action_loss": {s: last_logged(log(s) if log else None, "action_loss") for s in per_seed},
+    }
+
+pairs = []
+for a, b in PAIRS:
+    if a not in RES or b not in RES:
+        continue
+    common = [s for s in SEEDS if s in RES[a] and s in RES[b]]
+    per_seed = {s: paired_difference(*({t: RES[m][s][t]["successes"] for t in tasks} for m in (a, b))) for s in common}
+    pooled = paired_difference(*({(s, t): RES[m][s][t]["successes"] for s in common for t in tasks} for m in (a, b)))
+    tasks_better = sum(RES[a][s][t]["success_rate"] > RES[b][s][t]["success_rate"] for s in common for t in tasks)
+    tasks_worse = sum(RES[a][s][t]["success_rate"] < RES[b][s][t]["success_rate"] for s in common for t in tasks)
+    pairs.append({"a": a, "b": b, "seeds": common, "pooled": pooled, "per_seed": per_seed,
+                  "task_seeds_better": tasks_better, "task_seeds_worse": tasks_worse})
+
+tok = {s: json.loads((root / f"tok/seed{s}/tokenizer/metrics.json").read_text()).get("recon_mse_normalized")
+       for s in SEEDS if (root / f"tok/seed{s}/tokenizer/metrics.json").exists()}
+lines = ["# Session 14 (2026-12-22): the action-space loss, side by side with baat", "",
+         "MT50 x 10 episodes per training seed (lerobot-eval seeds 1000-1009, 16 of 20 executed), 3000 policy steps at",
+         "batch 64, lr 1e-2, the tokenizers of run_s14_prep.sh (held-out MSE "
+         + ", ".join(f"{v:.4f} (seed {s})" for s, v in tok.items()) + ").", "",
+         "| row | what | MT50 % ± binomial SE (episodes) | per seed | last ar_loss | last action_loss |",
+         "|---|---|---:|---|---|---|"]
+for name, r in rows.items():
+    fmt = lambda d: ", ".join("-" if v is None else f"{v:.3f}" for v in d.values())  # noqa: E731
+    lines.append(f"| {name} | {r['what']} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "
+                 f"| {', '.join(f'{100 * v:.1f}' for v in r['per_seed'].values())} | {fmt(r['ar_loss'])} | {fmt(r['action_loss'])} |")
+lines += ["", "Paired on the same evaluation episodes (a - b, points ± paired SE; McNemar z; task-seeds better / worse):", "",
+          "| a - b | pooled | per seed | a only / b only | z | task-seeds + / - |", "|---|---:|---|---|---:|---|"]
+for p in pairs:
+    q = p["pooled"]
+    per = ", ".join(f"{s}: {100 * v['difference']:+.1f} ± {100 * v['se']:.1f}" for s, v in p["per_seed"].items())
+    lines.append(f"| {p['a']} - {p['b']} | **{100 * q['difference']:+.1f} ± {100 * q['se']:.1f}** | {per} "
+                 f"| {q['a_only']} / {q['b_only']} | {q['mcnemar_z']:+.2f} | {p['task_seeds_better']} / {p['task_seeds_worse']} |")
+(here / "summary.md").write_text("\n".join(lines) + "\n")
+(here / "summary.json").write_text(json.dumps({"rows": rows, "pairs": pairs, "tokenizer_mse": tok}, indent=2, default=str) + "\n")
+if rows:
+    plot_mean_success(rows, list(rows), here / "summary.png", "MT50 success, session 14 (2 training seeds)")
+print("\n".join(lines))
