@@ -1,7 +1,8 @@
 """Session 14's closed-loop table (2026-12-22): baat vs baat_actloss (the action-space loss at weight 1 with expected
 decoding) side by side, one harness invocation per training seed (run_s14.sh), on a fresh machine's recording and
 tokenizers (run_s14_prep.sh: session 9's commands); plus, where they ran, baat's own checkpoints evaluated with
-expected decoding alone (run_s14_expected.sh), which separates the loss from the decoding.
+expected decoding alone, which separates the loss from the decoding, and act added to the same harness outputs
+(run_s14_after.sh).
 Usage:  python summarize.py OUTPUTS_DIR        (outputs/s14)
 Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
 
@@ -27,8 +28,11 @@ ROWS = {
     "baat_actloss": ("BAAT + action-space loss (weight 1) + decoding=expected",
                      lambda s: root / f"actloss_s{s}/runs/baat_actloss/seed{s}/eval",
                      lambda s: root / f"actloss_s{s}/logs/baat_actloss_s{s}_train.log"),
+    "act": ("LeRobot ACT (width 128, the harness's recipe; added with --resume)",
+            lambda s: root / f"actloss_s{s}/runs/act/seed{s}/eval", lambda s: root / f"actloss_s{s}/logs/act_s{s}_train.log"),
 }
-PAIRS = [("baat_actloss", "baat"), ("baat_expected", "baat"), ("baat_actloss", "baat_expected")]
+PAIRS = [("baat_actloss", "baat"), ("baat_expected", "baat"), ("baat_actloss", "baat_expected"),
+         ("baat", "act"), ("baat_expected", "act"), ("baat_actloss", "act")]
 
 
 def last_logged(log: Path | None, key: str) -> float | None:
@@ -53,7 +57,7 @@ for name, per_seed in RES.items():
     rows[name] = {
         "what": what, "seeds": list(per_seed), "per_seed": {s: mean_success(r) for s, r in per_seed.items()},
         "mean_success": k / n, "binomial_se": binomial_se(k, n), "episodes": n,
-        "ar_loss": {s: last_logged(log(s) if log else None, "ar_loss") for s in per_seed},
+        "ar_loss": {s: last_logged(log(s) if log else None, "ar_loss" if name != "act" else "loss") for s in per_seed},
         "action_loss": {s: last_logged(log(s) if log else None, "action_loss") for s in per_seed},
     }
 
@@ -71,11 +75,11 @@ for a, b in PAIRS:
 
 tok = {s: json.loads((root / f"tok/seed{s}/tokenizer/metrics.json").read_text()).get("recon_mse_normalized")
        for s in SEEDS if (root / f"tok/seed{s}/tokenizer/metrics.json").exists()}
-lines = ["# Session 14 (2026-12-22): the action-space loss, side by side with baat", "",
+lines = ["# Session 14 (2026-12-22): the action-space loss and expected decoding, side by side with baat and act", "",
          "MT50 x 10 episodes per training seed (lerobot-eval seeds 1000-1009, 16 of 20 executed), 3000 policy steps at",
          "batch 64, lr 1e-2, the tokenizers of run_s14_prep.sh (held-out MSE "
          + ", ".join(f"{v:.4f} (seed {s})" for s, v in tok.items()) + ").", "",
-         "| row | what | MT50 % ± binomial SE (episodes) | per seed | last ar_loss | last action_loss |",
+         "| row | what | MT50 % ± binomial SE (episodes) | per seed | last ar_loss (act: loss) | last action_loss |",
          "|---|---|---:|---|---|---|"]
 for name, r in rows.items():
     fmt = lambda d: ", ".join("-" if v is None else f"{v:.3f}" for v in d.values())  # noqa: E731
