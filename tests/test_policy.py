@@ -666,8 +666,10 @@ def test_action_loss_adds_the_l1_of_the_decoded_expected_chunk_to_the_cross_entr
     policy.eval()  # no dropout anyway; the same numbers in both calls
     with torch.no_grad():
         loss, out = policy.forward(batch)
+        per_sample, _ = policy.forward(batch, reduction="none")
         policy.config.action_loss_weight = 0.0
         ce, out_ce = policy.forward(batch)
+        ce_per_sample, _ = policy.forward(batch, reduction="none")
         policy.config.action_loss_weight = 0.5
         tok = policy.tokenizer
         history, history_mask, chunk, valid = policy._split_action_window(batch)
@@ -676,11 +678,13 @@ def test_action_loss_adds_the_l1_of_the_decoded_expected_chunk_to_the_cross_entr
         probs = torch.stack([torch.nn.functional.pad(lg.softmax(-1), (0, 8 - lg.shape[-1])) for lg in logits], dim=2)
         decoded = tok.decode_coords(tok.expected_coords(probs), history, history_mask)
         err = (tok.normalize(decoded) - tok.normalize(chunk)).abs().mean(-1)  # (B, H)
-        want = torch.stack([err[i][valid[i]].mean() for i in range(len(err))]).mean()
+        want_per_sample = torch.stack([err[i][valid[i]].mean() for i in range(len(err))])  # (B,)
+        want = want_per_sample.mean()
     assert not valid.all() and valid.any(dim=1).all()
     assert "action_loss" not in out_ce and abs(out["ar_loss"] - out_ce["ar_loss"]) < 1e-6
     torch.testing.assert_close(out["action_loss"], want.item(), rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(loss, ce + 0.5 * want, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(per_sample, ce_per_sample + 0.5 * want_per_sample, rtol=1e-5, atol=1e-6)
     assert want.item() > 0.05  # an untrained policy's decoded chunk is far from the demonstration
     with pytest.raises(ValueError, match="action_loss_weight > 0 needs a tokenizer kind with ordered labels"):
         BAATConfig(action_loss_weight=1.0, tokenizer=BAATTokenizerConfig(kind="fast"))
