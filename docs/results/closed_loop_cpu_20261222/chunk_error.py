@@ -3,7 +3,8 @@
 training seeds: the teacher-forced cross-entropy of eq. (8), the teacher-forced action-space loss
 (`action_space_loss`: L1 of the chunk decoded from the expected coordinates, normalized units), and the L1 of the
 chunk the policy generates from the observation alone (its own labels, history = the demonstrated a_{t-1}),
-decoded greedy and expected.
+decoded greedy and expected. For act's checkpoints, the L1 of the chunk it predicts (its own processors, raw
+actions), in the same units (the BAAT tokenizer's normalization of that seed), on the same frames.
 Usage (repo root):  PYTHONPATH=. python docs/results/closed_loop_cpu_20261222/chunk_error.py outputs/s14
 Writes chunk_error.json here."""
 
@@ -14,6 +15,7 @@ from pathlib import Path
 import torch
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.datasets.factory import resolve_delta_timestamps
+from lerobot.policies.act.modeling_act import ACTPolicy
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_baat.policy.action_loss import action_space_loss
@@ -53,4 +55,21 @@ for seed in (1000, 1001):
                     sums[name] += float((err * valid).sum() / valid.sum()) * w
         result[f"{method}_s{seed}"] = sums
         print(method, seed, {k: round(v, 4) for k, v in sums.items()})
+    act_ckpt = root / f"actloss_s{seed}/runs/act/seed{seed}/train/checkpoints/last/pretrained_model"
+    if act_ckpt.exists():
+        act = ACTPolicy.from_pretrained(act_ckpt)
+        act.eval()
+        act_pre, act_post = make_pre_post_processors(act.config, pretrained_path=str(act_ckpt))
+        total = 0.0
+        with torch.no_grad():
+            for i in range(0, len(frames), 64):
+                raw = torch.utils.data.default_collate([ds[j] for j in frames[i : i + 64]])  # BAAT's window: a_{t-1}, a_t..
+                chunk = raw["action"][:, 1:].float()
+                valid = ~raw["action_is_pad"][:, 1:]
+                obs = act_pre({k: v for k, v in raw.items() if k.startswith("observation") or k == "task"})
+                pred = act_post(act.predict_action_chunk(obs))  # (B, 20, D) raw
+                err = (tok.normalize(pred.float()) - tok.normalize(chunk)).abs().mean(-1)
+                total += float((err * valid).sum() / valid.sum()) * 64 / len(frames)
+        result[f"act_s{seed}"] = {"generated_l1": total}
+        print("act", seed, round(total, 4))
 (Path(__file__).parent / "chunk_error.json").write_text(json.dumps(result, indent=1) + "\n")
