@@ -5,8 +5,11 @@ training seeds: the teacher-forced cross-entropy of eq. (8), the teacher-forced 
 chunk the policy generates from the observation alone (its own labels, history = the demonstrated a_{t-1}),
 decoded greedy and expected. For act's checkpoints, the L1 of the chunk it predicts (its own processors, raw
 actions), in the same units (the BAAT tokenizer's normalization of that seed), on the same frames.
-Usage (repo root):  PYTHONPATH=. python docs/results/closed_loop_cpu_20261222/chunk_error.py outputs/s14
-Writes chunk_error.json here."""
+Usage (repo root):  PYTHONPATH=. python docs/results/closed_loop_cpu_20261222/chunk_error.py outputs/s14 [DATA_ROOT REPO_ID NAME]
+(default: the training dataset outputs/s14/data, local/metaworld_cpu, chunk_error; e.g. outputs/s14/heldout
+local/metaworld_heldout chunk_error_heldout for demonstrations recorded with other seeds, which no policy trained on;
+labels are always the tokenizer's own encoding of each chunk, never a training dataset's label cache).
+Writes NAME.json here."""
 
 import json
 import sys
@@ -20,9 +23,9 @@ from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_baat.policy.action_loss import action_space_loss
 from lerobot_baat.policy.modeling_baat import BAATPolicy
-from lerobot_baat.policy.token_cache import LABELS_KEY
 
 root = Path(sys.argv[1])
+data_root, repo_id, out_name = (Path(sys.argv[2]), sys.argv[3], sys.argv[4]) if len(sys.argv) > 4 else (root / "data", "local/metaworld_cpu", "chunk_error")
 torch.set_num_threads(1)
 result = {}
 for seed in (1000, 1001):
@@ -32,18 +35,18 @@ for seed in (1000, 1001):
             continue
         policy = BAATPolicy.from_pretrained(ckpt)
         policy.eval()
-        meta = LeRobotDatasetMetadata("local/metaworld_cpu", root=root / "data")
-        ds = LeRobotDataset("local/metaworld_cpu", root=root / "data", delta_timestamps=resolve_delta_timestamps(policy.config, meta))
+        meta = LeRobotDatasetMetadata(repo_id, root=data_root)
+        ds = LeRobotDataset(repo_id, root=data_root, delta_timestamps=resolve_delta_timestamps(policy.config, meta))
         pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
         frames = torch.randperm(len(ds), generator=torch.Generator().manual_seed(0))[:1280].tolist()
+        frames = frames[: len(frames) // 64 * 64]  # whole batches of 64
         tok = policy.tokenizer
         sums = {"cross_entropy": 0.0, "teacher_forced_action_l1": 0.0, "generated_greedy_l1": 0.0, "generated_expected_l1": 0.0}
         with torch.no_grad():
             for i in range(0, len(frames), 64):
                 batch = pre(torch.utils.data.default_collate([ds[j] for j in frames[i : i + 64]]))
                 history, history_mask, chunk, valid = policy._split_action_window(batch)
-                labels = batch.get(LABELS_KEY)
-                labels = policy.labeler.labels(chunk, batch.get("index")) if labels is None else labels
+                labels = tok.encode(chunk)  # the tokenizer's own labels of these chunks
                 logits = policy.ar(policy._encode_observation(batch), labels)
                 ce, _ = policy.ar.loss(logits, labels)
                 w = 64 / len(frames)
@@ -72,4 +75,4 @@ for seed in (1000, 1001):
                 total += float((err * valid).sum() / valid.sum()) * 64 / len(frames)
         result[f"act_s{seed}"] = {"generated_l1": total}
         print("act", seed, round(total, 4))
-(Path(__file__).parent / "chunk_error.json").write_text(json.dumps(result, indent=1) + "\n")
+(Path(__file__).parent / f"{out_name}.json").write_text(json.dumps(result, indent=1) + "\n")
