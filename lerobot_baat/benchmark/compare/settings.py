@@ -96,9 +96,9 @@ POLICY_OVERRIDES: dict[str, dict[str, object]] = {
     "baat_hlgauss": {"ordinal_target_std": 0.75}, "baat_deep": {"n_layers": 4}, "baat_ema": {"ema_decay": 0.998},
     "baat_actloss": {"action_loss_weight": 1.0, "decoding": "expected"},
 }
-# The methods whose policy trains on baat's own tokenizer (its variants of the policy stage): they reuse
-# --baat-tokenizer when it is given.
-SHARES_BAAT_TOKENIZER = ("baat_exec8", "baat_hlgauss", "baat_deep", "baat_ema", "baat_actloss")
+# The methods whose policy trains on baat's own tokenizer (its variants of the policy stage: a policy override and
+# no tokenizer override): they reuse --baat-tokenizer when it is given.
+SHARES_BAAT_TOKENIZER = tuple(m for m in POLICY_OVERRIDES if m in BAAT_VARIANTS and not BAAT_VARIANTS[m])
 # The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
 LR_METHODS = ("baat", "act", "diffusion", "mlp_bc")
 DEFAULT_LRS = {
