@@ -12,7 +12,13 @@ from baat_testing import tiny_tokenizer_config
 
 from lerobot_baat.benchmark.record_metaworld import RecordMetaworldConfig, record_metaworld
 from lerobot_baat.benchmark.replay_sr import reconstruct_episode, replay_success_rate
-from lerobot_baat.benchmark.report import load_eval_info, paired_difference, write_report
+from lerobot_baat.benchmark.report import (
+    load_eval_info,
+    paired_difference,
+    paired_lines,
+    side_by_side,
+    write_report,
+)
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 
 QUICKSTART = Path(__file__).resolve().parents[1] / "scripts" / "quickstart.sh"
@@ -102,6 +108,36 @@ def test_paired_difference_counts_each_episode_once_against_its_twin():
         paired_difference({**a, "w": [True]}, b)
     with pytest.raises(ValueError, match="paired episodes of x: expected as many episodes on both sides, got 50 and 49"):
         paired_difference(a, {**b, "x": b["x"][:49]})
+
+
+def test_side_by_side_pools_episodes_over_seeds_and_pairs_the_same_episodes(tmp_path):
+    """Rows pool successes / episodes over their seeds; pairs difference (seed, task) episodes both rows ran, per
+    seed and pooled; a missing run leaves its row or seed out."""
+    def run(name, seed, *per_task):
+        d = tmp_path / name / str(seed)
+        d.mkdir(parents=True)
+        (d / "eval_info.json").write_text(json.dumps({"per_task": [
+            {"task_group": "mt10", "task_id": i, "metrics": {"successes": ep}} for i, ep in enumerate(per_task)]}))
+        return d
+
+    none = [0, 0, 0, 0]
+    evals = {"a": {1: run("a", 1, [1, 1, 0, 0], [1, 0, 0, 0], [1, 0, 0, 0], [1, 1, 1, 0]),
+                   2: run("a", 2, [1, 1, 1, 1], none, none, none)},
+             "b": {1: run("b", 1, [1, 0, 0, 0], [1, 1, 0, 0], [1, 0, 0, 0], none), 2: tmp_path / "b" / "not_run"},
+             "c": {1: tmp_path / "c" / "not_run"}}
+    rows, pairs = side_by_side(evals, [("a", "b"), ("a", "c"), ("b", "a")], "mt10")
+    assert set(rows) == {"a", "b"} and rows["b"]["seeds"] == [1]
+    a = rows["a"]
+    assert (a["episodes"], a["mean_success"], a["per_seed"]) == (32, 11 / 32, {1: 7 / 16, 2: 0.25})
+    assert a["binomial_se"] == pytest.approx((11 / 32 * 21 / 32 / 32) ** 0.5)
+    assert [(p["a"], p["b"], p["seeds"]) for p in pairs] == [("a", "b", [1]), ("b", "a", [1])]
+    ab, ba = pairs[0], pairs[1]
+    # seed 1 only (b has no seed 2): a alone solves 1 reach + 3 episodes of task 3, b alone 1 push; task 2 ties
+    assert (ab["pooled"]["episodes"], ab["pooled"]["a_only"], ab["pooled"]["b_only"]) == (16, 4, 1)
+    assert ab["pooled"]["difference"] == 3 / 16 and ab["per_seed"][1] == ab["pooled"]
+    assert (ab["task_seeds_better"], ab["task_seeds_worse"]) == (2, 1) and (ba["task_seeds_better"], ba["task_seeds_worse"]) == (1, 2)
+    se = ((5 / 16 - (3 / 16) ** 2) / 16) ** 0.5
+    assert f"| a - b | **+18.8 ± {100 * se:.1f}** | 1: +18.8 ± {100 * se:.1f} | 4 / 1 | +{3 / 5 ** 0.5:.2f} | 2 / 1 |" in paired_lines(pairs)
 
 
 def test_quickstart_argument_errors(tmp_path):

@@ -84,6 +84,64 @@ def paired_difference(a: Mapping[Hashable, Sequence[bool]], b: Mapping[Hashable,
     return {"episodes": n, "a_only": a_only, "b_only": b_only, "difference": diff, "se": se, "mcnemar_z": z}
 
 
+def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[str, str]], tasks: str,
+                 embodiment: str | Embodiment = "metaworld") -> tuple[dict[str, dict], list[dict]]:
+    """Rows evaluated on the same lerobot-eval episodes, one run per training seed, and their paired differences.
+
+    evals: row -> training seed -> its lerobot-eval output folder (a folder without eval_info.json is skipped,
+    a row with none is left out); pairs: (a, b) rows to difference, skipped unless both ran, over the seeds both
+    ran. Returns (rows, pairs):
+    rows[name] = {"seeds", "per_seed": {seed: mean task success}, "mean_success": successes / episodes pooled
+    over the seeds, "binomial_se", "episodes", "per_task": {seed: load_eval_info(...)}};
+    each pair = {"a", "b", "seeds", "pooled": paired_difference over (seed, task), "per_seed": {seed:
+    paired_difference over tasks}, "task_seeds_better", "task_seeds_worse" (a's task success rate above / below b's)}."""
+    from lerobot_baat.benchmark.closed_loop import binomial_se
+
+    results = {}
+    for name, per_seed_dirs in evals.items():
+        found = {s: load_eval_info(d, tasks, embodiment) for s, d in per_seed_dirs.items()
+                 if any(Path(d).rglob("eval_info.json"))}
+        if found:
+            results[name] = found
+    rows = {}
+    for name, per_seed in results.items():
+        n = sum(v["n_episodes"] for r in per_seed.values() for v in r.values())
+        k = sum(sum(v["successes"]) for r in per_seed.values() for v in r.values())
+        rows[name] = {"seeds": list(per_seed), "per_seed": {s: mean_success(r) for s, r in per_seed.items()},
+                      "mean_success": k / n, "binomial_se": binomial_se(k, n), "episodes": n, "per_task": per_seed}
+    out_pairs = []
+    for a, b in pairs:
+        if a not in results or b not in results:
+            continue
+        ra, rb = results[a], results[b]
+        common = [s for s in ra if s in rb]
+        if not common:
+            continue
+        names = {s: sorted(ra[s]) for s in common}
+        successes = lambda r, s: {t: r[s][t]["successes"] for t in names[s]}  # noqa: E731
+        out_pairs.append({
+            "a": a, "b": b, "seeds": common,
+            "pooled": paired_difference({(s, t): ra[s][t]["successes"] for s in common for t in names[s]},
+                                        {(s, t): rb[s][t]["successes"] for s in common for t in rb[s]}),
+            "per_seed": {s: paired_difference(successes(ra, s), successes(rb, s)) for s in common},
+            "task_seeds_better": sum(ra[s][t]["success_rate"] > rb[s][t]["success_rate"] for s in common for t in names[s]),
+            "task_seeds_worse": sum(ra[s][t]["success_rate"] < rb[s][t]["success_rate"] for s in common for t in names[s]),
+        })
+    return rows, out_pairs
+
+
+def paired_lines(pairs: list[dict]) -> list[str]:
+    """The markdown table of side_by_side's pairs (a - b in points ± paired SE, per seed, McNemar z)."""
+    lines = ["Paired on the same evaluation episodes (a - b, points ± paired SE; McNemar z; task-seeds better / worse):", "",
+             "| a - b | pooled | per seed | a only / b only | z | task-seeds + / - |", "|---|---:|---|---|---:|---|"]
+    for p in pairs:
+        q = p["pooled"]
+        per = ", ".join(f"{s}: {100 * v['difference']:+.1f} ± {100 * v['se']:.1f}" for s, v in p["per_seed"].items())
+        lines.append(f"| {p['a']} - {p['b']} | **{100 * q['difference']:+.1f} ± {100 * q['se']:.1f}** | {per} "
+                     f"| {q['a_only']} / {q['b_only']} | {q['mcnemar_z']:+.2f} | {p['task_seeds_better']} / {p['task_seeds_worse']} |")
+    return lines
+
+
 def write_report(results: dict[str, dict[str, dict]], out_dir: str | Path, title: str, notes: list[str] | None = None) -> dict[str, Path]:
     """results: method -> task -> {"success_rate", "n_episodes"}. Writes results.md/.json/.png into out_dir."""
     out = Path(out_dir)

@@ -11,13 +11,10 @@ import re
 import sys
 from pathlib import Path
 
-from lerobot_baat.benchmark.closed_loop import binomial_se
-from lerobot_baat.benchmark.envs.metaworld_state import task_list
-from lerobot_baat.benchmark.report import load_eval_info, mean_success, paired_difference, plot_mean_success
+from lerobot_baat.benchmark.report import paired_lines, plot_mean_success, side_by_side
 
 root = Path(sys.argv[1])
 here = Path(__file__).resolve().parent
-tasks = task_list("mt50")
 SEEDS = (1000, 1001)
 # row -> (what it is, seed -> its lerobot-eval output folder, seed -> its lerobot-train log or None)
 ROWS = {
@@ -43,35 +40,15 @@ def last_logged(log: Path | None, key: str) -> float | None:
     return float(found[-1]) if found else None
 
 
-RES = {}
-for name, (_, ev, _) in ROWS.items():
-    per_seed = {s: load_eval_info(ev(s), "mt50") for s in SEEDS if ev(s).exists() and any(ev(s).rglob("eval_info.json"))}
-    if per_seed:
-        RES[name] = per_seed
-
-rows = {}
-for name, per_seed in RES.items():
+rows, pairs = side_by_side({name: {s: ev(s) for s in SEEDS} for name, (_, ev, _) in ROWS.items()}, PAIRS, "mt50")
+for name, r in rows.items():
     what, _, log = ROWS[name]
-    n = sum(v["n_episodes"] for r in per_seed.values() for v in r.values())
-    k = sum(sum(v["successes"]) for r in per_seed.values() for v in r.values())
+    r.pop("per_task")
     rows[name] = {
-        "what": what, "seeds": list(per_seed), "per_seed": {s: mean_success(r) for s, r in per_seed.items()},
-        "mean_success": k / n, "binomial_se": binomial_se(k, n), "episodes": n,
-        "ar_loss": {s: last_logged(log(s) if log else None, "ar_loss" if name != "act" else "loss") for s in per_seed},
-        "action_loss": {s: last_logged(log(s) if log else None, "action_loss") for s in per_seed},
+        "what": what, **r,
+        "ar_loss": {s: last_logged(log(s) if log else None, "ar_loss" if name != "act" else "loss") for s in r["seeds"]},
+        "action_loss": {s: last_logged(log(s) if log else None, "action_loss") for s in r["seeds"]},
     }
-
-pairs = []
-for a, b in PAIRS:
-    if a not in RES or b not in RES:
-        continue
-    common = [s for s in SEEDS if s in RES[a] and s in RES[b]]
-    per_seed = {s: paired_difference(*({t: RES[m][s][t]["successes"] for t in tasks} for m in (a, b))) for s in common}
-    pooled = paired_difference(*({(s, t): RES[m][s][t]["successes"] for s in common for t in tasks} for m in (a, b)))
-    tasks_better = sum(RES[a][s][t]["success_rate"] > RES[b][s][t]["success_rate"] for s in common for t in tasks)
-    tasks_worse = sum(RES[a][s][t]["success_rate"] < RES[b][s][t]["success_rate"] for s in common for t in tasks)
-    pairs.append({"a": a, "b": b, "seeds": common, "pooled": pooled, "per_seed": per_seed,
-                  "task_seeds_better": tasks_better, "task_seeds_worse": tasks_worse})
 
 tok = {s: json.loads((root / f"tok/seed{s}/tokenizer/metrics.json").read_text()).get("recon_mse_normalized")
        for s in SEEDS if (root / f"tok/seed{s}/tokenizer/metrics.json").exists()}
@@ -85,13 +62,7 @@ for name, r in rows.items():
     fmt = lambda d: ", ".join("-" if v is None else f"{v:.3f}" for v in d.values())  # noqa: E731
     lines.append(f"| {name} | {r['what']} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "
                  f"| {', '.join(f'{100 * v:.1f}' for v in r['per_seed'].values())} | {fmt(r['ar_loss'])} | {fmt(r['action_loss'])} |")
-lines += ["", "Paired on the same evaluation episodes (a - b, points ± paired SE; McNemar z; task-seeds better / worse):", "",
-          "| a - b | pooled | per seed | a only / b only | z | task-seeds + / - |", "|---|---:|---|---|---:|---|"]
-for p in pairs:
-    q = p["pooled"]
-    per = ", ".join(f"{s}: {100 * v['difference']:+.1f} ± {100 * v['se']:.1f}" for s, v in p["per_seed"].items())
-    lines.append(f"| {p['a']} - {p['b']} | **{100 * q['difference']:+.1f} ± {100 * q['se']:.1f}** | {per} "
-                 f"| {q['a_only']} / {q['b_only']} | {q['mcnemar_z']:+.2f} | {p['task_seeds_better']} / {p['task_seeds_worse']} |")
+lines += [""] + paired_lines(pairs)
 (here / "summary.md").write_text("\n".join(lines) + "\n")
 (here / "summary.json").write_text(json.dumps({"rows": rows, "pairs": pairs, "tokenizer_mse": tok}, indent=2, default=str) + "\n")
 if rows:
