@@ -323,6 +323,46 @@ def test_select_action_queue_and_history_semantics(tiny_dataset, saved_tokenizer
     assert rec.calls[3] is None and len(policy._queue) == 5
 
 
+def test_temporal_ensembling_executes_the_weighted_mean_of_every_prediction_for_the_step(tiny_dataset, saved_tokenizer,
+                                                                                         monkeypatch):
+    """With temporal_ensemble_coeff c, step t executes sum_j w_j chunk_j[t - j] / sum_j w_j over the chunks j <= t
+    predicted so far, w_j = exp(-c j) (j = 0 the oldest); the executed mean is the next chunk's history; reset()
+    forgets the ensemble."""
+    import math
+
+    from lerobot_baat.policy.configuration_baat import BAATConfig
+
+    c = 0.5
+    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, n_action_steps=1,
+                             temporal_ensemble_coeff=c)
+    policy, *_ = build(tiny_dataset, cfg)
+    policy.reset()
+    h = cfg.tokenizer.horizon
+    chunks = torch.randn(8, 2, h, 4, generator=torch.Generator().manual_seed(3))
+    histories = []
+
+    def predicted(batch, history=None, **kwargs):
+        histories.append(history)
+        return chunks[len(histories) - 1].clone()
+
+    monkeypatch.setattr(policy, "predict_action_chunk", predicted)
+    obs = obs_batch(2)
+    emitted = [policy.select_action(obs) for _ in range(6)]
+    for t, action in enumerate(emitted):
+        w = torch.tensor([math.exp(-c * j) for j in range(t + 1)])
+        want = sum(w[j] * chunks[j][:, t - j] for j in range(t + 1)) / w.sum()
+        torch.testing.assert_close(action, want, rtol=1e-5, atol=1e-6)
+    assert not torch.allclose(emitted[3], chunks[3][:, 0]) and not torch.allclose(emitted[3], chunks[0][:, 3])
+    assert histories[0] is None and all(torch.equal(histories[t + 1], emitted[t]) for t in range(5))
+    policy.reset()
+    torch.testing.assert_close(policy.select_action(obs), chunks[6][:, 0])
+    assert histories[6] is None
+    with pytest.raises(ValueError, match="temporal_ensemble_coeff needs n_action_steps=1 .*, got n_action_steps=16"):
+        BAATConfig(temporal_ensemble_coeff=0.01)
+    with pytest.raises(ValueError, match="temporal_ensemble_coeff must be a finite number or None"):
+        BAATConfig(temporal_ensemble_coeff=float("nan"), n_action_steps=1)
+
+
 def test_save_load_identical_actions_and_tokenizer_travels(tiny_dataset, saved_tokenizer, tmp_path):
     import shutil
 

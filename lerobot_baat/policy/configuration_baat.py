@@ -56,6 +56,11 @@ class BAATConfig(PreTrainedConfig):
     # ---- chunking and execution (Section III-D, Fig. 1) ----
     # Steps of each predicted chunk that are executed before replanning (16 of H=20 in the paper).
     n_action_steps: int = 16
+    # ACT's temporal ensembling (LeRobot's ACTTemporalEnsembler, Algorithm 2 of the ACT paper): predict a chunk at
+    # every step (n_action_steps must be 1) and execute the weighted mean of every prediction made so far for this
+    # step, weights exp(-coeff * i) with i = 0 the oldest (0.01 in ACT; 0 = uniform). The mean is what is executed,
+    # so it is the next chunk's history. None = off (execute each chunk's own actions).
+    temporal_ensemble_coeff: float | None = None
 
     # ---- observation encoder ----
     # Encode the `task` string (offline hashed n-gram embedding) as a conditioning token.
@@ -147,6 +152,13 @@ class BAATConfig(PreTrainedConfig):
                 f"BAATConfig.n_action_steps must be in [1, tokenizer.horizon={self.tokenizer.horizon}], "
                 f"got {self.n_action_steps}"
             )
+        if self.temporal_ensemble_coeff is not None:
+            if not math.isfinite(self.temporal_ensemble_coeff):
+                raise ValueError(f"BAATConfig.temporal_ensemble_coeff must be a finite number or None (off), "
+                                 f"got {self.temporal_ensemble_coeff}")
+            if self.n_action_steps != 1:
+                raise ValueError(f"BAATConfig.temporal_ensemble_coeff needs n_action_steps=1 (a chunk predicted at every "
+                                 f"step), got n_action_steps={self.n_action_steps}")
         if self.trains_tokenizer and self.tokenizer_steps < 1:
             raise ValueError(
                 f"BAATConfig.tokenizer_steps must be >= 1 when no tokenizer_path is given, got {self.tokenizer_steps}"

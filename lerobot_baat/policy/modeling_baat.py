@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Self
 
 import torch
+from lerobot.policies.act.modeling_act import ACTTemporalEnsembler
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor, nn
@@ -353,8 +354,10 @@ class BAATPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ inference
     def reset(self) -> None:
-        """Start of an episode: empty the action queue and forget the executed history."""
+        """Start of an episode: empty the action queue (or the temporal ensemble) and forget the executed history."""
         self._queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+        self._ensembler = (None if self.config.temporal_ensemble_coeff is None
+                           else ACTTemporalEnsembler(self.config.temporal_ensemble_coeff, self.config.tokenizer.horizon))
         self._last_action: Tensor | None = None
         self._episode_batch: int | None = None  # number of environments of the current episode
 
@@ -486,7 +489,8 @@ class BAATPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict, **kwargs) -> Tensor:
-        """Execute `n_action_steps` of each chunk, then replan with the last executed action as history.
+        """Execute `n_action_steps` of each chunk, then replan with the last executed action as history; with
+        `temporal_ensemble_coeff`, predict a chunk at every step and execute the ensemble's action for this step.
 
         The number of environments is fixed within an episode (the queue and the history are per
         environment): a batch of another size before `reset()` is an error, at any step."""
@@ -497,10 +501,11 @@ class BAATPolicy(PreTrainedPolicy):
                 f"select_action got a batch of {b} environments inside an episode of {self._episode_batch}; "
                 "call reset() when the number of environments changes"
             )
-        if not self._queue:
+        if self._ensembler is not None or not self._queue:
             chunk = self.predict_action_chunk(batch, history=self._last_action, **kwargs)  # (B, H, A)
             self._episode_batch = b
-            self._queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))  # n x (B, A)
-        action = self._queue.popleft()  # (B, A)
+            if self._ensembler is None:
+                self._queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))  # n x (B, A)
+        action = self._queue.popleft() if self._ensembler is None else self._ensembler.update(chunk)  # (B, A)
         self._last_action = action.clone()
         return action
