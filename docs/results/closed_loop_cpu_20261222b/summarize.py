@@ -1,0 +1,50 @@
+"""Session 15's table (2026-12-22): session 14's checkpoints replanning every step (run_s15_exec1.sh; BAAT with
+temporal ensembling: run_s15_te.sh) beside their
+16-of-20 evaluations of session 14 (same host, venv, checkpoints and evaluation episodes, so every pair is paired
+episode by episode).
+Usage:  python summarize.py S14_OUTPUTS S15_OUTPUTS        (outputs/s14 outputs/s15)
+Writes summary.md / summary.json / summary.png here; rows whose runs are missing are left out."""
+
+import json
+import sys
+from pathlib import Path
+
+from lerobot_baat.benchmark.report import paired_lines, plot_mean_success, side_by_side
+
+s14, s15 = Path(sys.argv[1]), Path(sys.argv[2])
+here = Path(__file__).resolve().parent
+SEEDS = (1000, 1001)
+# row -> (what it is, seed -> its lerobot-eval output folder)
+ROWS = {
+    "baat@16": ("BAAT, greedy labels, 16 of 20 executed (session 14)", lambda s: s14 / f"actloss_s{s}/runs/baat/seed{s}/eval"),
+    "baat_expected@16": ("the same, decoding=expected (session 14)", lambda s: s14 / f"expected_s{s}/eval"),
+    "act@16": ("LeRobot ACT (width 128), 16 of 20 executed (session 14)", lambda s: s14 / f"actloss_s{s}/runs/act/seed{s}/eval"),
+    "baat@1": ("BAAT, greedy labels, replanning every step", lambda s: s15 / f"baat_exec1/seed{s}/eval"),
+    "baat_expected@1": ("BAAT, decoding=expected, replanning every step", lambda s: s15 / f"baat_expected_exec1/seed{s}/eval"),
+    "act@1": ("ACT, replanning every step", lambda s: s15 / f"act_exec1/seed{s}/eval"),
+    "act_te@1": ("ACT, temporal ensembling (coeff 0.01), every step", lambda s: s15 / f"act_te/seed{s}/eval"),
+    "baat_te@1": ("BAAT, greedy, temporal ensembling (coeff 0.01), every step", lambda s: s15 / f"baat_te/seed{s}/eval"),
+    "baat_expected_te@1": ("BAAT, decoding=expected, temporal ensembling (0.01)", lambda s: s15 / f"baat_expected_te/seed{s}/eval"),
+}
+PAIRS = [("baat@1", "act@1"), ("baat_expected@1", "act@1"), ("baat@1", "act_te@1"), ("baat_expected@1", "act_te@1"),
+         ("baat_te@1", "act_te@1"), ("baat_expected_te@1", "act_te@1"), ("baat_te@1", "act@1"),
+         ("act_te@1", "act@1"), ("baat_te@1", "baat@1"), ("baat_expected_te@1", "baat_expected@1"), ("baat_expected@1", "baat@1"),
+         ("baat@1", "baat@16"), ("baat_expected@1", "baat_expected@16"), ("act@1", "act@16"), ("baat@16", "act@16")]
+
+rows, pairs = side_by_side({name: {s: ev(s) for s in SEEDS} for name, (_, ev) in ROWS.items()}, PAIRS, "mt50")
+for name, r in rows.items():
+    r.pop("per_task")
+    rows[name] = {"what": ROWS[name][0], **r}
+lines = ["# Session 15 (2026-12-22): replanning every step vs 16 of 20, BAAT and ACT on session 14's checkpoints", "",
+         "MT50 x 10 episodes per training seed (lerobot-eval seeds 1000-1009), 3000 policy steps at batch 64 (BAAT lr",
+         "1e-2, ACT 3e-4), training seeds 1000 / 1001; `@N`: N actions executed per prediction.", "",
+         "| row | what | MT50 % ± binomial SE (episodes) | per seed |", "|---|---|---:|---|"]
+for name, r in rows.items():
+    lines.append(f"| {name} | {r['what']} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "
+                 f"| {', '.join(f'{100 * v:.1f}' for v in r['per_seed'].values())} |")
+lines += [""] + paired_lines(pairs)
+(here / "summary.md").write_text("\n".join(lines) + "\n")
+(here / "summary.json").write_text(json.dumps({"rows": rows, "pairs": pairs}, indent=2, default=str) + "\n")
+if rows:
+    plot_mean_success(rows, list(rows), here / "summary.png", "MT50 success, replanning every step vs 16 of 20 (2 training seeds)")
+print("\n".join(lines))
