@@ -2,7 +2,9 @@
 # Session 15: session 14's checkpoints (outputs/s14/actloss_sS/runs/{baat,act}/seedS, same host and venv, so their
 # 16-of-20 evaluations pair with these) evaluated replanning every step: BAAT greedy and expected decoding, ACT
 # plain and ACT with LeRobot's temporal ensembling (coeff 0.01, the ACT paper's), all --policy.n_action_steps=1;
-# n_action_steps does not enter training. Two evaluations at a time on the 2 cores.
+# n_action_steps does not enter training. Two evaluations at a time on the 2 cores. As run, the queue was cut at
+# 05:33 after act_te had started (its xargs killed; the running evaluations finished): baat_expected_exec1 moved to
+# run_s15_sched.sh.
 set -uo pipefail
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false MUJOCO_GL=egl
 SNAP=${SNAP:-/work/snap15}

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Session 15, after run_s15_exec1.sh (waits for its closing date in outputs/s15/run.log): BAAT's session-14
 # checkpoints with the new --policy.temporal_ensemble_coeff=0.01 (ACT's temporal ensembling; a chunk every step),
-# greedy and expected decoding, the same lerobot-eval command and episodes as run_s15_exec1.sh.
+# greedy and expected decoding, the same lerobot-eval command and episodes as run_s15_exec1.sh. As run, the queue
+# was cut at 05:33 while baat_te ran (its xargs killed; both evaluations finished): baat_expected_te was not run.
 set -uo pipefail
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false MUJOCO_GL=egl
 SNAP=${SNAP:-/work/snap15}

@@ -1,5 +1,5 @@
 """Session 15's table (2026-12-22): session 14's checkpoints replanning every step (run_s15_exec1.sh; BAAT with
-temporal ensembling: run_s15_te.sh) beside their
+temporal ensembling: run_s15_te.sh; ACT at 4 and 8 executed, BAAT at 4: run_s15_sched.sh) beside their
 16-of-20 evaluations of session 14 (same host, venv, checkpoints and evaluation episodes, so every pair is paired
 episode by episode).
 Usage:  python summarize.py S14_OUTPUTS S15_OUTPUTS        (outputs/s14 outputs/s15)
@@ -24,11 +24,15 @@ ROWS = {
     "act@1": ("ACT, replanning every step", lambda s: s15 / f"act_exec1/seed{s}/eval"),
     "act_te@1": ("ACT, temporal ensembling (coeff 0.01), every step", lambda s: s15 / f"act_te/seed{s}/eval"),
     "baat_te@1": ("BAAT, greedy, temporal ensembling (coeff 0.01), every step", lambda s: s15 / f"baat_te/seed{s}/eval"),
-    "baat_expected_te@1": ("BAAT, decoding=expected, temporal ensembling (0.01)", lambda s: s15 / f"baat_expected_te/seed{s}/eval"),
+    "baat@4": ("BAAT, greedy labels, 4 of 20 executed", lambda s: s15 / f"baat_exec4/seed{s}/eval"),
+    "act@4": ("ACT, 4 of 20 executed", lambda s: s15 / f"act_exec4/seed{s}/eval"),
+    "act@8": ("ACT, 8 of 20 executed", lambda s: s15 / f"act_exec8/seed{s}/eval"),
 }
 PAIRS = [("baat@1", "act@1"), ("baat_expected@1", "act@1"), ("baat@1", "act_te@1"), ("baat_expected@1", "act_te@1"),
-         ("baat_te@1", "act_te@1"), ("baat_expected_te@1", "act_te@1"), ("baat_te@1", "act@1"),
-         ("act_te@1", "act@1"), ("baat_te@1", "baat@1"), ("baat_expected_te@1", "baat_expected@1"), ("baat_expected@1", "baat@1"),
+         ("baat@1", "act@4"), ("baat@1", "act@8"), ("baat_expected@1", "act@4"), ("baat@4", "act@4"),
+         ("baat_te@1", "act_te@1"), ("baat_te@1", "act@1"),
+         ("act_te@1", "act@1"), ("act@4", "act@16"), ("act@8", "act@16"), ("baat_te@1", "baat@1"), ("baat@1", "baat@4"),
+         ("baat_expected@1", "baat@1"),
          ("baat@1", "baat@16"), ("baat_expected@1", "baat_expected@16"), ("act@1", "act@16"), ("baat@16", "act@16")]
 
 rows, pairs = side_by_side({name: {s: ev(s) for s in SEEDS} for name, (_, ev) in ROWS.items()}, PAIRS, "mt50")
