@@ -13,12 +13,18 @@ from lerobot_baat.benchmark.report import paired_lines, plot_mean_success, side_
 
 s14, s15 = Path(sys.argv[1]), Path(sys.argv[2])
 here = Path(__file__).resolve().parent
-SEEDS = (1000, 1001)
+SEEDS = (1000, 1001, 1002)  # 1002: run_s15_seed1002.sh (its 16-of-20 evaluations are in s15)
+
+
+def at16(method: str, s: int) -> Path:
+    return s15 / f"{method}_exec16/seed{s}/eval" if s == 1002 else s14 / f"actloss_s{s}/runs/{method}/seed{s}/eval"
+
+
 # row -> (what it is, seed -> its lerobot-eval output folder)
 ROWS = {
-    "baat@16": ("BAAT, greedy labels, 16 of 20 executed (session 14)", lambda s: s14 / f"actloss_s{s}/runs/baat/seed{s}/eval"),
+    "baat@16": ("BAAT, greedy labels, 16 of 20 executed (session 14)", lambda s: at16("baat", s)),
     "baat_expected@16": ("the same, decoding=expected (session 14)", lambda s: s14 / f"expected_s{s}/eval"),
-    "act@16": ("LeRobot ACT (width 128), 16 of 20 executed (session 14)", lambda s: s14 / f"actloss_s{s}/runs/act/seed{s}/eval"),
+    "act@16": ("LeRobot ACT (width 128), 16 of 20 executed (session 14)", lambda s: at16("act", s)),
     "baat@1": ("BAAT, greedy labels, replanning every step", lambda s: s15 / f"baat_exec1/seed{s}/eval"),
     "baat_expected@1": ("BAAT, decoding=expected, replanning every step", lambda s: s15 / f"baat_expected_exec1/seed{s}/eval"),
     "act@1": ("ACT, replanning every step", lambda s: s15 / f"act_exec1/seed{s}/eval"),
@@ -41,7 +47,8 @@ for name, r in rows.items():
     rows[name] = {"what": ROWS[name][0], **r}
 lines = ["# Session 15 (2026-12-22): replanning every step vs 16 of 20, BAAT and ACT on session 14's checkpoints", "",
          "MT50 x 10 episodes per training seed (lerobot-eval seeds 1000-1009), 3000 policy steps at batch 64 (BAAT lr",
-         "1e-2, ACT 3e-4), training seeds 1000 / 1001; `@N`: N actions executed per prediction.", "",
+         "1e-2, ACT 3e-4), training seeds 1000 / 1001 (/ 1002 where run); `@N`: N actions executed per prediction. Each row",
+         "pools the seeds it ran; each pair, the seeds both ran.", "",
          "| row | what | MT50 % ± binomial SE (episodes) | per seed |", "|---|---|---:|---|"]
 for name, r in rows.items():
     lines.append(f"| {name} | {r['what']} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "
@@ -50,5 +57,5 @@ lines += [""] + paired_lines(pairs)
 (here / "summary.md").write_text("\n".join(lines) + "\n")
 (here / "summary.json").write_text(json.dumps({"rows": rows, "pairs": pairs}, indent=2, default=str) + "\n")
 if rows:
-    plot_mean_success(rows, list(rows), here / "summary.png", "MT50 success, replanning every step vs 16 of 20 (2 training seeds)")
+    plot_mean_success(rows, list(rows), here / "summary.png", "MT50 success by schedule (training seeds 1000, 1001, 1002 where run)")
 print("\n".join(lines))
