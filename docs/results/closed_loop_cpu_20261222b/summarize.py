@@ -22,9 +22,9 @@ def at16(method: str, s: int) -> Path:
 
 # row -> (what it is, seed -> its lerobot-eval output folder)
 ROWS = {
-    "baat@16": ("BAAT, greedy labels, 16 of 20 executed (session 14)", lambda s: at16("baat", s)),
+    "baat@16": ("BAAT, greedy labels, 16 of 20 executed (1000-1001: session 14)", lambda s: at16("baat", s)),
     "baat_expected@16": ("the same, decoding=expected (session 14)", lambda s: s14 / f"expected_s{s}/eval"),
-    "act@16": ("LeRobot ACT (width 128), 16 of 20 executed (session 14)", lambda s: at16("act", s)),
+    "act@16": ("LeRobot ACT (width 128), 16 of 20 (1000-1001: session 14)", lambda s: at16("act", s)),
     "baat@1": ("BAAT, greedy labels, replanning every step", lambda s: s15 / f"baat_exec1/seed{s}/eval"),
     "baat_expected@1": ("BAAT, decoding=expected, replanning every step", lambda s: s15 / f"baat_expected_exec1/seed{s}/eval"),
     "act@1": ("ACT, replanning every step", lambda s: s15 / f"act_exec1/seed{s}/eval"),
