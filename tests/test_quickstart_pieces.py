@@ -124,9 +124,13 @@ def test_side_by_side_pools_episodes_over_seeds_and_pairs_the_same_episodes(tmp_
     evals = {"a": {1: run("a", 1, [1, 1, 0, 0], [1, 0, 0, 0], [1, 0, 0, 0], [1, 1, 1, 0]),
                    2: run("a", 2, [1, 1, 1, 1], none, none, none)},
              "b": {1: run("b", 1, [1, 0, 0, 0], [1, 1, 0, 0], [1, 0, 0, 0], none), 2: tmp_path / "b" / "not_run"},
-             "c": {1: tmp_path / "c" / "not_run"}}
-    rows, pairs = side_by_side(evals, [("a", "b"), ("a", "c"), ("b", "a")], "mt10")
-    assert set(rows) == {"a", "b"} and rows["b"]["seeds"] == [1]
+             "c": {1: tmp_path / "c" / "not_run"},
+             "d": {1: run("d", 1, none, none, none, none), 2: run("d", 2, none, none, none, none)}}
+    rows, pairs = side_by_side(evals, [("a", "b"), ("a", "c"), ("b", "a"), ("a", "d")], "mt10")
+    assert set(rows) == {"a", "b", "d"} and rows["b"]["seeds"] == [1]
+    ad = pairs.pop()  # two paired seeds: the pooled pair counts both, each seed its own
+    assert (ad["seeds"], ad["pooled"]["episodes"], ad["pooled"]["a_only"], ad["pooled"]["b_only"]) == ([1, 2], 32, 11, 0)
+    assert {s: v["a_only"] for s, v in ad["per_seed"].items()} == {1: 7, 2: 4}
     a = rows["a"]
     assert (a["episodes"], a["mean_success"], a["per_seed"]) == (32, 11 / 32, {1: 7 / 16, 2: 0.25})
     assert a["binomial_se"] == pytest.approx((11 / 32 * 21 / 32 / 32) ** 0.5)

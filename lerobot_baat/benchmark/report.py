@@ -117,15 +117,13 @@ def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[
         common = [s for s in ra if s in rb]
         if not common:
             continue
-        names = {s: sorted(ra[s]) for s in common}
-        successes = lambda r, s: {t: r[s][t]["successes"] for t in names[s]}  # noqa: E731
+        episodes = lambda r, s: {(s, t): v["successes"] for t, v in r[s].items()}  # noqa: E731
         out_pairs.append({
             "a": a, "b": b, "seeds": common,
-            "pooled": paired_difference({(s, t): ra[s][t]["successes"] for s in common for t in names[s]},
-                                        {(s, t): rb[s][t]["successes"] for s in common for t in rb[s]}),
-            "per_seed": {s: paired_difference(successes(ra, s), successes(rb, s)) for s in common},
-            "task_seeds_better": sum(ra[s][t]["success_rate"] > rb[s][t]["success_rate"] for s in common for t in names[s]),
-            "task_seeds_worse": sum(ra[s][t]["success_rate"] < rb[s][t]["success_rate"] for s in common for t in names[s]),
+            "pooled": paired_difference(*({k: v for s in common for k, v in episodes(r, s).items()} for r in (ra, rb))),
+            "per_seed": {s: paired_difference(episodes(ra, s), episodes(rb, s)) for s in common},
+            "task_seeds_better": sum(ra[s][t]["success_rate"] > rb[s][t]["success_rate"] for s in common for t in ra[s]),
+            "task_seeds_worse": sum(ra[s][t]["success_rate"] < rb[s][t]["success_rate"] for s in common for t in ra[s]),
         })
     return rows, out_pairs
 
