@@ -41,10 +41,23 @@ PAIRS = [("baat@1", "act@1"), ("baat_expected@1", "act@1"), ("baat@1", "act_te@1
          ("baat_expected@1", "baat@1"),
          ("baat@1", "baat@16"), ("baat_expected@1", "baat_expected@16"), ("act@1", "act@16"), ("baat@16", "act@16")]
 
+# Per task, the tasks where a differs most from b, both ways (success % averaged over the seeds both ran).
+TASK_PAIRS = [("baat@1", "act_te@1"), ("baat@1", "baat@16")]
 rows, pairs = side_by_side({name: {s: ev(s) for s in SEEDS} for name, (_, ev) in ROWS.items()}, PAIRS, "mt50")
-for name, r in rows.items():
-    r.pop("per_task")
-    rows[name] = {"what": ROWS[name][0], **r}
+per_task = {name: r.pop("per_task") for name, r in rows.items()}
+rows = {name: {"what": ROWS[name][0], **r} for name, r in rows.items()}
+
+
+def task_lines(a: str, b: str, n: int = 6) -> list[str]:
+    seeds = [s for s in per_task[a] if s in per_task[b]]
+    mean = {m: {t: 100 * sum(per_task[m][s][t]["success_rate"] for s in seeds) / len(seeds) for t in per_task[a][seeds[0]]}
+            for m in (a, b)}
+    order = sorted(mean[a], key=lambda t: mean[a][t] - mean[b][t])
+    fmt = lambda ts: ", ".join(f"{t} {mean[a][t]:.0f} / {mean[b][t]:.0f}" for t in ts)  # noqa: E731
+    return [f"- {a} / {b} % (seeds {', '.join(map(str, seeds))}): a ahead most: {fmt(order[::-1][:n])}; "
+            f"a behind most: {fmt(order[:n])}"]
+
+
 lines = ["# Session 15 (2026-12-22): replanning every step vs 16 of 20, BAAT and ACT on session 14's checkpoints", "",
          "MT50 x 10 episodes per training seed (lerobot-eval seeds 1000-1009), 3000 policy steps at batch 64 (BAAT lr",
          "1e-2, ACT 3e-4), training seeds 1000 / 1001 (/ 1002 where run); `@N`: N actions executed per prediction. Each row",
@@ -54,6 +67,7 @@ for name, r in rows.items():
     lines.append(f"| {name} | {r['what']} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} ({r['episodes']}) "
                  f"| {', '.join(f'{100 * v:.1f}' for v in r['per_seed'].values())} |")
 lines += [""] + paired_lines(pairs)
+lines += ["", "Per task:", ""] + [ln for a, b in TASK_PAIRS if a in per_task and b in per_task for ln in task_lines(a, b)]
 (here / "summary.md").write_text("\n".join(lines) + "\n")
 (here / "summary.json").write_text(json.dumps({"rows": rows, "pairs": pairs}, indent=2, default=str) + "\n")
 if rows:
