@@ -13,8 +13,10 @@ from baat_testing import tiny_tokenizer_config
 from lerobot_baat.benchmark.record_metaworld import RecordMetaworldConfig, record_metaworld
 from lerobot_baat.benchmark.replay_sr import reconstruct_episode, replay_success_rate
 from lerobot_baat.benchmark.report import (
+    combine_seeds,
     load_eval_info,
     paired_difference,
+    paired_from_counts,
     paired_lines,
     side_by_side,
     write_report,
@@ -131,6 +133,10 @@ def test_side_by_side_pools_episodes_over_seeds_and_pairs_the_same_episodes(tmp_
     ad = pairs.pop()  # two paired seeds: the pooled pair counts both, each seed its own
     assert (ad["seeds"], ad["pooled"]["episodes"], ad["pooled"]["a_only"], ad["pooled"]["b_only"]) == ([1, 2], 32, 11, 0)
     assert {s: v["a_only"] for s, v in ad["per_seed"].items()} == {1: 7, 2: 4}
+    # across seeds, the seed is the unit: the mean of +7/16 and +4/16, their sample SD / sqrt(2) = 3/32
+    assert ad["across_seeds"] == {"seeds": 2, "mean": pytest.approx(11 / 32), "se": pytest.approx(3 / 32), "positive": 2}
+    assert "| a - d | **+34.4 ± 8.4** | 1: +43.8 ± 12.4, 2: +25.0 ± 10.8 | 11 / 0 | +3.32 | 5 / 0 | +34.4 ± 9.4 (2 of 2 > 0) |" \
+        in paired_lines([ad])
     a = rows["a"]
     assert (a["episodes"], a["mean_success"], a["per_seed"]) == (32, 11 / 32, {1: 7 / 16, 2: 0.25})
     assert a["binomial_se"] == pytest.approx((11 / 32 * 21 / 32 / 32) ** 0.5)
@@ -141,7 +147,21 @@ def test_side_by_side_pools_episodes_over_seeds_and_pairs_the_same_episodes(tmp_
     assert ab["pooled"]["difference"] == 3 / 16 and ab["per_seed"][1] == ab["pooled"]
     assert (ab["task_seeds_better"], ab["task_seeds_worse"]) == (2, 1) and (ba["task_seeds_better"], ba["task_seeds_worse"]) == (1, 2)
     se = ((5 / 16 - (3 / 16) ** 2) / 16) ** 0.5
-    assert f"| a - b | **+18.8 ± {100 * se:.1f}** | 1: +18.8 ± {100 * se:.1f} | 4 / 1 | +{3 / 5 ** 0.5:.2f} | 2 / 1 |" in paired_lines(pairs)
+    assert f"| a - b | **+18.8 ± {100 * se:.1f}** | 1: +18.8 ± {100 * se:.1f} | 4 / 1 | +{3 / 5 ** 0.5:.2f} | 2 / 1 | - |" in paired_lines(pairs)
+    assert ab["across_seeds"] == {"seeds": 1, "mean": 3 / 16, "se": None, "positive": 1}
+
+
+def test_combine_seeds_pools_counts_and_spreads_over_seeds():
+    """Stored per-seed pairs (e.g. an earlier session's summary.json) combine like side_by_side's own: the pooled
+    counts sum, the across-seeds SE is the seeds' sample SD / sqrt(seeds), a negative seed is not counted > 0."""
+    per_seed = {1000: paired_from_counts(60, 40, 500), 1001: paired_from_counts(50, 55, 500), "1002": paired_from_counts(80, 30, 500)}
+    c = combine_seeds(per_seed)
+    assert c["pooled"] == paired_from_counts(190, 125, 1500) and c["pooled"]["difference"] == pytest.approx(65 / 1500)
+    d = np.array([20, -5, 50]) / 500
+    assert c["across_seeds"]["mean"] == pytest.approx(d.mean()) and c["across_seeds"]["positive"] == 2
+    assert c["across_seeds"]["se"] == pytest.approx(d.std(ddof=1) / 3 ** 0.5) and c["across_seeds"]["se"] != pytest.approx(d.std() / 3 ** 0.5)
+    with pytest.raises(ValueError, match="expected at least one seed, got none"):
+        combine_seeds({})
 
 
 def test_quickstart_argument_errors(tmp_path):

@@ -76,12 +76,33 @@ def paired_difference(a: Mapping[Hashable, Sequence[bool]], b: Mapping[Hashable,
         n += len(sa)
         a_only += sum(bool(x) and not bool(y) for x, y in zip(sa, sb))
         b_only += sum(bool(y) and not bool(x) for x, y in zip(sa, sb))
+    return paired_from_counts(a_only, b_only, n)
+
+
+def paired_from_counts(a_only: int, b_only: int, n: int) -> dict:
+    """paired_difference's statistics from its counts: n paired episodes, a_only (b_only) of them solved by a (b) alone."""
     if n == 0:
         raise ValueError("paired episodes: expected at least one episode, got none")
     diff = (a_only - b_only) / n
     se = max((a_only + b_only) / n - diff**2, 0.0) ** 0.5 / n**0.5
     z = (a_only - b_only) / (a_only + b_only) ** 0.5 if a_only + b_only else 0.0
     return {"episodes": n, "a_only": a_only, "b_only": b_only, "difference": diff, "se": se, "mcnemar_z": z}
+
+
+def combine_seeds(per_seed: Mapping[Hashable, Mapping]) -> dict:
+    """One pair's per-training-seed paired_difference results, combined two ways.
+
+    "pooled": every seed's episodes counted against their twins (paired_from_counts of the summed counts); its SE
+    counts episodes only. "across_seeds": the seeds as the unit, {"seeds", "mean" (of the per-seed differences),
+    "se" (their sample standard deviation / sqrt(seeds), None for one seed), "positive" (seeds with a > b)}: the
+    spread of training seeds, which the pooled SE does not see."""
+    if not per_seed:
+        raise ValueError("combine_seeds: expected at least one seed, got none")
+    d = np.array([float(v["difference"]) for v in per_seed.values()])
+    se = float(d.std(ddof=1) / len(d) ** 0.5) if len(d) > 1 else None
+    counts = [sum(int(v[f]) for v in per_seed.values()) for f in ("a_only", "b_only", "episodes")]
+    return {"pooled": paired_from_counts(*counts),
+            "across_seeds": {"seeds": len(d), "mean": float(d.mean()), "se": se, "positive": int((d > 0).sum())}}
 
 
 def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[str, str]], tasks: str,
@@ -93,8 +114,8 @@ def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[
     ran. Returns (rows, pairs):
     rows[name] = {"seeds", "per_seed": {seed: mean task success}, "mean_success": successes / episodes pooled
     over the seeds, "binomial_se", "episodes", "per_task": {seed: load_eval_info(...)}};
-    each pair = {"a", "b", "seeds", "pooled": paired_difference over (seed, task), "per_seed": {seed:
-    paired_difference over tasks}, "task_seeds_better", "task_seeds_worse" (a's task success rate above / below b's)}."""
+    each pair = {"a", "b", "seeds", "per_seed": {seed: paired_difference over tasks}, "pooled" and "across_seeds"
+    (combine_seeds of per_seed), "task_seeds_better", "task_seeds_worse" (a's task success rate above / below b's)}."""
     from lerobot_baat.benchmark.closed_loop import binomial_se
 
     results = {}
@@ -118,10 +139,9 @@ def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[
         if not common:
             continue
         episodes = lambda r, s: {(s, t): v["successes"] for t, v in r[s].items()}  # noqa: E731
+        per_seed = {s: paired_difference(episodes(ra, s), episodes(rb, s)) for s in common}
         out_pairs.append({
-            "a": a, "b": b, "seeds": common,
-            "pooled": paired_difference(*({k: v for s in common for k, v in episodes(r, s).items()} for r in (ra, rb))),
-            "per_seed": {s: paired_difference(episodes(ra, s), episodes(rb, s)) for s in common},
+            "a": a, "b": b, "seeds": common, **combine_seeds(per_seed), "per_seed": per_seed,
             "task_seeds_better": sum(ra[s][t]["success_rate"] > rb[s][t]["success_rate"] for s in common for t in ra[s]),
             "task_seeds_worse": sum(ra[s][t]["success_rate"] < rb[s][t]["success_rate"] for s in common for t in ra[s]),
         })
@@ -129,14 +149,20 @@ def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[
 
 
 def paired_lines(pairs: list[dict]) -> list[str]:
-    """The markdown table of side_by_side's pairs (a - b in points ± paired SE, per seed, McNemar z)."""
-    lines = ["Paired on the same evaluation episodes (a - b, points ± paired SE; McNemar z; task-seeds better / worse):", "",
-             "| a - b | pooled | per seed | a only / b only | z | task-seeds + / - |", "|---|---:|---|---|---:|---|"]
+    """The markdown table of side_by_side's pairs (a - b in points ± paired SE, per seed, McNemar z, and the
+    mean over training seeds ± its seed-level SE where a pair has two seeds or more)."""
+    lines = ["Paired on the same evaluation episodes (a - b, points ± paired SE; McNemar z; task-seeds better / worse; "
+             "across seeds: the mean of the per-seed differences ± their SE, seeds with a > b):", "",
+             "| a - b | pooled | per seed | a only / b only | z | task-seeds + / - | across seeds |",
+             "|---|---:|---|---|---:|---|---|"]
     for p in pairs:
-        q = p["pooled"]
+        q, c = p["pooled"], p["across_seeds"]
         per = ", ".join(f"{s}: {100 * v['difference']:+.1f} ± {100 * v['se']:.1f}" for s, v in p["per_seed"].items())
+        seeds = (f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0)"
+                 if c["se"] is not None else "-")
         lines.append(f"| {p['a']} - {p['b']} | **{100 * q['difference']:+.1f} ± {100 * q['se']:.1f}** | {per} "
-                     f"| {q['a_only']} / {q['b_only']} | {q['mcnemar_z']:+.2f} | {p['task_seeds_better']} / {p['task_seeds_worse']} |")
+                     f"| {q['a_only']} / {q['b_only']} | {q['mcnemar_z']:+.2f} | {p['task_seeds_better']} / {p['task_seeds_worse']} "
+                     f"| {seeds} |")
     return lines
 
 
