@@ -58,7 +58,8 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     trains = [c for c in cmds if c[0].endswith("lerobot-train")]
     evals = [c for c in cmds if c[0].endswith("lerobot-eval")]
     tokenizers = [c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer")]
-    assert len(trains) == len(evals) == 14 and len(tokenizers) == 6  # 7 methods x 2 seeds; 3 BAAT variants
+    # 5 trained methods x 2 seeds; 2 BAAT tokenizers per seed; 4 evaluation rows per seed on their bases' checkpoints
+    assert len(trains) == 10 and len(evals) == 18 and len(tokenizers) == 4
     for c in trains:
         assert {"--steps=7", "--batch_size=5", "--policy.device=cpu", "--policy.push_to_hub=false"} <= set(c)
     for c in evals:
@@ -71,20 +72,28 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     assert sorted(c for t in tokenizers for c in t if c.startswith("--tokenizer.align_weight")) == [
         "--tokenizer.align_weight=0.0", "--tokenizer.align_weight=0.0",
         "--tokenizer.align_weight=0.1", "--tokenizer.align_weight=0.1",
-        "--tokenizer.align_weight=0.1", "--tokenizer.align_weight=0.1",
     ]
-    # The replanning rows differ from their method only in executed steps (8 instead of 16).
-    for method, base in (("baat_exec8", "baat"), ("act_exec8", "act")):
-        row = next(c for c in trains if f"--job_name={method}_s1" in c)
-        ref = next(c for c in trains if f"--job_name={base}_s1" in c)
-        assert [a for a in row if "n_action_steps" in a] == ["--policy.n_action_steps=8"]
-        changed = {a for a in set(row) ^ set(ref) if "n_action_steps" not in a and method not in a and base not in a}
-        assert not changed, changed
+    # The schedule rows evaluate their base's checkpoint of the same seed, after it, with only their flags and
+    # their output folder changed, and are timed at that schedule; they train nothing.
+    notes = [ln for ln in (out / "commands.txt").read_text().splitlines() if ln.startswith("# ")]
+    for method, base, flags in (("baat_exec8", "baat", ["--policy.n_action_steps=8"]),
+                                ("act_exec8", "act", ["--policy.n_action_steps=8"]),
+                                ("baat_exec1", "baat", ["--policy.n_action_steps=1"]),
+                                ("act_te", "act", ["--policy.n_action_steps=1", "--policy.temporal_ensemble_coeff=0.01"])):
+        assert not any(f"--job_name={method}_s" in " ".join(c) for c in trains)
+        for seed in (1, 2):
+            row = next(c for c in evals if f"/runs/{method}/seed{seed}/eval" in " ".join(c))
+            ref = next(c for c in evals if f"/runs/{base}/seed{seed}/eval" in " ".join(c))
+            assert f"--policy.path={out.resolve()}/runs/{base}/seed{seed}/train/checkpoints/last/pretrained_model" in row
+            assert set(row) - set(ref) == set(flags) | {f"--output_dir={out.resolve()}/runs/{method}/seed{seed}/eval"}
+            assert set(ref) - set(row) == {f"--output_dir={out.resolve()}/runs/{base}/seed{seed}/eval"}
+            lat = next(c for c in cmds if "lerobot_baat.benchmark.latency" in c and f"/runs/{method}/seed{seed}/" in " ".join(c))
+            assert set(flags) <= set(lat)
+            assert notes.index(f"# {method} seed {seed} eval (dry run)") > notes.index(f"# {base} seed {seed} latency (dry run)")
     # Every tokenizer method replays its own policy's tokenizer, as the last stage of its pipeline (it needs only
     # the tokenizer, so an output from before the stage existed resumes without retraining); no other method does.
-    notes = [ln for ln in (out / "commands.txt").read_text().splitlines() if ln.startswith("# ")]
     replay_notes = [n for n in notes if n.endswith(" replay (dry run)")]
-    assert sorted(n.split(" seed ")[0][2:] for n in replay_notes) == sorted(["baat", "baat_noalign", "baat_exec8"] * 2)
+    assert sorted(n.split(" seed ")[0][2:] for n in replay_notes) == sorted(["baat", "baat_noalign"] * 2)
     for note in replay_notes:
         label = note[2:-len(" replay (dry run)")]
         assert notes[notes.index(note) - 1] == f"# {label} latency (dry run)"
@@ -248,6 +257,52 @@ def test_sweep_points_skip_the_replay_stage_and_the_flag_is_checked(sweep, compa
     assert not (tmp_path / "bad").exists()
 
 
+def test_schedule_rows_need_their_base_method(compare, demos, tmp_path):
+    """A schedule row evaluates its base method's checkpoint: without the base in --methods it is refused, naming
+    both, before anything is written."""
+    out = tmp_path / "alone"
+    with pytest.raises(ValueError, match="--methods: act_te evaluates act's checkpoint .EVAL_ROWS., so expected act in "
+                                         "--methods too, got 'baat,act_te'"):
+        compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,act_te"))
+    assert not out.exists()
+
+
+def test_schedule_rows_run_after_their_base_and_share_its_fate(compare, monkeypatch):
+    """Each schedule row runs in its base's job, after it (same seed); it fails without running when the base
+    failed, runs all its stages anew when the base trained anew (a --resume must not keep an evaluation of the old
+    checkpoint), may reuse them when the base's training was reused, and takes the base's parameter counts."""
+    from types import SimpleNamespace
+
+    running = compare.running
+    calls = []
+
+    def fake_run(p, s, env, commands, bar, inputs_changed=False):
+        calls.append((p.label, inputs_changed))
+        if p.method == "act":
+            p.error = "boom"
+        elif p.base is None:
+            p.result = {"mean_success": 0.5, "num_total_params": 7}
+            p.reused = ["tokenizer", "train"] if p.seed == 2 else ["tokenizer"]
+        return p
+
+    monkeypatch.setattr(running, "run_pipeline", fake_run)
+    s, P = SimpleNamespace(), compare.Pipeline
+    runs = [(s, P("baat_exec1", 1, None, base="baat")), (s, P("baat", 1, None)), (s, P("act", 1, None)),
+            (s, P("act_te", 1, None, base="act")), (s, P("baat", 2, None)), (s, P("baat_exec1", 2, None, base="baat"))]
+    jobs = running.groups(runs)
+    assert [[p.label for _, p in g] for g in jobs] == [["baat seed 1", "baat_exec1 seed 1"], ["act seed 1", "act_te seed 1"],
+                                                       ["baat seed 2", "baat_exec1 seed 2"]]
+    updates = []
+    for g in jobs:
+        running.run_group(g, {}, None, SimpleNamespace(update=updates.append))
+    assert calls == [("baat seed 1", False), ("baat_exec1 seed 1", True), ("act seed 1", False), ("baat seed 2", False),
+                     ("baat_exec1 seed 2", False)]
+    assert runs[3][1].error == "needs the checkpoint of act seed 1, which failed" and updates == [0]
+    assert runs[0][1].result == {"num_total_params": 7} and runs[0][1].error is None
+    with pytest.raises(ValueError, match="baat_exec1 seed 3: evaluates baat's checkpoint of seed 3, which is not run here"):
+        running.groups([(s, P("baat", 1, None)), (s, P("baat_exec1", 3, None, base="baat"))])
+
+
 def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     """comparison.md: success with the binomial SE of all of a method's episodes, and a tokenizer table with
     the MSE, raw MAE, replay SR, tokens and labels per chunk and malformed decodes of each tokenizer method."""
@@ -279,21 +334,26 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     # Paired with baat on the seeds both ran: act (10, 0) vs baat (5, 7) at seed 1: 5 episodes only act
     # solved, 7 only baat; baat_fast solved a subset of baat's at both seeds (16 only baat, of 40).
     act_paired = dict(methods["act"]["paired_vs_baat"])
-    assert act_paired.pop("seeds") == ["1"]
+    assert act_paired.pop("seeds") == ["1"] and act_paired.pop("across_seeds")["se"] is None
     assert act_paired == pytest.approx({"episodes": 20, "a_only": 5, "b_only": 7, "difference": -0.1,
                                         "se": ((12 / 20 - 0.01) / 20) ** 0.5, "mcnemar_z": -2 / 12 ** 0.5})
     assert methods["baat_fast"]["paired_vs_baat"]["difference"] == pytest.approx(-0.4)
     assert methods["baat_fast"]["paired_vs_baat"]["mcnemar_z"] == pytest.approx(-4.0)
     assert "paired_vs_baat" not in methods["baat"]
     paired = compare.report.paired_table(methods)
-    assert paired[-2:] == ["| baat_fast | -40.0 ± 7.7 (40 episodes) | 0 / 16 | -4.00 | 1, 2 |",
-                           "| act | -10.0 ± 17.2 (20 episodes) | 5 / 7 | -0.58 | 1 |"]
+    # across the two seeds of baat_fast: -6 and -10 of 20 episodes, mean -0.4, SE 0.1 (sample SD / sqrt 2)
+    assert paired[-2:] == ["| baat_fast | -40.0 ± 7.7 (40 episodes) | 0 / 16 | -4.00 | 1, 2 | -40.0 ± 10.0 (0 of 2 > 0) |",
+                           "| act | -10.0 ± 17.2 (20 episodes) | 5 / 7 | -0.58 | 1 | - |"]
     # The whole comparison.md, with a bin row beside the fast one (fixed-length kinds have no p99 or malformed).
     bin_fields = {**baat_fields, "tokenizer_kind": "bin", "tokenizer_recon_mse": 7.9e-6, "tokenizer_tokens_per_chunk": 20.0,
                   "tokenizer_labels_per_chunk": 80.0}
     pipelines.append(run("baat_bin", 1, (1, 1), **bin_fields))
     pipelines[2].result["tokenizer_tokens_p99"] = 30.0
     s.methods.insert(2, "baat_bin")
+    # a schedule row: baat's checkpoint replanning every step (no training of its own: train_wall_s None)
+    pipelines += [run("baat_exec1", 1, (8, 9), train_wall_s=None, policy_train_cpu_s=None),
+                  run("baat_exec1", 2, (7, 10), train_wall_s=None, policy_train_cpu_s=None)]
+    s.methods.append("baat_exec1")
     s.__dict__.update(embodiment=SimpleNamespace(title="MetaWorld-state", episode_length=500), preset="cpu",
                       repo_id="local/x", dataset_root="/d", tasks="a,b", task_names=["a", "b"], eval_episodes=10,
                       eval_seeds=list(range(1000, 1010)), episode_length=None, seeds=[1, 2], num_workers=0, jobs=1,
@@ -306,7 +366,13 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     compare.report.write_markdown(s, {"settings": meta, "methods": compare.report.summarize(s, pipelines)}, path)
     text = path.read_text()
     assert "| baat | 70.0 ± 7.2 (40 episodes) | 60.0, 80.0 |" in text
-    assert "| act | -10.0 ± 17.2 (20 episodes) | 5 / 7 | -0.58 | 1 |" in text  # the paired table
+    assert "| act | -10.0 ± 17.2 (20 episodes) | 5 / 7 | -0.58 | 1 | - |" in text  # the paired table
+    # the schedule row: its base's checkpoint and flags instead of a training cost; paired with baat (+5 of 20 at
+    # seed 1, +1 at seed 2) and as the second reference (act at seed 1: 10 + 0 vs 8 + 9 successes, 2 / 9 alone)
+    assert "| baat_exec1 | 85.0 ± 5.6 (40 episodes) | 85.0, 85.0 | - | - (baat's checkpoint, --policy.n_action_steps=1) |" in text
+    assert "| baat_exec1 | +15.0 ± 5.6 (40 episodes) | 6 / 0 | +2.45 | 1, 2 | +15.0 ± 10.0 (2 of 2 > 0) |" in text
+    assert "Paired with baat_exec1" in text and "| act | -35.0 ± 14.6 (20 episodes) | 2 / 9 | -2.11 | 1 | - |" in text
+    assert "| baat_exec1 | - | - | - | " in text  # its cost row: no tokenizer or training CPU of its own
     assert "| baat_bin | bin | 7.9e-06 | 0.0400 | 40.0 / 60.0 | 20.0 | 80.0 | - |" in text
     assert "held-out 21.0 tokens per chunk (p99 30), 1.00 percent malformed decodes" in text
     assert "- machine: x (CPU-9), 2 CPUs, torch t, lerobot l, numpy n, mujoco m; load average" in text
@@ -360,7 +426,8 @@ def test_dry_run_on_an_aloha_dataset_is_the_measured_aloha_recipe(compare, aloha
         assert compare.main(aloha_args(aloha_demos, out, "--dry-run", "--preset", "cpu", *embodiment_flag)) == 0
         cmds = commands(out)
         trains, evals = cmds["lerobot-train"], cmds["lerobot-eval"]
-        assert len(trains) == len(evals) == 7 and len(cmds["lerobot-baat-train-tokenizer"]) == 3
+        # 5 trained methods, 2 BAAT tokenizers, 4 schedule rows evaluating baat's and act's checkpoints
+        assert len(trains) == 5 and len(evals) == 9 and len(cmds["lerobot-baat-train-tokenizer"]) == 2
         for c in cmds["lerobot-baat-train-tokenizer"]:
             assert f"--config_path={compare.REPO_ROOT / 'configs' / 'tokenizer_aloha_cpu.yaml'}" in c
         for c in trains:
@@ -370,9 +437,8 @@ def test_dry_run_on_an_aloha_dataset_is_the_measured_aloha_recipe(compare, aloha
                     "--eval.batch_size=10", "--eval.use_async_envs=false", "--seed=1000"} <= set(c)
             assert not any(a.startswith("--env.episode_length") for a in c)  # the env's 400 steps
         lr = {m: next(a for a in next(c for c in trains if f"--job_name={m}_s1000" in c) if "optimizer_lr" in a)
-              for m in ("baat", "baat_exec8", "act", "mlp_bc", "diffusion")}
-        assert lr == {"baat": "--policy.optimizer_lr=0.001", "baat_exec8": "--policy.optimizer_lr=0.001",
-                      "act": "--policy.optimizer_lr=0.0003", "mlp_bc": "--policy.optimizer_lr=0.01",
+              for m in ("baat", "act", "mlp_bc", "diffusion")}
+        assert lr == {"baat": "--policy.optimizer_lr=0.001", "act": "--policy.optimizer_lr=0.0003", "mlp_bc": "--policy.optimizer_lr=0.01",
                       "diffusion": "--policy.optimizer_lr=0.0003"}
         baat = next(c for c in trains if "--job_name=baat_s1000" in c)
         assert f"--config_path={compare.REPO_ROOT / 'configs' / 'baat_aloha_cpu.yaml'}" in baat
@@ -505,6 +571,9 @@ def test_resume_reuses_finished_stages_and_repeats_from_the_first_missing_one(tm
     # without --resume every stage runs, stamps or not (a new --out has no earlier outputs)
     run_stages(p, {}, log, False, {}, {})
     assert calls.read_text() == "abcbca*b*c*"
+    # --resume with its inputs made anew (a schedule row whose base retrained): every stage runs, outputs cleared first
+    run_stages(p, {}, log, True, {}, {}, inputs_changed=True)
+    assert calls.read_text() == "abcbca*b*c*abc"
 
 
 def test_resume_refuses_a_stage_that_finished_with_another_command(tmp_path):

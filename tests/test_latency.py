@@ -78,3 +78,39 @@ def test_cli_times_a_saved_checkpoint_with_its_processors(tiny_dataset, tmp_path
     with pytest.raises(FileNotFoundError, match="--policy_path: expected a pretrained_model folder"):
         latency.main([f"--policy_path={bad}", *args[:2], f"--out={tmp_path / 'bad.json'}"])
     assert not (tmp_path / "bad.json").exists()
+
+
+def test_cli_times_a_checkpoint_at_the_schedule_its_policy_flags_set(tiny_dataset, tmp_path):
+    """`--policy.<field>=<value>` changes the saved config before the policy is built (as lerobot-eval's flags do
+    with --policy.path): an ACT saved at 4 of 4 is timed replanning every step with temporal ensembling; the config's
+    own checks run on the changed fields; an unknown field or a stray flag is refused, with nothing written."""
+    from lerobot.datasets import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy, make_policy_config, make_pre_post_processors
+
+    repo_id, root = tiny_dataset
+    cfg = make_policy_config("act", device="cpu", push_to_hub=False, dim_model=16, n_heads=2, dim_feedforward=32,
+                             n_encoder_layers=1, n_decoder_layers=1, use_vae=False, chunk_size=4, n_action_steps=4,
+                             pretrained_backbone_weights=None)
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    policy = make_policy(cfg, ds_meta=meta)
+    pre, post = make_pre_post_processors(cfg, dataset_stats=meta.stats)
+    model = tmp_path / "pretrained_model"
+    for obj in (policy, pre, post):
+        obj.save_pretrained(model)
+    args = [f"--policy_path={model}", f"--dataset_root={root}", f"--repo_id={repo_id}", "--steps=5", "--repeats=2"]
+    out = tmp_path / "te.json"
+    assert latency.main([*args, f"--out={out}", "--policy.n_action_steps=1", "--policy.temporal_ensemble_coeff=0.01"]) == 0
+    result = json.loads(out.read_text())
+    assert result["n_action_steps"] == 1
+    assert result["policy_overrides"] == {"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}
+    loaded, _, _ = latency.load_policy(model, "cpu", {"n_action_steps": 1, "temporal_ensemble_coeff": 0.01})
+    assert loaded.config.temporal_ensemble_coeff == 0.01 and loaded.temporal_ensembler is not None
+    assert latency.load_policy(model, "cpu")[0].config.n_action_steps == 4  # nothing changed without flags
+    bad = tmp_path / "bad.json"
+    with pytest.raises(NotImplementedError, match="`n_action_steps` must be 1 when using temporal ensembling"):  # ACTConfig's
+        latency.main([*args, f"--out={bad}", "--policy.temporal_ensemble_coeff=0.01"])
+    with pytest.raises(ValueError, match=r"--policy.<field>: expected fields of the act config, got \['nope'\]"):
+        latency.main([*args, f"--out={bad}", "--policy.nope=1"])
+    with pytest.raises(ValueError, match="expected --policy.<field>=<value> beside the named options, got '--bogus'"):
+        latency.main([*args, f"--out={bad}", "--bogus"])
+    assert not bad.exists()

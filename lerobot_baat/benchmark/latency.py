@@ -2,7 +2,12 @@
 ``latency`` stage; any policy type lerobot-eval can load).
 
     python -m lerobot_baat.benchmark.latency --policy_path=RUN/checkpoints/last/pretrained_model \
-        --dataset_root=DIR --repo_id=ID --out=latency.json [--steps 96] [--repeats 21] [--threads 1]
+        --dataset_root=DIR --repo_id=ID --out=latency.json [--steps 96] [--repeats 21] [--threads 1] \
+        [--policy.n_action_steps=1 --policy.temporal_ensemble_coeff=0.01 ...]
+
+``--policy.<field>=<value>`` changes a field of the saved config before the policy is built, as the same flag does
+for lerobot-eval with ``--policy.path`` (the value as JSON: numbers, true / false, null; anything else a string), so
+that a schedule evaluated without retraining is timed at that schedule.
 
 Each timed step is what lerobot-eval does per step: the policy's saved preprocessor, ``select_action``, its
 postprocessor, at batch 1, on real observations (consecutive frames of the dataset's first episode, so that
@@ -22,9 +27,11 @@ recorded beside them. Random-weight, fixed-size rows for BAAT, ACT and Diffusion
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
+import re
 import statistics
 import time
 from collections.abc import Callable
@@ -76,8 +83,23 @@ def measure(policy, preprocessor: Callable, postprocessor: Callable, frames: lis
             "repeats": repeats, "n_action_steps": getattr(policy.config, "n_action_steps", None)}
 
 
-def load_policy(policy_path: Path, device: str):
-    """A checkpoint with its saved processors, as lerobot-eval loads it (any registered policy type)."""
+def policy_overrides(flags: list[str]) -> dict[str, object]:
+    """``--policy.<field>=<value>`` flags -> {field: value} (the value parsed as JSON where it is JSON)."""
+    out = {}
+    for flag in flags:
+        m = re.fullmatch(r"--policy\.(\w+)=(.*)", flag)
+        if m is None:
+            raise ValueError(f"latency: expected --policy.<field>=<value> beside the named options, got {flag!r}")
+        try:
+            out[m.group(1)] = json.loads(m.group(2))
+        except json.JSONDecodeError:
+            out[m.group(1)] = m.group(2)
+    return out
+
+
+def load_policy(policy_path: Path, device: str, overrides: dict[str, object] | None = None):
+    """A checkpoint with its saved processors, as lerobot-eval loads it (any registered policy type), with
+    ``overrides`` applied to its config (its ``__post_init__`` checks run again on them)."""
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
@@ -87,6 +109,11 @@ def load_policy(policy_path: Path, device: str):
     if not (policy_path / "config.json").is_file():
         raise FileNotFoundError(f"--policy_path: expected a pretrained_model folder with config.json, got {str(policy_path)!r}")
     cfg = PreTrainedConfig.from_pretrained(policy_path)
+    if overrides:
+        unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(cfg)})
+        if unknown:
+            raise ValueError(f"--policy.<field>: expected fields of the {cfg.type} config, got {unknown}")
+        cfg = dataclasses.replace(cfg, **overrides)
     cfg.device = device
     cfg.pretrained_path = policy_path
     policy = get_policy_class(cfg.type).from_pretrained(policy_path, config=cfg)
@@ -127,18 +154,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    args = build_parser().parse_args(argv)
+    args, rest = build_parser().parse_known_args(argv)
+    overrides = policy_overrides(rest)
     for name in ("steps", "repeats", "threads"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name}: expected an integer >= 1, got {getattr(args, name)}")
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     torch.set_num_threads(args.threads)
     load_avg = [round(x, 2) for x in os.getloadavg()]
-    policy, pre, post = load_policy(args.policy_path, args.device)
+    policy, pre, post = load_policy(args.policy_path, args.device, overrides)
     keys = [k for k in policy.config.input_features if k.startswith("observation.")]
     frames = dataset_frames(args.repo_id, args.dataset_root, keys, args.steps)
     result = {"policy_type": policy.config.type, "policy_path": str(args.policy_path), "device": args.device,
-              "threads": args.threads, "batch_size": 1, "load_avg": load_avg,
+              "policy_overrides": overrides, "threads": args.threads, "batch_size": 1, "load_avg": load_avg,
               **measure(policy, pre, post, frames, args.repeats)}
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text(json.dumps(result, indent=2))

@@ -27,8 +27,13 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   (~2.6M parameters; LeRobot's default is 252M), 2 observation steps, horizon 16, 8 executed steps,
   DDIM with 10 inference steps.
 * ``mlp_bc``: ``lerobot-train --policy.type=mlp_bc`` (3 x 256 GELU MLP, single step; ~0.14M parameters).
-* ``baat_exec8`` / ``act_exec8``: ``baat`` / ``act`` with ``--policy.n_action_steps=8`` (replanning twice as
-  often); ``baat_exec8`` reuses ``--baat-tokenizer`` when it is given.
+* schedule rows (``EVAL_ROWS``): ``baat``'s / ``act``'s own checkpoint of the same seed evaluated again with other
+  lerobot-eval flags, no training of their own (the schedule is read by ``select_action`` only), run right after
+  their base in its job, and refused without their base in ``--methods``: ``baat_exec8`` / ``act_exec8``
+  (``--policy.n_action_steps=8``: replanning twice as often as the paper's 16 of 20), ``baat_exec1`` (every step:
+  each chunk decoded from the action just executed), ``act_te`` (every step with ACT's temporal ensembling,
+  ``--policy.temporal_ensemble_coeff=0.01``) and, opt-in, ``act_exec1`` (every step without it). Until 2026-12-22
+  (session 16) ``baat_exec8`` / ``act_exec8`` trained a copy of their base with the same seed.
 * ``baat_bin`` (issue 9, opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
   tokenizer (``lerobot-baat-train-tokenizer --tokenizer.kind=bin``: 256 uniform bins per dim over the
   dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).
@@ -44,14 +49,14 @@ method and training seed the script runs LeRobot's own command-line tools as sub
 * ``baat_nested`` (opt-in): ``baat`` with ``--tokenizer.nested_dropout=uniform`` (OAT's nested dropout on BAAT's
   own MLP tokenizer, alignment and history-conditioned diffusion decoder: ordered codes).
 * ``baat_hlgauss`` (opt-in): ``baat`` whose policy trains on HL-Gauss soft targets
-  (``--policy.ordinal_target_std=0.75``); it reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
+  (``--policy.ordinal_target_std=0.75``); it reuses ``--baat-tokenizer`` when it is given.
 * ``baat_deep`` (opt-in): ``baat`` whose AR transformer has 4 layers (``--policy.n_layers=4``, BAATConfig's own
-  default; the cpu preset has 2); it reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
+  default; the cpu preset has 2); it reuses ``--baat-tokenizer`` when it is given.
 * ``baat_ema`` (opt-in): ``baat`` acting with an exponential moving average of its policy weights
-  (``--policy.ema_decay=0.998``); it reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
+  (``--policy.ema_decay=0.998``); it reuses ``--baat-tokenizer`` when it is given.
 * ``baat_actloss`` (opt-in): ``baat`` whose policy adds the action-space loss (``--policy.action_loss_weight=1.0``:
   the L1 of the chunk decoded from the expected coordinates) and decodes those (``--policy.decoding=expected``); it
-  reuses ``--baat-tokenizer`` when it is given, like ``baat_exec8``.
+  reuses ``--baat-tokenizer`` when it is given.
 
 BAAT's CPU preset has ~3.6M parameters (2.7M frozen tokenizer + 1.0M policy, 0.4M of it the 2 AR layers). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``
@@ -91,7 +96,8 @@ tokenizer, so ``--resume`` adds it to an older output without repeating the poli
 
 Outputs in ``--out`` (which must not exist): ``comparison.md`` (the table: method, mean success over
 tasks with the binomial SE of all its episodes, per seed, parameters, train and eval wall time, steps, batch,
-LR; then the tokenizer table: kind, held-out MSE and raw MAE, replay SR, tokens and labels per chunk,
+LR; then each method paired with ``baat`` and with ``baat_exec1`` on the same episodes, pooled and across training
+seeds; then the tokenizer table: kind, held-out MSE and raw MAE, replay SR, tokens and labels per chunk,
 malformed decodes; then the costs), ``comparison.json``,
 ``comparison.png`` (bar chart), ``results.md/json/png`` (per-task success by method, via
 ``lerobot_baat.benchmark.report``), ``commands.txt`` (every command run, with its environment),

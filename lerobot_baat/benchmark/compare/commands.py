@@ -14,6 +14,7 @@ from lerobot_baat.benchmark.compare.settings import (
     AR_METHODS,
     DEFAULT_WARMUP,
     DIFFUSION_FLAGS,
+    EVAL_ROWS,
     MLP_BC_FLAGS,
     POLICY_OVERRIDES,
     REPLAY_TAIL_STEPS,
@@ -52,8 +53,11 @@ def mlp_bc_discovery(prefix: str) -> list[str]:
 
 
 def recipe(method: str) -> str:
-    """The method whose learning rate and warm-up a method uses (every BAAT variant: baat's)."""
-    return "baat" if method in AR_METHODS else method.removesuffix("_exec8")
+    """The method whose learning rate and warm-up a method uses (every BAAT variant: baat's; an EVAL_ROWS row:
+    its base method's)."""
+    if method in EVAL_ROWS:
+        return recipe(EVAL_ROWS[method][0])
+    return "baat" if method in AR_METHODS else method
 
 
 def warmup(method: str, steps: int) -> int:
@@ -80,6 +84,8 @@ class Pipeline:
     error: str | None = None
     label: str = ""  # how logs and commands.txt name this pipeline; default "<method> seed <seed>"
     reused: list[str] = field(default_factory=list)  # stages taken from an earlier invocation (--resume)
+    # An EVAL_ROWS row: the method whose checkpoint (same seed) it evaluates; it runs after that pipeline.
+    base: str | None = None
 
     def __post_init__(self):
         self.label = self.label or f"{self.method} seed {self.seed}"
@@ -152,12 +158,23 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     return Stage("train", cmd, logs / f"{method}_s{seed}_train.log", (run_dir / "train", run_dir / "token_cache"))
 
 
+def checkpoint(s: Settings, method: str, seed: int) -> Path:
+    """The pretrained_model a method evaluates: its own run's last checkpoint, or for an EVAL_ROWS row its base's."""
+    trained = EVAL_ROWS[method][0] if method in EVAL_ROWS else method
+    return s.out / "runs" / trained / f"seed{seed}" / "train" / "checkpoints" / "last" / "pretrained_model"
+
+
+def eval_overrides(method: str) -> list[str]:
+    """An EVAL_ROWS row's evaluation flags (`--policy.<field>=<value>`); none for a trained method."""
+    return [f"--policy.{k}={flag_value(v)}" for k, v in EVAL_ROWS.get(method, (None, {}))[1].items()]
+
+
 def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
     cmd = [cli("lerobot-eval")]
     if method == "mlp_bc":
         cmd += mlp_bc_discovery("env")
     cmd += [
-        f"--policy.path={run_dir / 'train' / 'checkpoints' / 'last' / 'pretrained_model'}", "--policy.device=cpu",
+        f"--policy.path={checkpoint(s, method, seed)}", "--policy.device=cpu", *eval_overrides(method),
         f"--env.type={s.embodiment.env_type}", f"--env.task={s.tasks}", "--env.render_mode=null",
     ]
     if s.episode_length is not None:
@@ -173,10 +190,9 @@ def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -
 def latency_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
     """The trained checkpoint's per-chunk and per-step inference latency at batch 1, on the dataset's
     observations, with its saved processors (lerobot_baat.benchmark.latency) into ``run_dir/latency.json``."""
-    cmd = [sys.executable, "-m", "lerobot_baat.benchmark.latency",
-           f"--policy_path={run_dir / 'train' / 'checkpoints' / 'last' / 'pretrained_model'}",
+    cmd = [sys.executable, "-m", "lerobot_baat.benchmark.latency", f"--policy_path={checkpoint(s, method, seed)}",
            f"--dataset_root={s.dataset_root}", f"--repo_id={s.repo_id}", "--threads=1",
-           f"--out={run_dir / 'latency.json'}"]
+           f"--out={run_dir / 'latency.json'}", *eval_overrides(method)]
     return Stage("latency", cmd, logs / f"{method}_s{seed}_latency.log", (run_dir / "latency.json",))
 
 
@@ -194,6 +210,10 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
     for method in sorted(s.methods, key=RUN_ORDER.index):
         for seed in s.seeds:
             run_dir = s.out / "runs" / method / f"seed{seed}"
+            if method in EVAL_ROWS:  # the base's checkpoint at other evaluation flags: nothing to train
+                pipelines.append(Pipeline(method, seed, run_dir, base=EVAL_ROWS[method][0], stages=[
+                    eval_stage(s, method, seed, run_dir, logs), latency_stage(s, method, seed, run_dir, logs)]))
+                continue
             p = Pipeline(method, seed, run_dir)
             if method in AR_METHODS and method not in s.tokenizers:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))

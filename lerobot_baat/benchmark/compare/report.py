@@ -11,7 +11,13 @@ from pathlib import Path
 from lerobot_baat.benchmark.closed_loop import binomial_se
 from lerobot_baat.benchmark.compare.commands import Pipeline, recipe, shares_baats_replay, warmup
 from lerobot_baat.benchmark.compare.running import REPLAY_FIELDS
-from lerobot_baat.benchmark.compare.settings import ALIGN_WEIGHT, DEFAULT_WARMUP, TOKENIZER_KIND, Settings
+from lerobot_baat.benchmark.compare.settings import (
+    ALIGN_WEIGHT,
+    DEFAULT_WARMUP,
+    EVAL_ROWS,
+    TOKENIZER_KIND,
+    Settings,
+)
 
 logger = logging.getLogger("compare_metaworld")
 
@@ -72,6 +78,8 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
             entry["align_weight"] = ALIGN_WEIGHT[method]
         if method in TOKENIZER_KIND:
             entry["tokenizer_kind"] = TOKENIZER_KIND[method]
+        if method in EVAL_ROWS:
+            entry["evaluates"] = {"checkpoint_of": EVAL_ROWS[method][0], "policy_flags": EVAL_ROWS[method][1]}
         if ok:
             means = [p.result["mean_success"] for p in ok]
             entry["mean_success"] = sum(means) / len(means)
@@ -93,29 +101,34 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
     return methods
 
 
-PAIRED_REFERENCE = "baat"  # each method's paired difference is taken against this one, where both ran
+# Each method's paired difference is taken against each of these that ran (itself excepted): the paper's BAAT
+# (16 of 20) and BAAT replanning every step (EVAL_ROWS), its best schedule measured (README "Result (2026-12-22)").
+PAIRED_REFERENCES = ("baat", "baat_exec1")
 
 
-def episode_successes(entry: dict, seeds: list[str]) -> dict[tuple[str, str], list[bool]]:
-    """(training seed, task) -> per-episode successes of a summarized method, for the given seeds."""
-    return {(seed, t): v["successes"] for seed in seeds for t, v in entry["per_seed"][seed]["per_task"].items()}
+def episode_successes(entry: dict, seed: str) -> dict[str, list[bool]]:
+    """task -> per-episode successes of a summarized method at one training seed."""
+    return {t: v["successes"] for t, v in entry["per_seed"][seed]["per_task"].items()}
 
 
 def add_paired(methods: dict) -> None:
-    """entry["paired_vs_baat"]: the method minus baat over the same training seeds and evaluation episodes
-    (lerobot_baat.benchmark.report.paired_difference), for every method that shares a seed with baat."""
-    from lerobot_baat.benchmark.report import paired_difference
+    """entry["paired_vs_<ref>"] for each PAIRED_REFERENCES ref: the method minus ref over the same training seeds and
+    evaluation episodes, pooled over the seeds (lerobot_baat.benchmark.report.paired_difference per seed, combined
+    by combine_seeds: its fields at the top, plus "seeds" and "across_seeds"), for every method that shares a seed
+    with ref."""
+    from lerobot_baat.benchmark.report import combine_seeds, paired_difference
 
-    ref = methods.get(PAIRED_REFERENCE, {})
-    for method, e in methods.items():
-        if method == PAIRED_REFERENCE or "mean_success" not in e or "mean_success" not in ref:
-            continue
-        seeds = [s for s in e["per_seed"] if s in ref["per_seed"]]
-        if not seeds or any("successes" not in v for m in (e, ref) for s in seeds
-                            for v in m["per_seed"][s]["per_task"].values()):
-            continue  # results from before per-episode successes were kept
-        e[f"paired_vs_{PAIRED_REFERENCE}"] = {"seeds": seeds, **paired_difference(episode_successes(e, seeds),
-                                                                                  episode_successes(ref, seeds))}
+    for ref_name in PAIRED_REFERENCES:
+        ref = methods.get(ref_name, {})
+        for method, e in methods.items():
+            if method == ref_name or "mean_success" not in e or "mean_success" not in ref:
+                continue
+            seeds = [s for s in e["per_seed"] if s in ref["per_seed"]]
+            if not seeds or any("successes" not in v for m in (e, ref) for s in seeds
+                                for v in m["per_seed"][s]["per_task"].values()):
+                continue  # results from before per-episode successes were kept
+            combined = combine_seeds({s: paired_difference(episode_successes(e, s), episode_successes(ref, s)) for s in seeds})
+            e[f"paired_vs_{ref_name}"] = {"seeds": seeds, **combined["pooled"], "across_seeds": combined["across_seeds"]}
 
 
 # The tokenizer table's numeric columns (per-seed result keys, mean over the seeds that have them).
@@ -203,6 +216,9 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
         train = fmt_s(e["train_wall_s"])
         if e.get("tokenizer_wall_s"):
             train += f" (tokenizer {fmt_s(e['tokenizer_wall_s'])})"
+        if "evaluates" in e:  # an EVAL_ROWS row: its base's checkpoint, no training of its own
+            flags = " ".join(f"--policy.{k}={v}" for k, v in e["evaluates"]["policy_flags"].items())
+            train = f"- ({e['evaluates']['checkpoint_of']}'s checkpoint, {flags})"
         lines.append(
             f"| {method} | {mean} | {per_seed} | {fmt_params(e['num_total_params'])} | {train} | {fmt_s(e['eval_wall_s'])} "
             f"| {e['steps']} | {e['batch_size']} | {e['lr']:g} |"
@@ -227,7 +243,8 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
         if "mean_success" in e:
             lines.append(
                 f"| {method} | {fmt_s(e.get('tokenizer_cpu_s') or None)} | {fmt_s(e.get('policy_train_cpu_s'))} "
-                f"| {e['policy_train_cpu_s'] / e['steps']:.3f} | {fmt_num(e, 'update_s_per_step', 3)} "
+                f"| {'-' if e.get('policy_train_cpu_s') is None else format(e['policy_train_cpu_s'] / e['steps'], '.3f')} "
+                f"| {fmt_num(e, 'update_s_per_step', 3)} "
                 f"| {fmt_num(e, 'data_s_per_step', 3)} | {fmt_s(e.get('eval_cpu_s'))} "
                 f"| {fmt_num(e, 'eval_s_per_episode', 2)} | {fmt_num(e, 'chunk_latency_ms', 1)} "
                 f"| {fmt_num(e, 'step_latency_ms', 2)} |"
@@ -237,22 +254,27 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
 
 
 def paired_table(methods: dict) -> list[str]:
-    """Each method against baat on the same evaluation episodes (add_paired)."""
-    key = f"paired_vs_{PAIRED_REFERENCE}"
-    rows = [(m, e[key]) for m, e in methods.items() if key in e]
-    if not rows:
-        return []
-    lines = ["", (
-        f"Paired with {PAIRED_REFERENCE} (the same training seeds and evaluation episodes: lerobot-eval starts episode i "
-        f"of a task from the same seed for every method, so each episode's own difficulty cancels): the difference "
-        f"in points ± its paired standard error, the episodes only this method / only {PAIRED_REFERENCE} solved, "
-        "McNemar's z (|z| > 2: unlikely by the evaluation episodes' chance). It counts the evaluation's noise only, "
-        "not the spread between training seeds (compare the per-seed column)."
-    ), "", f"| method | - {PAIRED_REFERENCE} (points) ± paired SE | only method / only {PAIRED_REFERENCE} | McNemar z | seeds |",
-        "|---|---:|---:|---:|---|"]
-    for m, p in rows:
-        lines.append(f"| {m} | {100 * p['difference']:+.1f} ± {100 * p['se']:.1f} ({p['episodes']} episodes) "
-                     f"| {p['a_only']} / {p['b_only']} | {p['mcnemar_z']:+.2f} | {', '.join(p['seeds'])} |")
+    """Each method against each reference on the same evaluation episodes (add_paired), one table per reference."""
+    lines = []
+    for ref in PAIRED_REFERENCES:
+        key = f"paired_vs_{ref}"
+        rows = [(m, e[key]) for m, e in methods.items() if key in e]
+        if not rows:
+            continue
+        lines += ["", (
+            f"Paired with {ref} (the same training seeds and evaluation episodes: lerobot-eval starts episode i of a "
+            f"task from the same seed for every method, so each episode's own difficulty cancels): the difference in "
+            f"points ± its paired standard error, the episodes only this method / only {ref} solved, McNemar's z "
+            "(|z| > 2: unlikely by the evaluation episodes' chance). That counts the evaluation's noise only; across "
+            "seeds: the mean of the per-seed differences ± their standard error, the spread between training seeds "
+            "(two seeds or more)."
+        ), "", f"| method | - {ref} (points) ± paired SE | only method / only {ref} | McNemar z | seeds | across seeds |",
+            "|---|---:|---:|---:|---|---|"]
+        for m, p in rows:
+            c = p["across_seeds"]
+            spread = f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0)" if c["se"] is not None else "-"
+            lines.append(f"| {m} | {100 * p['difference']:+.1f} ± {100 * p['se']:.1f} ({p['episodes']} episodes) "
+                         f"| {p['a_only']} / {p['b_only']} | {p['mcnemar_z']:+.2f} | {', '.join(p['seeds'])} | {spread} |")
     return lines
 
 

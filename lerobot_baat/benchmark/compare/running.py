@@ -110,12 +110,13 @@ def clear_outputs(run_dir: Path, stage: Stage, tag: str) -> None:
 
 
 def run_stages(p: Pipeline, env: dict[str, str], commands: CommandLog, resume: bool, walls: dict[str, float],
-               cpus: dict[str, float], bar: tqdm | None = None) -> None:
+               cpus: dict[str, float], bar: tqdm | None = None, inputs_changed: bool = False) -> None:
     """Run a pipeline's stages in order, filling ``walls`` / ``cpus`` (seconds per stage, as they finish).
     Each finished stage leaves a stamp; with ``resume``, the leading stages whose stamp has the same command
     are reused (their recorded times), and from the first stage that runs, every later one runs too (its
-    inputs may have changed)."""
-    repeat = not resume
+    inputs may have changed). ``inputs_changed``: what the first stage reads was just made anew (an
+    evaluation row's checkpoint, retrained by its base), so every stage runs."""
+    repeat = not resume or inputs_changed
     for stage in p.stages:
         done = None if repeat else finished_stage(p.run_dir, stage, p.label)
         if done is not None:
@@ -160,7 +161,8 @@ def parse_train_log(path: Path) -> dict:
 REPLAY_FIELDS = ("replay_success_rate", "replay_episodes", "replay_ground_truth_success_rate", "replay_success_rate_tail")
 
 
-def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: CommandLog, bar: tqdm) -> Pipeline:
+def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: CommandLog, bar: tqdm,
+                 inputs_changed: bool = False) -> Pipeline:
     from lerobot_baat.benchmark.report import find_eval_info, load_eval_info
 
     tag = p.label
@@ -168,24 +170,25 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
     cpus: dict[str, float] = {}
     try:
         p.run_dir.mkdir(parents=True, exist_ok=True)
-        run_stages(p, env, commands, s.resume, walls, cpus, bar)
+        run_stages(p, env, commands, s.resume, walls, cpus, bar, inputs_changed)
         per_task = load_eval_info(p.run_dir / "eval", s.tasks, s.embodiment)
         info = json.loads(find_eval_info(p.run_dir / "eval").read_text())["overall"]
         rates = [v["success_rate"] for v in per_task.values()]
+        trained = "train" in walls  # an EVAL_ROWS row trains nothing: its training costs are its base's row's
         p.result = {
             "mean_success": sum(rates) / len(rates),
             "per_task": per_task,
-            "tokenizer_wall_s": walls.get("tokenizer", 0.0),
-            "policy_train_wall_s": walls["train"],
-            "train_wall_s": walls.get("tokenizer", 0.0) + walls["train"],
+            "tokenizer_wall_s": walls.get("tokenizer", 0.0) if trained else None,
+            "policy_train_wall_s": walls.get("train"),
+            "train_wall_s": walls.get("tokenizer", 0.0) + walls["train"] if trained else None,
             "eval_wall_s": walls["eval"],
-            "tokenizer_cpu_s": cpus.get("tokenizer", 0.0),
-            "policy_train_cpu_s": cpus["train"],
+            "tokenizer_cpu_s": cpus.get("tokenizer", 0.0) if trained else None,
+            "policy_train_cpu_s": cpus.get("train"),
             "eval_cpu_s": cpus["eval"],
             "eval_rollout_s": info.get("eval_s"),
             "eval_episodes_total": info.get("n_episodes"),
             "eval_s_per_episode": info.get("eval_ep_s"),
-            **parse_train_log(next(st.log for st in p.stages if st.name == "train")),
+            **(parse_train_log(next(st.log for st in p.stages if st.name == "train")) if trained else {}),
         }
         if p.method in AR_METHODS:
             tok_dir = tokenizer_dir(s, p.method, p.run_dir)
@@ -245,17 +248,55 @@ def start_output(out: Path, resume: bool = False) -> tuple[dict[str, str], Comma
     return env, CommandLog(out / "commands.txt", {**SUBPROCESS_ENV, "MUJOCO_GL": env["MUJOCO_GL"]}, append=resume)
 
 
+def groups(runs: list[tuple[Settings, Pipeline]]) -> list[list[tuple[Settings, Pipeline]]]:
+    """The runs as jobs: each pipeline that trains, followed by the pipelines that evaluate its checkpoint (an
+    EVAL_ROWS row, ``Pipeline.base``: same settings and seed), which must not start before it has finished."""
+    out, index = [], {}
+    for sp in runs:
+        s, p = sp
+        if p.base is None:
+            index[(id(s), p.method, p.seed)] = len(out)
+            out.append([sp])
+    for sp in runs:
+        s, p = sp
+        if p.base is not None:
+            key = (id(s), p.base, p.seed)
+            if key not in index:
+                raise ValueError(f"{p.label}: evaluates {p.base}'s checkpoint of seed {p.seed}, which is not run here")
+            out[index[key]].append(sp)
+    return out
+
+
+def run_group(group: list[tuple[Settings, Pipeline]], env: dict[str, str], commands: CommandLog, bar: tqdm) -> None:
+    """A training pipeline, then the evaluation rows of its checkpoint (each marked failed if it failed; each
+    evaluated anew under --resume when the base trained anew)."""
+    (s, base), *followers = group
+    run_pipeline(base, s, env, commands, bar)
+    retrained = "train" not in base.reused
+    for fs, f in followers:
+        if base.error is not None:
+            f.error = f"needs the checkpoint of {base.label}, which failed"
+            logger.error("[%s] %s", f.label, f.error)
+            bar.update(len(f.stages))
+            continue
+        run_pipeline(f, fs, env, commands, bar, inputs_changed=retrained)
+        f.result.update({k: base.result[k] for k in ("num_total_params", "num_learnable_params") if k in base.result})
+
+
 def run_pipelines(runs: list[tuple[Settings, Pipeline]], jobs: int, env: dict[str, str], commands: CommandLog,
                   desc: str, dry_run: bool = False) -> None:
-    """Run every (settings, pipeline) pair, ``jobs`` at a time, with one progress bar over their commands;
-    with ``dry_run``, only write the commands to commands.txt."""
+    """Run every (settings, pipeline) pair, ``jobs`` at a time (an evaluation row in its base's job, after it:
+    ``groups``), with one progress bar over their commands; with ``dry_run``, only write the commands to
+    commands.txt (in the order they would run within each job)."""
+    jobs_ = groups(runs)
     if dry_run:
-        for _, p in runs:
-            for st in p.stages:
-                commands.add(st.cmd, f"{p.label} {st.name} (dry run)")
+        for group in jobs_:
+            for _, p in group:
+                for st in p.stages:
+                    commands.add(st.cmd, f"{p.label} {st.name} (dry run)")
         logger.info("Dry run: commands in %s", commands.path)
         return
     bar = tqdm(total=sum(len(p.stages) for _, p in runs), desc=desc, unit="cmd", dynamic_ncols=True)
     with logging_redirect_tqdm(), cf.ThreadPoolExecutor(max_workers=jobs) as pool:
-        list(pool.map(lambda sp: run_pipeline(sp[1], sp[0], env, commands, bar), runs))
+        list(pool.map(lambda g: run_group(g, env, commands, bar), jobs_))
     bar.close()

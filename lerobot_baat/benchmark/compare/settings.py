@@ -22,7 +22,7 @@ REPO_ROOT = Path(__file__).resolve().parents[3]  # the checkout: configs/ and th
 # field each from `baat`.
 DEFAULT_ALIGN_WEIGHT = 0.1
 BAAT_VARIANTS: dict[str, dict[str, object]] = {
-    "baat": {}, "baat_noalign": {"align_weight": 0.0}, "baat_exec8": {},
+    "baat": {}, "baat_noalign": {"align_weight": 0.0},
     # the fidelity setting of the loss (README "Reconstruction fidelity"): half the MSE, a weaker policy
     "baat_beta1": {"smooth_l1_beta": 1.0}, "baat_beta1_noalign": {"smooth_l1_beta": 1.0, "align_weight": 0.0},
     # OAT's nested dropout on BAAT's own tokenizer (every prefix of slots trained to decode; README "Result
@@ -44,18 +44,32 @@ ABLATION_VARIANTS: dict[str, dict[str, object]] = {
     "baat_nohistory": {"use_history": False},  # Table VIII: decoder without a_{t-1}
 }
 BAAT_VARIANTS.update(ABLATION_VARIANTS)
-METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", "baat_exec8", "act_exec8", "baat_bin", "baat_fast",
+# Rows that evaluate another method's checkpoint (same invocation, same training seed) with other evaluation flags
+# and train nothing of their own: how many of a chunk's actions run before replanning, and ACT's temporal ensembling,
+# are read by select_action only (BAATPolicy and ACTPolicy alike), so a training run for them would repeat the base
+# method's. row -> (the method whose checkpoint it evaluates, {policy field: value}), given to lerobot-eval and to the
+# latency stage as `--policy.<field>=<value>`. The base method must be in --methods too. exec8: replanning twice as
+# often as the paper's 16 of 20; exec1: every step; te: every step with ACT's temporal ensembling (coefficient 0.01,
+# the value LeRobot's ACTConfig notes ACT used). README "Result (2026-12-22, session 15)": BAAT every step above ACT.
+EVAL_ROWS: dict[str, tuple[str, dict[str, object]]] = {
+    "baat_exec8": ("baat", {"n_action_steps": 8}), "act_exec8": ("act", {"n_action_steps": 8}),
+    "baat_exec1": ("baat", {"n_action_steps": 1}), "act_exec1": ("act", {"n_action_steps": 1}),
+    "act_te": ("act", {"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}),
+}
+METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", *EVAL_ROWS, "baat_bin", "baat_fast",
            "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested", "baat_hlgauss", "baat_deep", "baat_ema", "baat_actloss", *ABLATION_VARIANTS)
 # `--methods` also takes each tokenizer kind's own name for BAAT's AR policy on it (the paper's row names:
 # `--methods bin,fast,oat,baat`); the outputs use the method's name.
 METHOD_ALIASES = {"bin": "baat_bin", "fast": "baat_fast", "oat": "baat_oat"}
 # What `--methods` runs when not given (the other tokenizer kinds, the beta-1 rows and the ablation rows are opt-in).
-OPT_IN_METHODS = ("baat_bin", "baat_fast", "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested",
+OPT_IN_METHODS = ("act_exec1", "baat_bin", "baat_fast", "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested",
                   "baat_hlgauss", "baat_deep", "baat_ema", "baat_actloss", *ABLATION_VARIANTS)
 DEFAULT_METHODS = tuple(m for m in METHODS if m not in OPT_IN_METHODS)
-# Longest first, so that `--jobs 2` packs the pipelines well.
+# Longest first, so that `--jobs 2` packs the pipelines well (an EVAL_ROWS row runs right after its base method's
+# pipeline, in the same job: running.run_pipelines).
 RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", "baat_beta1", "baat_beta1_noalign", "baat_nested",
-             "baat_deep", "baat_hlgauss", "baat_ema", "baat_actloss", *ABLATION_VARIANTS, "baat_exec8", "baat_bin", "baat_fast", "act", "act_exec8", "mlp_bc")
+             "baat_deep", "baat_hlgauss", "baat_ema", "baat_actloss", *ABLATION_VARIANTS, "baat_bin", "baat_fast", "act",
+             "mlp_bc", *EVAL_ROWS)
 # The lambda_align of every method that trains a BAAT tokenizer.
 ALIGN_WEIGHT = {m: float(o.get("align_weight", DEFAULT_ALIGN_WEIGHT)) for m, o in BAAT_VARIANTS.items()}
 
@@ -82,8 +96,7 @@ AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND, *TRAINED_KIND)
 # Replays also count success within this many more steps of the padded demonstration (replay_sr --tail_steps).
 REPLAY_TAIL_STEPS = 8
 # A recipe's policy stage changed: method -> {field of the policy's config: value}, given to lerobot-train as
-# `--policy.<field>=<value>` in place of the recipe's own value. Our replanning rows execute 8 of their 20 steps
-# before replanning (twice as often); baat_hlgauss trains on HL-Gauss soft targets of std 0.75 levels
+# `--policy.<field>=<value>` in place of the recipe's own value. baat_hlgauss trains on HL-Gauss soft targets of std 0.75 levels
 # (`--policy.ordinal_target_std`; 0.75 bin widths is the std Farebrother et al. 2024 recommend); baat_deep's AR
 # transformer has BAATConfig's own depth, 4 layers, where the cpu preset has 2 (ACT's has 2 encoder + 1 decoder);
 # baat_ema acts with an exponential moving average of its weights at decay 0.998 (`--policy.ema_decay`: a horizon
@@ -92,7 +105,6 @@ REPLAY_TAIL_STEPS = 8
 # expected chunk, normalized units, beside a cross-entropy of ~0.6 per label; not tuned) and decodes what it trains
 # (`--policy.decoding=expected`).
 POLICY_OVERRIDES: dict[str, dict[str, object]] = {
-    "baat_exec8": {"n_action_steps": 8}, "act_exec8": {"n_action_steps": 8},
     "baat_hlgauss": {"ordinal_target_std": 0.75}, "baat_deep": {"n_layers": 4}, "baat_ema": {"ema_decay": 0.998},
     "baat_actloss": {"action_loss_weight": 1.0, "decoding": "expected"},
 }
@@ -280,6 +292,10 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
                          f"{list(METHOD_ALIASES)}), got {args.methods!r}")
     if len(set(methods)) != len(methods):
         raise ValueError(f"--methods: a method is named twice (aliases {METHOD_ALIASES} included), got {args.methods!r}")
+    for m in methods:
+        if m in EVAL_ROWS and EVAL_ROWS[m][0] not in methods:
+            raise ValueError(f"--methods: {m} evaluates {EVAL_ROWS[m][0]}'s checkpoint (EVAL_ROWS), so expected "
+                             f"{EVAL_ROWS[m][0]} in --methods too, got {args.methods!r}")
     seeds = parse_int_list(args.seeds, "seeds")
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds: expected distinct seeds, got {seeds}")
