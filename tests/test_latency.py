@@ -55,18 +55,25 @@ def test_a_fresh_chunk_follows_a_reset_and_steps_replan_every_n_action_steps():
         latency.measure(policy, pre, post, [{}], repeats=0, clock=clock)
 
 
-def test_cli_times_a_saved_checkpoint_with_its_processors(tiny_dataset, tmp_path):
+def saved_checkpoint(dataset, folder, policy_type: str, **fields):
+    """A freshly built LeRobot policy of ``policy_type`` with its processors, saved as a pretrained_model folder."""
     from lerobot.datasets import LeRobotDatasetMetadata
     from lerobot.policies.factory import make_policy, make_policy_config, make_pre_post_processors
 
-    repo_id, root = tiny_dataset
-    cfg = make_policy_config("mlp_bc", device="cpu", push_to_hub=False, hidden_dims=(16,))
+    repo_id, root = dataset
+    cfg = make_policy_config(policy_type, device="cpu", push_to_hub=False, **fields)
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     policy = make_policy(cfg, ds_meta=meta)
     pre, post = make_pre_post_processors(cfg, dataset_stats=meta.stats)
-    model = tmp_path / "pretrained_model"
+    model = folder / "pretrained_model"
     for obj in (policy, pre, post):
         obj.save_pretrained(model)
+    return model
+
+
+def test_cli_times_a_saved_checkpoint_with_its_processors(tiny_dataset, tmp_path):
+    repo_id, root = tiny_dataset
+    model = saved_checkpoint(tiny_dataset, tmp_path, "mlp_bc", hidden_dims=(16,))
     out = tmp_path / "latency.json"
     args = [f"--dataset_root={root}", f"--repo_id={repo_id}", f"--out={out}", "--steps=7", "--repeats=3"]
     assert latency.main([f"--policy_path={model}", *args]) == 0
@@ -84,19 +91,9 @@ def test_cli_times_a_checkpoint_at_the_schedule_its_policy_flags_set(tiny_datase
     """`--policy.<field>=<value>` changes the saved config before the policy is built (as lerobot-eval's flags do
     with --policy.path): an ACT saved at 4 of 4 is timed replanning every step with temporal ensembling; the config's
     own checks run on the changed fields; an unknown field or a stray flag is refused, with nothing written."""
-    from lerobot.datasets import LeRobotDatasetMetadata
-    from lerobot.policies.factory import make_policy, make_policy_config, make_pre_post_processors
-
     repo_id, root = tiny_dataset
-    cfg = make_policy_config("act", device="cpu", push_to_hub=False, dim_model=16, n_heads=2, dim_feedforward=32,
-                             n_encoder_layers=1, n_decoder_layers=1, use_vae=False, chunk_size=4, n_action_steps=4,
-                             pretrained_backbone_weights=None)
-    meta = LeRobotDatasetMetadata(repo_id, root=root)
-    policy = make_policy(cfg, ds_meta=meta)
-    pre, post = make_pre_post_processors(cfg, dataset_stats=meta.stats)
-    model = tmp_path / "pretrained_model"
-    for obj in (policy, pre, post):
-        obj.save_pretrained(model)
+    model = saved_checkpoint(tiny_dataset, tmp_path, "act", dim_model=16, n_heads=2, dim_feedforward=32, n_encoder_layers=1,
+                             n_decoder_layers=1, use_vae=False, chunk_size=4, n_action_steps=4, pretrained_backbone_weights=None)
     args = [f"--policy_path={model}", f"--dataset_root={root}", f"--repo_id={repo_id}", "--steps=5", "--repeats=2"]
     out = tmp_path / "te.json"
     assert latency.main([*args, f"--out={out}", "--policy.n_action_steps=1", "--policy.temporal_ensemble_coeff=0.01"]) == 0
