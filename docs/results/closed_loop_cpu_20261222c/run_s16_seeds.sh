@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Session 16 (fresh host), more training seeds for the comparison session 15 left open: BAAT replanning every step
 # against ACT with temporal ensembling and ACT at 8 of 20. Session 9's data recipe recorded again here (run_s14_prep.sh's
-# command), then per training seed (1003, 1004, 1005 as time allows) exactly run_s15_seed1002.sh's commands:
+# command), then per training seed (1003, 1004; 1005 cut for time by run_s16_watch.sh) exactly run_s15_seed1002.sh's commands:
 # chain A tokenizer -> BAAT -> every step; chain B ACT -> temporal ensembling every step -> 8 of 20.
 set -uo pipefail
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false MUJOCO_GL=egl

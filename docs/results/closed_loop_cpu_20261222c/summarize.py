@@ -1,5 +1,6 @@
 """Session 16's table (2026-12-22): BAAT replanning every step against ACT with temporal ensembling and ACT at 8 of
-20, on new training seeds (run_s16_seeds.sh, this host's recording of the same data recipe), then over every
+20 (and against itself at 16 of 20), on new training seeds (run_s16_seeds.sh and run_s16_watch.sh, this host's
+recording of the same data recipe), then over every
 training seed so far: session 15's seeds 1000-1002 enter through their per-seed paired counts in
 ../closed_loop_cpu_20261222b/summary.json (their episodes are on session 15's host), so the five-seed numbers
 are combine_seeds of per-seed pairs, each seed paired episode by episode within itself.
@@ -15,7 +16,7 @@ from lerobot_baat.benchmark.report import combine_seeds, paired_lines, plot_mean
 
 s16 = Path(sys.argv[1])
 here = Path(__file__).resolve().parent
-SEEDS = (1003, 1004, 1005)
+SEEDS = (1003, 1004)  # 1005 was cut for time (run_s16_watch.sh)
 EARLIER = json.loads((here.parent / "closed_loop_cpu_20261222b" / "summary.json").read_text())
 
 # row -> (what it is, its folder under s16)
@@ -23,8 +24,9 @@ ROWS = {
     "baat@1": ("BAAT, greedy labels, replanning every step", "baat_exec1"),
     "act_te@1": ("ACT (width 128), temporal ensembling (coeff 0.01), every step", "act_te"),
     "act@8": ("ACT (width 128), 8 of 20 executed", "act_exec8"),
+    "baat@16": ("BAAT, greedy labels, 16 of 20 (the paper's schedule)", "baat_exec16"),
 }
-PAIRS = [("baat@1", "act_te@1"), ("baat@1", "act@8"), ("act_te@1", "act@8")]
+PAIRS = [("baat@1", "act_te@1"), ("baat@1", "act@8"), ("act_te@1", "act@8"), ("baat@1", "baat@16")]
 rows, pairs = side_by_side({name: {s: s16 / f"{folder}/seed{s}/eval" for s in SEEDS} for name, (_, folder) in ROWS.items()},
                            PAIRS, "mt50")
 for r in rows.values():
