@@ -16,7 +16,7 @@ from lerobot_baat.benchmark.report import combine_seeds, paired_lines, plot_mean
 
 s16 = Path(sys.argv[1])
 here = Path(__file__).resolve().parent
-SEEDS = (1003, 1004)  # 1005 was cut for time (run_s16_watch.sh)
+SEEDS = (1003, 1004, 1005)  # 1005: run_s16_seed1005.sh, after the first run (its 1005 was cut by run_s16_watch.sh)
 EARLIER = json.loads((here.parent / "closed_loop_cpu_20261222b" / "summary.json").read_text())
 
 # row -> (what it is, its folder under s16)
