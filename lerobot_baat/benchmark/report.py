@@ -105,6 +105,13 @@ def combine_seeds(per_seed: Mapping[Hashable, Mapping]) -> dict:
             "across_seeds": {"seeds": len(d), "mean": float(d.mean()), "se": se, "positive": int((d > 0).sum())}}
 
 
+def across_seeds_text(c: Mapping) -> str:
+    """combine_seeds' "across_seeds" as the tables print it: mean ± SE in points and the seeds above 0 ("-" for one seed)."""
+    if c["se"] is None:
+        return "-"
+    return f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0)"
+
+
 def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[str, str]], tasks: str,
                  embodiment: str | Embodiment = "metaworld") -> tuple[dict[str, dict], list[dict]]:
     """Rows evaluated on the same lerobot-eval episodes, one run per training seed, and their paired differences.
@@ -156,13 +163,11 @@ def paired_lines(pairs: list[dict]) -> list[str]:
              "| a - b | pooled | per seed | a only / b only | z | task-seeds + / - | across seeds |",
              "|---|---:|---|---|---:|---|---|"]
     for p in pairs:
-        q, c = p["pooled"], p["across_seeds"]
+        q = p["pooled"]
         per = ", ".join(f"{s}: {100 * v['difference']:+.1f} ± {100 * v['se']:.1f}" for s, v in p["per_seed"].items())
-        seeds = (f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0)"
-                 if c["se"] is not None else "-")
         lines.append(f"| {p['a']} - {p['b']} | **{100 * q['difference']:+.1f} ± {100 * q['se']:.1f}** | {per} "
                      f"| {q['a_only']} / {q['b_only']} | {q['mcnemar_z']:+.2f} | {p['task_seeds_better']} / {p['task_seeds_worse']} "
-                     f"| {seeds} |")
+                     f"| {across_seeds_text(p['across_seeds'])} |")
     return lines
 
 

@@ -255,6 +255,8 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
 
 def paired_table(methods: dict) -> list[str]:
     """Each method against each reference on the same evaluation episodes (add_paired), one table per reference."""
+    from lerobot_baat.benchmark.report import across_seeds_text
+
     lines = []
     for ref in PAIRED_REFERENCES:
         key = f"paired_vs_{ref}"
@@ -271,10 +273,9 @@ def paired_table(methods: dict) -> list[str]:
         ), "", f"| method | - {ref} (points) ± paired SE | only method / only {ref} | McNemar z | seeds | across seeds |",
             "|---|---:|---:|---:|---|---|"]
         for m, p in rows:
-            c = p["across_seeds"]
-            spread = f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0)" if c["se"] is not None else "-"
             lines.append(f"| {m} | {100 * p['difference']:+.1f} ± {100 * p['se']:.1f} ({p['episodes']} episodes) "
-                         f"| {p['a_only']} / {p['b_only']} | {p['mcnemar_z']:+.2f} | {', '.join(p['seeds'])} | {spread} |")
+                         f"| {p['a_only']} / {p['b_only']} | {p['mcnemar_z']:+.2f} | {', '.join(p['seeds'])} "
+                         f"| {across_seeds_text(p['across_seeds'])} |")
     return lines
 
 
