@@ -12,7 +12,10 @@ policy:
   type: baat
   device: cpu
   push_to_hub: false
-  n_action_steps: 16
+  # 1 (replan every control step, decoding each chunk from the action just executed) since 2026-12-22: +7.9 +- 0.8
+  # MT50 points over 16 of 20 across five training seeds, every seed positive (README "Result (2026-12-22, session 16)");
+  # 16 of 20 is the paper's schedule (the policy's default, and configs/baat_metaworld_paper.yaml's): --policy.n_action_steps=16
+  n_action_steps: 1
   dim_model: 128
   n_layers: 2
   n_heads: 4
