@@ -341,8 +341,9 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     assert methods["baat_fast"]["paired_vs_baat"]["mcnemar_z"] == pytest.approx(-4.0)
     assert "paired_vs_baat" not in methods["baat"]
     paired = compare.report.paired_table(methods)
-    # across the two seeds of baat_fast: -6 and -10 of 20 episodes, mean -0.4, SE 0.1 (sample SD / sqrt 2)
-    assert paired[-2:] == ["| baat_fast | -40.0 ± 7.7 (40 episodes) | 0 / 16 | -4.00 | 1, 2 | -40.0 ± 10.0 (0 of 2 > 0) |",
+    # across the two seeds of baat_fast: -6 and -10 of 20 episodes, mean -0.4, SE 0.1 (sample SD / sqrt 2); t = 4 with
+    # one degree of freedom (a Cauchy law): p = 1 - 2 atan(4) / pi = 0.156
+    assert paired[-2:] == ["| baat_fast | -40.0 ± 7.7 (40 episodes) | 0 / 16 | -4.00 | 1, 2 | -40.0 ± 10.0 (0 of 2 > 0, p 0.16) |",
                            "| act | -10.0 ± 17.2 (20 episodes) | 5 / 7 | -0.58 | 1 | - |"]
     # The whole comparison.md, with a bin row beside the fast one (fixed-length kinds have no p99 or malformed).
     bin_fields = {**baat_fields, "tokenizer_kind": "bin", "tokenizer_recon_mse": 7.9e-6, "tokenizer_tokens_per_chunk": 20.0,
@@ -370,7 +371,7 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     # the schedule row: its base's checkpoint and flags instead of a training cost; paired with baat (+5 of 20 at
     # seed 1, +1 at seed 2) and as the second reference (act at seed 1: 10 + 0 vs 8 + 9 successes, 2 / 9 alone)
     assert "| baat_exec1 | 85.0 ± 5.6 (40 episodes) | 85.0, 85.0 | - | - (baat's checkpoint, --policy.n_action_steps=1) |" in text
-    assert "| baat_exec1 | +15.0 ± 5.6 (40 episodes) | 6 / 0 | +2.45 | 1, 2 | +15.0 ± 10.0 (2 of 2 > 0) |" in text
+    assert "| baat_exec1 | +15.0 ± 5.6 (40 episodes) | 6 / 0 | +2.45 | 1, 2 | +15.0 ± 10.0 (2 of 2 > 0, p 0.37) |" in text
     assert "Paired with baat_exec1" in text and "| act | -35.0 ± 14.6 (20 episodes) | 2 / 9 | -2.11 | 1 | - |" in text
     assert "| baat_exec1 | - | - | - | " in text  # its cost row: no tokenizer or training CPU of its own
     assert "| baat_bin | bin | 7.9e-06 | 0.0400 | 40.0 / 60.0 | 20.0 | 80.0 | - |" in text

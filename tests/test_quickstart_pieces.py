@@ -1,12 +1,14 @@
 """Pieces of scripts/quickstart.sh beyond the LeRobot CLIs: replay SR, the report, argument errors."""
 
 import json
+import math
 import os
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.stats
 import torch
 from baat_testing import tiny_tokenizer_config
 
@@ -133,9 +135,11 @@ def test_side_by_side_pools_episodes_over_seeds_and_pairs_the_same_episodes(tmp_
     ad = pairs.pop()  # two paired seeds: the pooled pair counts both, each seed its own
     assert (ad["seeds"], ad["pooled"]["episodes"], ad["pooled"]["a_only"], ad["pooled"]["b_only"]) == ([1, 2], 32, 11, 0)
     assert {s: v["a_only"] for s, v in ad["per_seed"].items()} == {1: 7, 2: 4}
-    # across seeds, the seed is the unit: the mean of +7/16 and +4/16, their sample SD / sqrt(2) = 3/32
-    assert ad["across_seeds"] == {"seeds": 2, "mean": pytest.approx(11 / 32), "se": pytest.approx(3 / 32), "positive": 2}
-    assert "| a - d | **+34.4 ± 8.4** | 1: +43.8 ± 12.4, 2: +25.0 ± 10.8 | 11 / 0 | +3.32 | 5 / 0 | +34.4 ± 9.4 (2 of 2 > 0) |" \
+    # across seeds, the seed is the unit: the mean of +7/16 and +4/16, their sample SD / sqrt(2) = 3/32; the t-test's
+    # t = 11/3 has one degree of freedom, a Cauchy law: p = 1 - 2 atan(t) / pi
+    assert ad["across_seeds"] == {"seeds": 2, "mean": pytest.approx(11 / 32), "se": pytest.approx(3 / 32), "positive": 2,
+                                  "p": pytest.approx(1 - 2 * math.atan(11 / 3) / math.pi)}
+    assert "| a - d | **+34.4 ± 8.4** | 1: +43.8 ± 12.4, 2: +25.0 ± 10.8 | 11 / 0 | +3.32 | 5 / 0 | +34.4 ± 9.4 (2 of 2 > 0, p 0.17) |" \
         in paired_lines([ad])
     a = rows["a"]
     assert (a["episodes"], a["mean_success"], a["per_seed"]) == (32, 11 / 32, {1: 7 / 16, 2: 0.25})
@@ -148,18 +152,24 @@ def test_side_by_side_pools_episodes_over_seeds_and_pairs_the_same_episodes(tmp_
     assert (ab["task_seeds_better"], ab["task_seeds_worse"]) == (2, 1) and (ba["task_seeds_better"], ba["task_seeds_worse"]) == (1, 2)
     se = ((5 / 16 - (3 / 16) ** 2) / 16) ** 0.5
     assert f"| a - b | **+18.8 ± {100 * se:.1f}** | 1: +18.8 ± {100 * se:.1f} | 4 / 1 | +{3 / 5 ** 0.5:.2f} | 2 / 1 | - |" in paired_lines(pairs)
-    assert ab["across_seeds"] == {"seeds": 1, "mean": 3 / 16, "se": None, "positive": 1}
+    assert ab["across_seeds"] == {"seeds": 1, "mean": 3 / 16, "se": None, "positive": 1, "p": None}
 
 
 def test_combine_seeds_pools_counts_and_spreads_over_seeds():
     """Stored per-seed pairs (e.g. an earlier session's summary.json) combine like side_by_side's own: the pooled
-    counts sum, the across-seeds SE is the seeds' sample SD / sqrt(seeds), a negative seed is not counted > 0."""
+    counts sum, the across-seeds SE is the seeds' sample SD / sqrt(seeds), a negative seed is not counted > 0, the p is
+    scipy's one-sample t-test of the per-seed differences."""
     per_seed = {1000: paired_from_counts(60, 40, 500), 1001: paired_from_counts(50, 55, 500), "1002": paired_from_counts(80, 30, 500)}
     c = combine_seeds(per_seed)
     assert c["pooled"] == paired_from_counts(190, 125, 1500) and c["pooled"]["difference"] == pytest.approx(65 / 1500)
     d = np.array([20, -5, 50]) / 500
     assert c["across_seeds"]["mean"] == pytest.approx(d.mean()) and c["across_seeds"]["positive"] == 2
     assert c["across_seeds"]["se"] == pytest.approx(d.std(ddof=1) / 3 ** 0.5) and c["across_seeds"]["se"] != pytest.approx(d.std() / 3 ** 0.5)
+    assert c["across_seeds"]["p"] == pytest.approx(scipy.stats.ttest_1samp(d, 0.0).pvalue)
+    # every seed the same difference: no spread, so the mean is certain (p 0); all ties: p 1
+    same = combine_seeds({s: paired_from_counts(30, 10, 500) for s in (1, 2, 3)})["across_seeds"]
+    tied = combine_seeds({s: paired_from_counts(10, 10, 500) for s in (1, 2)})["across_seeds"]
+    assert (same["se"], same["p"], tied["p"]) == (0.0, 0.0, 1.0)
     with pytest.raises(ValueError, match="expected at least one seed, got none"):
         combine_seeds({})
 

@@ -94,22 +94,36 @@ def combine_seeds(per_seed: Mapping[Hashable, Mapping]) -> dict:
 
     "pooled": every seed's episodes counted against their twins (paired_from_counts of the summed counts); its SE
     counts episodes only. "across_seeds": the seeds as the unit, {"seeds", "mean" (of the per-seed differences),
-    "se" (their sample standard deviation / sqrt(seeds), None for one seed), "positive" (seeds with a > b)}: the
-    spread of training seeds, which the pooled SE does not see."""
+    "se" (their sample standard deviation / sqrt(seeds), None for one seed), "positive" (seeds with a > b), "p"
+    (seeds_t_test_p: two-sided, None for one seed)}: the spread of training seeds, which the pooled SE does not see."""
     if not per_seed:
         raise ValueError("combine_seeds: expected at least one seed, got none")
     d = np.array([float(v["difference"]) for v in per_seed.values()])
     se = float(d.std(ddof=1) / len(d) ** 0.5) if len(d) > 1 else None
     counts = [sum(int(v[f]) for v in per_seed.values()) for f in ("a_only", "b_only", "episodes")]
     return {"pooled": paired_from_counts(*counts),
-            "across_seeds": {"seeds": len(d), "mean": float(d.mean()), "se": se, "positive": int((d > 0).sum())}}
+            "across_seeds": {"seeds": len(d), "mean": float(d.mean()), "se": se, "positive": int((d > 0).sum()),
+                             "p": seeds_t_test_p(float(d.mean()), se, len(d))}}
+
+
+def seeds_t_test_p(mean: float, se: float | None, seeds: int) -> float | None:
+    """Two-sided p-value of a one-sample t-test that the per-seed differences average 0: t = mean / se with
+    seeds - 1 degrees of freedom (None for one seed; 0 or 1 when every seed gave the same difference)."""
+    from scipy.stats import t as student_t
+
+    if se is None:
+        return None
+    if se == 0.0:
+        return 1.0 if mean == 0.0 else 0.0
+    return float(2.0 * student_t.sf(abs(mean) / se, seeds - 1))
 
 
 def across_seeds_text(c: Mapping) -> str:
-    """combine_seeds' "across_seeds" as the tables print it: mean ± SE in points and the seeds above 0 ("-" for one seed)."""
+    """combine_seeds' "across_seeds" as the tables print it: mean ± SE in points, the seeds above 0 and the t-test's
+    p ("-" for one seed)."""
     if c["se"] is None:
         return "-"
-    return f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0)"
+    return f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0, p {c['p']:.2f})"
 
 
 def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[str, str]], tasks: str,
@@ -159,7 +173,8 @@ def paired_lines(pairs: list[dict]) -> list[str]:
     """The markdown table of side_by_side's pairs (a - b in points ± paired SE, per seed, McNemar z, and the
     mean over training seeds ± its seed-level SE where a pair has two seeds or more)."""
     lines = ["Paired on the same evaluation episodes (a - b, points ± paired SE; McNemar z; task-seeds better / worse; "
-             "across seeds: the mean of the per-seed differences ± their SE, seeds with a > b):", "",
+             "across seeds: the mean of the per-seed differences ± their SE, seeds with a > b, the t-test's two-sided p "
+             "that they average 0):", "",
              "| a - b | pooled | per seed | a only / b only | z | task-seeds + / - | across seeds |",
              "|---|---:|---|---|---:|---|---|"]
     for p in pairs:

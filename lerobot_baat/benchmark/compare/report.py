@@ -269,7 +269,7 @@ def paired_table(methods: dict) -> list[str]:
             f"points ± its paired standard error, the episodes only this method / only {ref} solved, McNemar's z "
             "(|z| > 2: unlikely by the evaluation episodes' chance). That counts the evaluation's noise only; across "
             "seeds: the mean of the per-seed differences ± their standard error, the spread between training seeds "
-            "(two seeds or more)."
+            "(two seeds or more), and the t-test's two-sided p that they average 0."
         ), "", f"| method | - {ref} (points) ± paired SE | only method / only {ref} | McNemar z | seeds | across seeds |",
             "|---|---:|---:|---:|---|---|"]
         for m, p in rows:
