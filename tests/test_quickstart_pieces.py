@@ -15,6 +15,7 @@ from baat_testing import tiny_tokenizer_config
 from lerobot_baat.benchmark.record_metaworld import RecordMetaworldConfig, record_metaworld
 from lerobot_baat.benchmark.replay_sr import reconstruct_episode, replay_success_rate
 from lerobot_baat.benchmark.report import (
+    across_seeds_text,
     combine_seeds,
     load_eval_info,
     paired_difference,
@@ -170,6 +171,9 @@ def test_combine_seeds_pools_counts_and_spreads_over_seeds():
     same = combine_seeds({s: paired_from_counts(30, 10, 500) for s in (1, 2, 3)})["across_seeds"]
     tied = combine_seeds({s: paired_from_counts(10, 10, 500) for s in (1, 2)})["across_seeds"]
     assert (same["se"], same["p"], tied["p"]) == (0.0, 0.0, 1.0)
+    # the printed p: two decimals, one significant digit below 0.01
+    assert across_seeds_text({"mean": 0.05, "se": 0.001, "seeds": 3, "positive": 3, "p": 4e-4}) == "+5.0 ± 0.1 (3 of 3 > 0, p 0.0004)"
+    assert across_seeds_text({"mean": 0.05, "se": 0.03, "seeds": 3, "positive": 2, "p": 0.2371}) == "+5.0 ± 3.0 (2 of 3 > 0, p 0.24)"
     with pytest.raises(ValueError, match="expected at least one seed, got none"):
         combine_seeds({})
 

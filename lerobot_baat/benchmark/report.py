@@ -120,10 +120,11 @@ def seeds_t_test_p(mean: float, se: float | None, seeds: int) -> float | None:
 
 def across_seeds_text(c: Mapping) -> str:
     """combine_seeds' "across_seeds" as the tables print it: mean ± SE in points, the seeds above 0 and the t-test's
-    p ("-" for one seed)."""
+    p, two decimals or one significant digit below 0.01 ("-" for one seed)."""
     if c["se"] is None:
         return "-"
-    return f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0, p {c['p']:.2f})"
+    p = f"{c['p']:.2f}" if c["p"] >= 0.01 else f"{c['p']:.1g}"
+    return f"{100 * c['mean']:+.1f} ± {100 * c['se']:.1f} ({c['positive']} of {c['seeds']} > 0, p {p})"
 
 
 def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[str, str]], tasks: str,

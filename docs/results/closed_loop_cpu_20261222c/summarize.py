@@ -4,19 +4,27 @@ recording of the same data recipe), then over every
 training seed so far: session 15's seeds 1000-1002 enter through their per-seed paired counts in
 ../closed_loop_cpu_20261222b/summary.json (their episodes are on session 15's host), so the five-seed numbers
 are combine_seeds of per-seed pairs, each seed paired episode by episode within itself.
-Usage:  python summarize.py S16_OUTPUTS        (outputs/s16)
-Writes summary.md / summary.json / summary.png here; seeds whose runs are missing are left out."""
+Usage:  python summarize.py S16_OUTPUTS [--seeds 1003,1004,1005] [--out DIR] [--title TEXT]     (outputs/s16)
+Writes summary.md / summary.json / summary.png in --out (default: here); seeds whose runs are missing are left out.
+Session 17 (../closed_loop_cpu_20261222d/) ran two more seeds on this host's recording: --seeds 1003,...,1007."""
 
+import argparse
 import json
-import sys
 from pathlib import Path
 
 from lerobot_baat.benchmark.closed_loop import binomial_se
 from lerobot_baat.benchmark.report import combine_seeds, paired_lines, plot_mean_success, side_by_side
 
-s16 = Path(sys.argv[1])
 here = Path(__file__).resolve().parent
-SEEDS = (1003, 1004, 1005)  # 1005: run_s16_seed1005.sh, after the first run (its 1005 was cut by run_s16_watch.sh)
+cli = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+cli.add_argument("s16", type=Path, help="session 16's outputs folder (outputs/s16): seed<S>/ and <row>/seed<S>/eval")
+# 1005: run_s16_seed1005.sh, after the first run (its 1005 was cut by run_s16_watch.sh)
+cli.add_argument("--seeds", default="1003,1004,1005", help="the training seeds run on this host's recording")
+cli.add_argument("--out", type=Path, default=here, help="where summary.md / .json / .png go")
+cli.add_argument("--title", default="Session 16 (2026-12-22): BAAT every step vs ACT's best schedules, more training seeds")
+args = cli.parse_args()
+s16, out = args.s16, args.out
+SEEDS = tuple(int(s) for s in args.seeds.split(","))
 EARLIER = json.loads((here.parent / "closed_loop_cpu_20261222b" / "summary.json").read_text())
 
 # row -> (what it is, its folder under s16)
@@ -65,16 +73,16 @@ def row_lines(rs: dict[str, dict]) -> list[str]:
     return out
 
 
-lines = ["# Session 16 (2026-12-22): BAAT every step vs ACT's best schedules, more training seeds", "",
+lines = [f"# {args.title}", "",
          "MT50 x 10 episodes per training seed (lerobot-eval seeds 1000-1009), 3000 policy steps at batch 64 (BAAT lr",
          "1e-2, ACT width 128 lr 3e-4); `@N`: N actions executed per prediction.", "",
          f"## New training seeds ({', '.join(map(str, SEEDS))} where run; this host's recording)", ""]
 lines += row_lines(rows) + [""] + paired_lines(pairs)
 lines += ["", "## Every training seed so far (1000-1002: session 15's host, its summary.json; the rest: here)", ""]
 lines += row_lines(all_rows) + [""] + paired_lines(all_pairs)
-(here / "summary.md").write_text("\n".join(lines) + "\n")
-(here / "summary.json").write_text(json.dumps({"rows": rows, "pairs": pairs, "all_seeds": {"rows": all_rows, "pairs": all_pairs}},
+(out / "summary.md").write_text("\n".join(lines) + "\n")
+(out / "summary.json").write_text(json.dumps({"rows": rows, "pairs": pairs, "all_seeds": {"rows": all_rows, "pairs": all_pairs}},
                                               indent=2, default=str) + "\n")
-plot_mean_success(all_rows, list(all_rows), here / "summary.png",
+plot_mean_success(all_rows, list(all_rows), out / "summary.png",
                   f"MT50 success, training seeds {', '.join(map(str, all_rows['baat@1']['seeds']))}")
 print("\n".join(lines))
