@@ -61,8 +61,19 @@ def all_seeds_pair(a: str, b: str) -> dict | None:
             "task_seeds_better": better, "task_seeds_worse": worse}
 
 
+def against_better(a: str, b1: str, b2: str) -> dict:
+    """a against whichever of b1, b2 did better at each seed (chosen after the fact, so it flatters b): per seed the
+    pair with the smaller a - b; task-seed counts are not combined ("-")."""
+    p1, p2 = (next(p for p in all_pairs if (p["a"], p["b"]) == (a, b)) for b in (b1, b2))
+    per_seed = {s: min(p1["per_seed"][s], p2["per_seed"][s], key=lambda v: v["difference"])
+                for s in p1["per_seed"] if s in p2["per_seed"]}
+    return {"a": a, "b": f"better of {b1} / {b2} per seed", "seeds": list(per_seed), **combine_seeds(per_seed),
+            "per_seed": per_seed, "task_seeds_better": "-", "task_seeds_worse": "-"}
+
+
 all_rows = {name: all_seeds_row(name) for name in ROWS}
 all_pairs = [p for p in (all_seeds_pair(a, b) for a, b in PAIRS) if p is not None]
+all_pairs.append(against_better("baat@1", "act_te@1", "act@8"))
 
 
 def row_lines(rs: dict[str, dict]) -> list[str]:
