@@ -62,6 +62,11 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     assert len(trains) == 10 and len(evals) == 18 and len(tokenizers) == 4
     for c in trains:
         assert {"--steps=7", "--batch_size=5", "--policy.device=cpu", "--policy.push_to_hub=false"} <= set(c)
+    # BAAT's and ACT's trained rows both run the paper's 16 of 20 (the MetaWorld CPU preset replans every step: the
+    # harness's own flag sets the baat row's schedule, baat_exec1 is every step)
+    for method in ("baat", "baat_noalign", "act"):
+        rows = [c for c in trains if any(a.startswith(f"--job_name={method}_s") for a in c)]
+        assert len(rows) == 2 and all("--policy.n_action_steps=16" in c for c in rows)
     for c in evals:
         assert {"--seed=500", "--eval.n_episodes=3", "--env.type=metaworld_state", "--env.task=reach-v3"} <= set(c)
     # After each evaluation, the latency of the very checkpoint it evaluated (batch 1, one thread).

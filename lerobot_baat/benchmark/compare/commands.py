@@ -12,6 +12,7 @@ from pathlib import Path
 from lerobot_baat.benchmark.compare.settings import (
     ACT_FLAGS,
     AR_METHODS,
+    BAAT_TRAIN_FLAGS,
     DEFAULT_WARMUP,
     DIFFUSION_FLAGS,
     EVAL_ROWS,
@@ -133,7 +134,7 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     cmd = [cli("lerobot-train")]
     lr_key = recipe(method)
     if method in AR_METHODS:
-        cmd.append(f"--config_path={s.baat_config}")
+        cmd += [f"--config_path={s.baat_config}", *BAAT_TRAIN_FLAGS]
         cmd.append(f"--policy.tokenizer_path={tokenizer_dir(s, method, run_dir)}")
         # Its own label cache, so that labelling the dataset with the tokenizer is always in its train time.
         cmd.append(f"--policy.token_cache_dir={run_dir / 'token_cache'}")

@@ -136,6 +136,9 @@ ACT_FLAGS = [
     "--policy.n_action_steps=16", "--policy.dropout=0.0", "--policy.pretrained_backbone_weights=null",
     '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}',
 ]
+# BAAT's trained rows run the paper's schedule, 16 of 20, like ACT_FLAGS' ACT: the MetaWorld CPU preset replans every
+# step since 2026-12-22 (configs/baat_metaworld_cpu.yaml), and replanning every step is the baat_exec1 row (EVAL_ROWS).
+BAAT_TRAIN_FLAGS = ["--policy.n_action_steps=16"]
 DIFFUSION_FLAGS = [
     "--policy.type=diffusion", "--policy.n_obs_steps=2", "--policy.horizon=16", "--policy.n_action_steps=8",
     "--policy.down_dims=[96,192]", "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10",
