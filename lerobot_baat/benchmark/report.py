@@ -103,19 +103,19 @@ def combine_seeds(per_seed: Mapping[Hashable, Mapping]) -> dict:
     counts = [sum(int(v[f]) for v in per_seed.values()) for f in ("a_only", "b_only", "episodes")]
     return {"pooled": paired_from_counts(*counts),
             "across_seeds": {"seeds": len(d), "mean": float(d.mean()), "se": se, "positive": int((d > 0).sum()),
-                             "p": seeds_t_test_p(float(d.mean()), se, len(d))}}
+                             "p": seeds_t_test_p(d)}}
 
 
-def seeds_t_test_p(mean: float, se: float | None, seeds: int) -> float | None:
-    """Two-sided p-value of a one-sample t-test that the per-seed differences average 0: t = mean / se with
-    seeds - 1 degrees of freedom (None for one seed; 0 or 1 when every seed gave the same difference)."""
-    from scipy.stats import t as student_t
+def seeds_t_test_p(differences: np.ndarray) -> float | None:
+    """Two-sided p-value of scipy's one-sample t-test that the per-seed differences average 0 (None for one seed;
+    where every seed gave the same difference, which scipy answers with nan: 0, or 1 when that difference is 0)."""
+    from scipy.stats import ttest_1samp
 
-    if se is None:
+    if len(differences) < 2:
         return None
-    if se == 0.0:
-        return 1.0 if mean == 0.0 else 0.0
-    return float(2.0 * student_t.sf(abs(mean) / se, seeds - 1))
+    if np.all(differences == differences[0]):
+        return 1.0 if differences[0] == 0.0 else 0.0
+    return float(ttest_1samp(differences, 0.0).pvalue)
 
 
 def across_seeds_text(c: Mapping) -> str:

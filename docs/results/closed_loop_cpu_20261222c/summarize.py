@@ -6,7 +6,7 @@ training seed so far: session 15's seeds 1000-1002 enter through their per-seed 
 are combine_seeds of per-seed pairs, each seed paired episode by episode within itself.
 Usage:  python summarize.py S16_OUTPUTS [--seeds 1003,1004,1005] [--out DIR] [--title TEXT]     (outputs/s16)
 Writes summary.md / summary.json / summary.png in --out (default: here); seeds whose runs are missing are left out.
-Session 17 (../closed_loop_cpu_20261222d/) ran two more seeds on this host's recording: --seeds 1003,...,1007."""
+Session 17 (../closed_loop_cpu_20261222d/) ran three more seeds on this host's recording: --seeds 1003,...,1008."""
 
 import argparse
 import json
@@ -61,10 +61,10 @@ def all_seeds_pair(a: str, b: str) -> dict | None:
             "task_seeds_better": better, "task_seeds_worse": worse}
 
 
-def against_better(a: str, b1: str, b2: str) -> dict:
-    """a against whichever of b1, b2 did better at each seed (chosen after the fact, so it flatters b): per seed the
-    pair with the smaller a - b; task-seed counts are not combined ("-")."""
-    p1, p2 = (next(p for p in all_pairs if (p["a"], p["b"]) == (a, b)) for b in (b1, b2))
+def against_better(pairs_: list[dict], a: str, b1: str, b2: str) -> dict:
+    """a against whichever of b1, b2 did better at each seed (chosen after the fact, so it flatters b), from the pairs
+    (a, b1) and (a, b2) in pairs_: per seed the pair with the smaller a - b; task-seed counts are not combined ("-")."""
+    p1, p2 = (next(p for p in pairs_ if (p["a"], p["b"]) == (a, b)) for b in (b1, b2))
     per_seed = {s: min(p1["per_seed"][s], p2["per_seed"][s], key=lambda v: v["difference"])
                 for s in p1["per_seed"] if s in p2["per_seed"]}
     return {"a": a, "b": f"better of {b1} / {b2} per seed", "seeds": list(per_seed), **combine_seeds(per_seed),
@@ -73,7 +73,7 @@ def against_better(a: str, b1: str, b2: str) -> dict:
 
 all_rows = {name: all_seeds_row(name) for name in ROWS}
 all_pairs = [p for p in (all_seeds_pair(a, b) for a, b in PAIRS) if p is not None]
-all_pairs.append(against_better("baat@1", "act_te@1", "act@8"))
+all_pairs.append(against_better(all_pairs, "baat@1", "act_te@1", "act@8"))
 
 
 def row_lines(rs: dict[str, dict]) -> list[str]:

@@ -1,7 +1,7 @@
 """Session 17 (2026-12-22): the main job's checkpoint (CPU preset, replanning every step: run_s17_main.sh) against
 itself at the paper's 16 of 20 (run_s17_main_exec16.sh), paired on the same lerobot-eval episodes.
 Usage:  python paired_exec16.py MAIN_OUT      (outputs/s17/main: eval/ and eval_exec16/)
-Copies both eval_info.json here (eval_every_step.json, eval_exec16.json) and writes paired_exec16.md."""
+Copies both eval_info.json here (eval_every_step/, eval_exec16/) and writes paired_exec16.md."""
 
 import shutil
 import sys
