@@ -12,7 +12,8 @@
 # - history_dropout 0.1 trains the no-history path every episode's first chunk takes (no MSE cost).
 # - smooth_l1_beta 0.1, not 1.0: 1.0 halves the held-out MSE (0.014 / 0.018 vs 0.024 / 0.030, 6000 steps,
 #   seeds 1000 / 1001) but BAAT's MT50 success on those tokens drops from 57.0% to 51.6% (2026-12-18, same
-#   data, seeds and budget): the policy, not the MSE, picks. --tokenizer.smooth_l1_beta=1.0 is the fidelity
+#   data, seeds and budget), and replanning every step from 64.8% to 59.4% (2026-12-22, four seeds): the
+#   policy, not the MSE, picks. --tokenizer.smooth_l1_beta=1.0 is the fidelity
 #   setting. --ema_decay=0.999 and --tokenizer.displacement_weight=0.05 did not help (README "Reconstruction").
 # MetaWorld actions are velocity commands, so the matching space is the actions themselves.
 steps: 6000
