@@ -42,10 +42,10 @@ for r in rows.values():
     r.pop("per_task")
 
 
-def tokenizer_metrics(tok: str) -> dict:
-    """Held-out reconstruction MSE and boundary-jump p95 of each seed's tokenizer (its metrics.json)."""
+def tokenizer_metrics(tok: str, seeds: tuple[int, ...]) -> dict:
+    """Held-out reconstruction MSE and boundary-jump p95 of each seed's tokenizer (its metrics.json), seeds that have one."""
     out = {}
-    for s in SEEDS:
+    for s in seeds:
         f = args.s16 / f"seed{s}/{tok}/tokenizer/metrics.json"
         if f.exists():
             m = json.loads(f.read_text())
@@ -54,11 +54,12 @@ def tokenizer_metrics(tok: str) -> dict:
     return out
 
 
-toks = {name: tokenizer_metrics(tok) for name, (_, _, tok) in ROWS.items() if tok}
-lines = ["# Session 18 (2026-12-22): BAAT every step on the fidelity tokenizer (smooth_l1_beta 1.0) and with expected decoding", "",
+toks = {name: tokenizer_metrics(tok, SEEDS) for name, (_, _, tok) in ROWS.items() if tok}
+lines = ["# Session 18 (2026-12-22): BAAT every step on the fidelity tokenizer (smooth_l1_beta 1.0), on a 12000-step "
+         "tokenizer and with expected decoding", "",
          "MT50 x 10 episodes per training seed (lerobot-eval seeds 1000-1009), 3000 policy steps at batch 64 (BAAT lr",
-         "1e-2, ACT width 128 lr 3e-4); tokenizers: configs/tokenizer_cpu.yaml, 6000 steps, the training seed; `@N`: N",
-         "actions executed per prediction.", "",
+         "1e-2, ACT width 128 lr 3e-4); tokenizers: configs/tokenizer_cpu.yaml (6000 steps; tok_12k: 12000), the training",
+         "seed; `@N`: N actions executed per prediction.", "",
          "| row | what | MT50 % ± binomial SE (episodes) | per seed | SD |", "|---|---|---:|---|---:|"]
 for name, r in rows.items():
     v = list(r["per_seed"].values())
@@ -76,18 +77,18 @@ lines += [""] + paired_lines(pairs)
 
 
 def mse_against_success(corr_seeds: tuple[int, ...]) -> dict:
-    """Per tokenizer kind: (seed, held-out MSE, every-step MT50 success) over corr_seeds where both exist, and the
-    Pearson / Spearman correlation across them (scipy; None below 3 seeds)."""
+    """Per tokenizer kind with 3 or more of corr_seeds (others are left out): (seed, held-out MSE, every-step MT50
+    success) where both exist, and the Pearson / Spearman correlation across them (scipy)."""
     from scipy.stats import pearsonr, spearmanr
 
+    kinds = {name: tok for name, (_, _, tok) in ROWS.items() if tok}
+    success, _ = side_by_side({name: {s: args.s16 / f"{ROWS[name][1]}/seed{s}/eval" for s in corr_seeds} for name in kinds},
+                              [], "mt50")
     out = {}
-    for name, (_, folder, tok) in ROWS.items():
-        if tok is None:
-            continue
-        r, _ = side_by_side({name: {s: args.s16 / f"{folder}/seed{s}/eval" for s in corr_seeds}}, [], "mt50")
-        success = r.get(name, {}).get("per_seed", {})
-        points = [(s, json.loads((args.s16 / f"seed{s}/{tok}/tokenizer/metrics.json").read_text())["recon_mse_normalized"],
-                   success[s]) for s in corr_seeds if s in success]
+    for name, tok in kinds.items():
+        mse = tokenizer_metrics(tok, corr_seeds)
+        per_seed = success.get(name, {}).get("per_seed", {})
+        points = [(s, mse[s]["mse"], per_seed[s]) for s in corr_seeds if s in per_seed and s in mse]
         if len(points) >= 3:
             x, y = [p[1] for p in points], [p[2] for p in points]
             p_r, s_r = pearsonr(x, y), spearmanr(x, y)
