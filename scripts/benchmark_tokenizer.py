@@ -1,5 +1,6 @@
-"""Tokenizer costs: training step per preset, the share of Soft-DTW pair selection in it, and the speed-up
-of offline labels (table lookup) over running the encoder on every policy batch.
+"""Tokenizer costs: training step per preset, the share of Soft-DTW pair selection in it, the step when the
+selection runs one batch ahead on a worker thread (lerobot-baat-train-tokenizer's default, --prefetch_pairs),
+and the speed-up of offline labels (table lookup) over running the encoder on every policy batch.
 
     python scripts/benchmark_tokenizer.py [--threads 2] [--repeats 5] [--skip-paper]
 
@@ -22,6 +23,7 @@ from lerobot_baat.policy.token_cache import OfflineTokenCache
 from lerobot_baat.tokenizer.alignment import select_alignment_pairs
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig, tokenizer_config_from_yaml
+from lerobot_baat.tokenizer.train import PrefetchedBatches
 
 logger = logging.getLogger("benchmark_tokenizer")
 
@@ -36,22 +38,48 @@ def median_ms(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def step_costs(name: str, cfg: BAATTokenizerConfig, batch: int, repeats: int) -> dict:
+class RandomChunks:
+    """Stands in for the training ChunkSampler: random chunks of the config's shape, each its own episode."""
+
+    def __init__(self, cfg: BAATTokenizerConfig):
+        self.cfg = cfg
+
+    def sample(self, batch_size: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
+        c = self.cfg
+        return {
+            "actions": torch.randn(batch_size, c.horizon, c.action_dim, generator=generator),
+            "history": torch.randn(batch_size, c.action_dim, generator=generator),
+            "history_mask": torch.ones(batch_size, dtype=torch.bool),
+            "episode_index": torch.arange(batch_size),
+        }
+
+
+def step_costs(name: str, cfg: BAATTokenizerConfig, batch: int, repeats: int, steps_ahead: int = 10) -> dict:
     tok = BAATTokenizer(cfg)
     opt = torch.optim.AdamW(tok.parameters(), lr=1e-4)
-    g = torch.Generator().manual_seed(0)
-    a = torch.randn(batch, cfg.horizon, cfg.action_dim, generator=g)
-    hist, mask, groups = torch.randn(batch, cfg.action_dim, generator=g), torch.ones(batch, dtype=torch.bool), torch.arange(batch)
+    batches = PrefetchedBatches(RandomChunks(cfg), batch, torch.Generator().manual_seed(0), torch.device("cpu"), tok,
+                                "episode", enabled=True)
+    w = RandomChunks(cfg).sample(batch, torch.Generator().manual_seed(0))
 
-    def step():
-        loss, _ = tok.compute_loss(a, hist, mask, groups=groups)
+    def step(window, pairs=None):
+        loss, _ = tok.compute_loss(window["actions"], window["history"], window["history_mask"],
+                                   groups=window["episode_index"], pairs=pairs)
         opt.zero_grad()
         loss.backward()
         opt.step()
 
-    step_ms = median_ms(step, repeats)
-    select_ms = median_ms(lambda: select_alignment_pairs(tok.normalize(a), None, groups, cfg), repeats)
-    return {"config": name, "batch": batch, "step_ms": step_ms, "select_ms": select_ms, "share": select_ms / step_ms}
+    def steps_with_pairs_ahead():
+        for _ in range(steps_ahead):
+            step(*batches.next())
+
+    try:
+        step_ms = median_ms(lambda: step(w), repeats)
+        select_ms = median_ms(lambda: select_alignment_pairs(tok.normalize(w["actions"]), None, w["episode_index"], cfg), repeats)
+        ahead_ms = median_ms(steps_with_pairs_ahead, repeats) / steps_ahead
+    finally:
+        batches.close()
+    return {"config": name, "batch": batch, "step_ms": step_ms, "select_ms": select_ms, "share": select_ms / step_ms,
+            "ahead_ms": ahead_ms}
 
 
 def offline_speedup(cfg: BAATTokenizerConfig, batch: int, repeats: int, n_frames: int = 20000) -> dict:
@@ -82,13 +110,16 @@ def main() -> None:
         rows.append(step_costs("paper (4+4 x 512)", BAATTokenizerConfig(dropout=0.0, **base), 256, max(1, args.repeats // 2)))
     off = [offline_speedup(cpu, b, args.repeats) for b in (64, 256)]
     lines = [
-        "### Tokenizer training step and pair selection (H=20, D=4, K=64 pairs, AdamW)",
+        "### Tokenizer training step and pair selection (H=20, D=4, each config's K pairs, AdamW)",
         "",
-        f"- {platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}, {torch.get_num_threads()} threads; median of {args.repeats}",
+        f"- {platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}, {torch.get_num_threads()} threads per "
+        f"thread of work; median of {args.repeats}; 'selection ahead': the mean step over 10 steps while a worker thread "
+        "selects the next batch's pairs",
         "",
-        "| config | batch | train step (ms) | pair selection (ms) | selection share |",
-        "|---|---:|---:|---:|---:|",
-        *[f"| {r['config']} | {r['batch']} | {r['step_ms']:.0f} | {r['select_ms']:.0f} | {100 * r['share']:.1f}% |" for r in rows],
+        "| config | batch | train step (ms) | pair selection (ms) | selection share | step, selection ahead (ms) |",
+        "|---|---:|---:|---:|---:|---:|",
+        *[f"| {r['config']} | {r['batch']} | {r['step_ms']:.0f} | {r['select_ms']:.0f} | {100 * r['share']:.1f}% | "
+          f"{r['ahead_ms']:.0f} |" for r in rows],
         "",
         "### Offline labels vs encoding every policy batch (cpu preset tokenizer)",
         "",

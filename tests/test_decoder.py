@@ -357,7 +357,9 @@ def test_cosine_schedule_and_ddim_steps():
     assert (ab[1:] < ab[:-1]).all() and 0.99 < ab[0] < 1 and 0 < ab[-1] < 1e-4
     # Squared-cosine shape: alpha_bar at the midpoint is close to cos^2 of (0.5 + s) / (1 + s) * pi / 2.
     s = 0.008
-    f = lambda u: math.cos((u + s) / (1 + s) * math.pi / 2) ** 2
+    def f(u):
+        return math.cos((u + s) / (1 + s) * math.pi / 2) ** 2
+
     assert abs(ab[49].item() - f(0.5) / f(0)) < 0.01
     dec = tiny("diffusion", num_train_timesteps=100)
     assert dec.ddim_timesteps(10) == [99, 89, 79, 69, 59, 49, 39, 29, 19, 9]

@@ -88,6 +88,38 @@ def test_resume_continues_to_the_same_weights(tiny_dataset, tmp_path):
         assert torch.allclose(a, b, atol=1e-6), k
 
 
+def test_prefetched_batches_are_the_sampling_order_with_their_own_pairs(tiny_dataset):
+    """Each batch comes in sampling order with the alignment set of that batch (not of the one drawn ahead),
+    and `sampler_state` draws the next batch again: what a checkpoint must save for --resume."""
+    from lerobot_baat.tokenizer.train import PrefetchedBatches
+
+    data = load_episode_actions(*tiny_dataset)
+    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=data.actions.shape[1]))
+    sampler = ChunkSampler(data, tok.config.horizon)
+    batches = PrefetchedBatches(sampler, 32, torch.Generator().manual_seed(3), torch.device("cpu"), tok, "episode", enabled=True)
+    reference = torch.Generator().manual_seed(3)
+    try:
+        for _ in range(3):
+            window, pairs = batches.next()
+            state = batches.sampler_state.clone()
+            expected = sampler.sample(32, reference)
+            assert torch.equal(window["actions"], expected["actions"])
+            assert pairs.shape == (8, 2)
+            assert torch.equal(pairs, tok.alignment_pairs(expected["actions"], None, expected["episode_index"]))
+            again = sampler.sample(32, torch.Generator().set_state(state))
+            assert torch.equal(again["actions"], batches.next()[0]["actions"])
+            sampler.sample(32, reference)
+    finally:
+        batches.close()
+
+
+def test_pairs_selected_ahead_train_the_same_weights_as_inline(tiny_dataset, tmp_path):
+    ahead = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "ahead", steps=12, save_freq=0))
+    inline = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "inline", steps=12, save_freq=0, prefetch_pairs=False))
+    for (k, a), (_, b) in zip(ahead.state_dict().items(), inline.state_dict().items(), strict=True):
+        assert torch.equal(a, b), k
+
+
 def test_ema_artifact_is_the_weight_average_and_resumes(tiny_dataset, tmp_path):
     from safetensors.torch import load_file
 

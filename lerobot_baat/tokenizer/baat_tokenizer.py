@@ -196,6 +196,15 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         return self.decode_coords(self.labels_to_coords(labels), history, num_present=num_present)
 
     # ------------------------------------------------------------------ training objective
+    @torch.no_grad()
+    def alignment_pairs(self, actions: Tensor, valid: Tensor | None = None, groups: Tensor | None = None) -> Tensor:
+        """The alignment set P (K, 2) of a batch of raw chunks (B, H, D), as `compute_loss` selects it.
+
+        It needs no gradient and reads only the batch and the fixed normalization, so a training loop may
+        select it ahead of the gradient step, off the main thread, and pass it to `compute_loss(pairs=...)`.
+        """
+        return select_alignment_pairs(self.normalize(actions.float()), valid, groups, self.config)
+
     def compute_loss(
         self,
         actions: Tensor,
@@ -206,6 +215,7 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         task_index: Tensor | None = None,
         next_actions: Tensor | None = None,
         next_valid: Tensor | None = None,
+        pairs: Tensor | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """Joint objective, eq. (6): L_rec + lambda_align * L_align (+ optional continuity losses).
 
@@ -215,6 +225,8 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             groups: (B,) pair-exclusion keys (episode or task index); task_index: (B,) for logging the
                 fraction of selected pairs that cross tasks.
             next_actions / next_valid: the chunk `overlap_shift` steps later, for the overlap loss.
+            pairs: (K, 2) this batch's alignment set from `alignment_pairs(actions, valid, groups)`, when
+                the caller selected it ahead (train.py does, on a worker thread); None selects it here.
         """
         cfg = self.config
         self.check_actions(actions)
@@ -229,7 +241,8 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         loss = rec
         stats: dict[str, float] = {"rec_loss": rec.item()}
         if cfg.alignment_enabled:
-            pairs = select_alignment_pairs(a, valid, groups, cfg)  # (K, 2)
+            if pairs is None:
+                pairs = select_alignment_pairs(a, valid, groups, cfg)  # (K, 2)
             align = alignment_loss(z_q, pairs)
             loss = loss + cfg.align_weight * align
             stats["align_loss"] = align.item()

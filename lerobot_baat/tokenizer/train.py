@@ -30,6 +30,7 @@ import dataclasses
 import json
 import logging
 import shutil
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -57,7 +58,9 @@ logger = logging.getLogger(__name__)
 TRAIN_CONFIG_NAME = "train_config.json"
 RAW_WEIGHTS_NAME = "raw_weights.safetensors"  # training_state/: the weights training resumes, when --ema_decay > 0
 # Fields that may differ between a run and its resumption.
-RESUMABLE_FIELDS = {"resume", "output_dir", "steps", "log_freq", "save_freq", "push_to_hub", "hub_repo_id", "device"}
+RESUMABLE_FIELDS = {
+    "resume", "output_dir", "steps", "log_freq", "save_freq", "push_to_hub", "hub_repo_id", "device", "prefetch_pairs",
+}
 
 
 @dataclass
@@ -95,6 +98,10 @@ class TrainTokenizerConfig:
     seed: int = 1000
     # "cuda", "cpu", "mps"...; None = auto-select.
     device: str | None = None
+    # Select each batch's alignment pairs (Soft-DTW, no gradient; about half of a CPU-preset step) on a worker
+    # thread one batch ahead of the gradient step. Same batches, pairs and weights as inline selection; with a
+    # free core the step stops waiting for the selection. False selects them inline.
+    prefetch_pairs: bool = True
     # Fraction of episodes held out for metrics.json.
     eval_fraction: float = 0.1
     log_freq: int = 100
@@ -162,9 +169,11 @@ def resolve_device(name: str | None) -> torch.device:
     return auto_select_torch_device()
 
 
-def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, scheduler, generator, ema=None) -> None:
+def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, scheduler, sampler_state: torch.Tensor,
+                    ema=None) -> None:
     """checkpoints/<step>/: tokenizer/ (the weight average when `ema` is given, what a user loads) and
-    training_state/ (optimizer, schedule, RNGs, sampler, step; with `ema`, the raw weights that training resumes)."""
+    training_state/ (optimizer, schedule, RNGs, sampler, step; with `ema`, the raw weights that training resumes).
+    `sampler_state` is the batch generator's state from which the batch of step `step + 1` is drawn."""
     from lerobot.common.train_utils import get_step_checkpoint_dir, update_last_checkpoint
     from lerobot.optim.optimizers import save_optimizer_state
     from lerobot.optim.schedulers import save_scheduler_state
@@ -181,7 +190,7 @@ def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, sche
     save_optimizer_state(optimizer, state_dir)
     save_scheduler_state(scheduler, state_dir)
     save_rng_state(state_dir)
-    save_file({"sampler_generator": generator.get_state()}, str(state_dir / "sampler_state.safetensors"))
+    save_file({"sampler_generator": sampler_state}, str(state_dir / "sampler_state.safetensors"))
     step_info = {"step": step} if ema is None else {"step": step, "ema_n_averaged": int(ema.n_averaged)}
     (state_dir / "training_step.json").write_text(json.dumps(step_info))
     shutil.rmtree(ckpt, ignore_errors=True)
@@ -236,6 +245,43 @@ def training_chunks(data, episodes: list[int], horizon: int):
     return data.actions[rows]
 
 
+class PrefetchedBatches:
+    """Training batches in sampling order, each with its alignment set P selected one batch ahead.
+
+    Pair selection (Soft-DTW over every pair of the batch, paper Sec. III-B) needs no gradient and reads
+    only the batch and the tokenizer's fixed normalization, yet it is ~45% of a CPU-preset step. While the
+    caller trains on batch t, a worker thread selects batch t+1's pairs, so with a free core a step costs
+    about max(model, selection) instead of their sum. Batches come from `generator` in the same order as
+    drawing them one per step, and selection runs the same ops in either thread, so the weights are the
+    same as with inline selection (`enabled=False`, or alignment off: pairs None, selected by compute_loss).
+    """
+
+    def __init__(self, sampler: ChunkSampler, batch_size: int, generator: torch.Generator, device: torch.device,
+                 tokenizer, exclusion: str, enabled: bool):
+        self.sampler, self.batch_size, self.generator, self.device = sampler, batch_size, generator, device
+        self.tokenizer, self.exclusion = tokenizer, exclusion
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="alignment-pairs") if enabled else None
+        self.sampler_state = generator.get_state()  # draws the next batch `next()` returns
+        self.ahead = self._draw()
+
+    def _draw(self) -> tuple[dict, Future | None]:
+        window = {k: v.to(self.device) for k, v in self.sampler.sample(self.batch_size, self.generator).items()}
+        groups = pair_groups(window, self.exclusion)
+        pairs = None if self.pool is None else self.pool.submit(self.tokenizer.alignment_pairs, window["actions"], None, groups)
+        return window, pairs
+
+    def next(self) -> tuple[dict, torch.Tensor | None]:
+        """The next batch and its pairs (None: let compute_loss select them); draws the one after it."""
+        window, pairs = self.ahead
+        self.sampler_state = self.generator.get_state()
+        self.ahead = self._draw()
+        return window, None if pairs is None else pairs.result()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+
+
 def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
     """Run (or resume) a tokenizer training; returns the final tokenizer, also saved under output_dir."""
     out = check_output_dir(cfg)
@@ -270,13 +316,25 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
         logger.info("Resumed from step %d", start)
 
     tokenizer.train()
+    batches = PrefetchedBatches(sampler, cfg.batch_size, generator, device, tokenizer, cfg.tokenizer.pair_exclusion,
+                                enabled=cfg.prefetch_pairs and cfg.tokenizer.alignment_enabled)
+    try:
+        _train_steps(cfg, tokenizer, batches, optimizer, scheduler, ema, start, out)
+    finally:
+        batches.close()
+    final = tokenizer if ema is None else ema.module
+    return finish(cfg, final.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=cfg.steps)
+
+
+def _train_steps(cfg: TrainTokenizerConfig, tokenizer, batches: PrefetchedBatches, optimizer, scheduler, ema, start: int,
+                 out: Path) -> None:
     bar = tqdm(range(start, cfg.steps), desc="tokenizer", initial=start, total=cfg.steps, dynamic_ncols=True)
     for step in bar:
-        window = {k: v.to(device) for k, v in sampler.sample(cfg.batch_size, generator).items()}
+        window, pairs = batches.next()
         loss, stats = tokenizer.compute_loss(
             window["actions"], window["history"], window["history_mask"],
             groups=pair_groups(window, cfg.tokenizer.pair_exclusion), task_index=window["task_index"],
-            next_actions=window.get("next_actions"), next_valid=window.get("next_valid"),
+            next_actions=window.get("next_actions"), next_valid=window.get("next_valid"), pairs=pairs,
         )
         if not torch.isfinite(loss):
             raise FloatingPointError(f"Tokenizer loss became {loss.item()} at step {step}: {stats}")
@@ -293,10 +351,7 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
             bar.set_postfix(loss=f"{stats['loss']:.4f}", rec=f"{stats['rec_loss']:.4f}")
             logger.info("step %d %s", done, " ".join(f"{k}={v:.4g}" for k, v in stats.items()))
         if (cfg.save_freq > 0 and done % cfg.save_freq == 0) or done == cfg.steps:
-            save_checkpoint(out, done, cfg.steps, tokenizer, optimizer, scheduler, generator, ema)
-
-    final = tokenizer if ema is None else ema.module
-    return finish(cfg, final.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=cfg.steps)
+            save_checkpoint(out, done, cfg.steps, tokenizer, optimizer, scheduler, batches.sampler_state, ema)
 
 
 def finish(cfg: TrainTokenizerConfig, tokenizer: ActionTokenizer, data, eval_eps: list[int], held_out: bool, out: Path,
