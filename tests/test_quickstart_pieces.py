@@ -21,6 +21,7 @@ from lerobot_baat.benchmark.report import (
     paired_difference,
     paired_from_counts,
     paired_lines,
+    row_lines,
     side_by_side,
     write_report,
 )
@@ -154,6 +155,15 @@ def test_side_by_side_pools_episodes_over_seeds_and_pairs_the_same_episodes(tmp_
     se = ((5 / 16 - (3 / 16) ** 2) / 16) ** 0.5
     assert f"| a - b | **+18.8 ± {100 * se:.1f}** | 1: +18.8 ± {100 * se:.1f} | 4 / 1 | +{3 / 5 ** 0.5:.2f} | 2 / 1 | - |" in paired_lines(pairs)
     assert ab["across_seeds"] == {"seeds": 1, "mean": 3 / 16, "se": None, "positive": 1, "p": None}
+
+
+def test_row_lines_print_pooled_success_seeds_and_their_spread():
+    rows = {"a": {"per_seed": {1000: 0.5, 1001: 0.7}, "mean_success": 0.6, "binomial_se": 0.0219, "episodes": 1000},
+            "b": {"per_seed": {1000: 0.25}, "mean_success": 0.25, "binomial_se": 0.0194, "episodes": 500}}
+    lines = row_lines(rows, {"a": "first", "b": "second"})
+    assert lines[2] == f"| a | first | 60.0 ± 2.2 (1000) | 1000: 50.0, 1001: 70.0 | {100 * np.std([0.5, 0.7], ddof=1):.1f} |"
+    assert lines[2].endswith("| 14.1 |") and lines[3] == "| b | second | 25.0 ± 1.9 (500) | 1000: 25.0 | - |"
+    assert lines[0].startswith("| row | what | MT50 % ± binomial SE")
 
 
 def test_combine_seeds_pools_counts_and_spreads_over_seeds():

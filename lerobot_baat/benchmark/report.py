@@ -170,6 +170,19 @@ def side_by_side(evals: Mapping[str, Mapping[int, Path]], pairs: Sequence[tuple[
     return rows, out_pairs
 
 
+def row_lines(rows: Mapping[str, dict], what: Mapping[str, str], metric: str = "MT50 %") -> list[str]:
+    """The markdown table of side_by_side's rows: name, what[name], the success pooled over seeds ± its binomial SE
+    (episodes), each seed's success and the seeds' sample SD in points ("-" for one seed)."""
+    lines = [f"| row | what | {metric} ± binomial SE (episodes) | per seed | SD |", "|---|---|---:|---|---:|"]
+    for name, r in rows.items():
+        v = list(r["per_seed"].values())
+        sd = f"{100 * float(np.std(v, ddof=1)):.1f}" if len(v) > 1 else "-"
+        per = ", ".join(f"{s}: {100 * x:.1f}" for s, x in r["per_seed"].items())
+        lines.append(f"| {name} | {what[name]} | {100 * r['mean_success']:.1f} ± {100 * r['binomial_se']:.1f} "
+                     f"({r['episodes']}) | {per} | {sd} |")
+    return lines
+
+
 def paired_lines(pairs: list[dict]) -> list[str]:
     """The markdown table of side_by_side's pairs (a - b in points ± paired SE, per seed, McNemar z, and the
     mean over training seeds ± its seed-level SE where a pair has two seeds or more)."""
