@@ -328,6 +328,7 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
 
 def _train_steps(cfg: TrainTokenizerConfig, tokenizer, batches: PrefetchedBatches, optimizer, scheduler, ema, start: int,
                  out: Path) -> None:
+    """Gradient steps start..cfg.steps on `batches`, logging every log_freq and checkpointing every save_freq."""
     bar = tqdm(range(start, cfg.steps), desc="tokenizer", initial=start, total=cfg.steps, dynamic_ncols=True)
     for step in bar:
         window, pairs = batches.next()
