@@ -15,6 +15,8 @@
 #   data, seeds and budget), and replanning every step from 64.8% to 59.4% (2026-12-22, four seeds): the
 #   policy, not the MSE, picks. --tokenizer.smooth_l1_beta=1.0 is the fidelity
 #   setting. --ema_decay=0.999 and --tokenizer.displacement_weight=0.05 did not help (README "Reconstruction").
+# - steps 6000, not 12000: twice the steps cut the held-out MSE by a third (0.033 -> 0.022, four seeds) and left BAAT's
+#   every-step MT50 success level (+0.9 ± 1.5 points, 2026-12-23, README "Result (2026-12-23, session 19)").
 # MetaWorld actions are velocity commands, so the matching space is the actions themselves.
 steps: 6000
 batch_size: 128

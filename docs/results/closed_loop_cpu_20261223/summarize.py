@@ -57,6 +57,14 @@ lines = ["# Session 19 (2026-12-23): the preset tokenizer at 12000 steps against
 for row in WHAT:
     lines.append(f"| {row[:-2]} | {', '.join(f'{s}: {m:.4f}' for s, m in toks.get(row, {}).items())} "
                  f"| {', '.join(f'{s}: {m['mse']:.4f}' for s, m in s18_mse[row].items())} |")
+replay = {row: {s: json.loads(f.read_text()) for s in SEEDS if (f := args.s19 / f"seed{s}/{row[:-2]}/replay_sr.json").exists()}
+          for row in WHAT}
+if any(replay.values()):
+    lines += ["", "Replay (run_s19_after.sh: 150 training demos, 3 per task, executed history, 16 of 20; strict / within 8 more "
+              "steps; the demos' own MSE):", "", "| tokenizer | per seed: strict % / + 8 steps % (MSE) |", "|---|---|"]
+    lines += [f"| {row[:-2]} | " + ", ".join(f"{s}: {100 * r['replay_success_rate']:.1f} / {100 * r['replay_success_rate_tail']:.1f} "
+                                          f"({r['recon_mse_normalized']:.4f})" for s, r in per.items()) + " |"
+              for row, per in replay.items() if per]
 lines += ["", "This session's seeds:", ""] + paired_lines(pairs)
 lines += ["", "With session 18's seeds 1003 and 1004 (baat_tok12k@1 - baat@1 there; each seed paired on its own host's "
           "episodes, so only the per-seed differences and their spread combine):", ""] + paired_lines([combined])
@@ -66,7 +74,7 @@ if toks:
         f"{row[:-2]} mean {statistics.mean(v):.4f} (max {max(v):.4f})" for row, v in all_mse.items() if v)]
 (args.out / "summary.md").write_text("\n".join(lines) + "\n")
 (args.out / "summary.json").write_text(json.dumps({"rows": rows, "pairs": pairs, "combined_with_session_18": combined,
-                                                   "tokenizers": toks}, indent=2, default=str) + "\n")
+                                                   "tokenizers": toks, "replay": replay}, indent=2, default=str) + "\n")
 if rows:
     plot_mean_success(rows, list(rows), args.out / "summary.png", f"MT50 success, training seeds {', '.join(map(str, SEEDS))}")
 print("\n".join(lines))
