@@ -57,8 +57,6 @@ class RandomChunks:
 def step_costs(name: str, cfg: BAATTokenizerConfig, batch: int, repeats: int, steps_ahead: int = 10) -> dict:
     tok = BAATTokenizer(cfg)
     opt = torch.optim.AdamW(tok.parameters(), lr=1e-4)
-    batches = PrefetchedBatches(RandomChunks(cfg), batch, torch.Generator().manual_seed(0), torch.device("cpu"), tok,
-                                "episode", enabled=True)
     w = RandomChunks(cfg).sample(batch, torch.Generator().manual_seed(0))
 
     def step(window, pairs=None):
@@ -72,9 +70,12 @@ def step_costs(name: str, cfg: BAATTokenizerConfig, batch: int, repeats: int, st
         for _ in range(steps_ahead):
             step(*batches.next())
 
+    step_ms = median_ms(lambda: step(w), repeats)
+    select_ms = median_ms(lambda: select_alignment_pairs(tok.normalize(w["actions"]), None, w["episode_index"], cfg), repeats)
+    # built after the inline timings, so that its worker (which starts selecting at once) overlaps none of them
+    batches = PrefetchedBatches(RandomChunks(cfg), batch, torch.Generator().manual_seed(0), torch.device("cpu"), tok,
+                                "episode", enabled=True)
     try:
-        step_ms = median_ms(lambda: step(w), repeats)
-        select_ms = median_ms(lambda: select_alignment_pairs(tok.normalize(w["actions"]), None, w["episode_index"], cfg), repeats)
         ahead_ms = median_ms(steps_with_pairs_ahead, repeats) / steps_ahead
     finally:
         batches.close()
