@@ -3,9 +3,8 @@
 # aloha --preset cpu and by the comparison harness on ALOHA datasets:
 #   lerobot-train --config_path=configs/baat_aloha_cpu.yaml --policy.tokenizer_path=TOK \
 #     --dataset.repo_id=ID --dataset.root=DIR --output_dir=OUT
-# The MetaWorld CPU policy at ACT's budget on this task (2000 steps, batch 64) with two measured choices
-# (docs/results/aloha/run3_unimodal_demos/, 2 seeds x 40 episodes each): lr 1e-3 (tuning seeds 2000-2019:
-# 15/20 vs 11/20 at 3e-3 and 13/20 at 1e-2) and dropout 0.0, as ACT's recipe here (pooled 72/80 vs 63/80 at 0.1).
+# The MetaWorld CPU policy at ACT's budget on this task (2000 steps, batch 64), with lr 1e-3 and dropout 0.0,
+# each the better of the values measured on ALOHA (CHANGELOG.md has the numbers).
 steps: 2000
 batch_size: 64
 num_workers: 1

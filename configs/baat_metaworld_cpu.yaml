@@ -12,14 +12,13 @@ policy:
   type: baat
   device: cpu
   push_to_hub: false
-  # 1 (replan every control step, decoding each chunk from the action just executed) since 2026-12-22: +7.9 +- 0.8
-  # MT50 points over 16 of 20 across five training seeds, every seed positive (README "Result (2026-12-22, session 16)");
-  # 16 of 20 is the paper's schedule (the policy's default, and configs/baat_metaworld_paper.yaml's): --policy.n_action_steps=16
+  # Replan every control step, decoding each chunk from the action just executed: better than the paper's
+  # 16 of 20 on every training seed measured (docs/benchmarks.md). --policy.n_action_steps=16 is the paper's.
   n_action_steps: 1
   dim_model: 128
   n_layers: 2
   n_heads: 4
   dim_feedforward: 512
-  dropout: 0.0  # 0.1 until 2026-12-15: MT50 49.8% -> 55.0% at 0.0 (seed 1000), ALOHA 63/80 -> 72/80
+  dropout: 0.0  # 0.1 measured lower on both MetaWorld and ALOHA at this budget (CHANGELOG.md)
   optimizer_lr: 0.001
   scheduler_warmup_steps: 200

@@ -4,10 +4,8 @@
 # 1-step deterministic decoding, residual anchor off, history dropout 0.1), with two ALOHA choices:
 # - matching_increments: true: joint targets are positions, so the matching space is their increments;
 # - 3000 steps (~8 min on a loaded 2-core machine).
-# Measured on 30 IK-scripted demos (README "ALOHA", docs/results/aloha/run3_unimodal_demos/): held-out MSE 2.1e-4
-# and replay 10/10 with the executed history, where the previous preset (2+2 attention layers at width 128,
-# 10-step diffusion decoding, residual anchor on every dim but the last, 800 steps) replayed 3/10: with the
-# true history 10/10, i.e. its decoding errors compounded through the executed history.
+# Why the MLP / 1-step / no-residual model here too: with attention layers, 10-step decoding and a residual
+# anchor, decoding errors compounded through the executed history in replay (CHANGELOG.md).
 steps: 3000
 batch_size: 128
 lr: 0.002

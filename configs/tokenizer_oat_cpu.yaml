@@ -1,4 +1,4 @@
-# OAT tokenizer (kind oat, issue 9), CPU preset for MetaWorld-state: OAT's recipe at BAAT's CPU budget. Use with:
+# OAT tokenizer (kind oat, the paper's OAT baseline), CPU preset for MetaWorld-state: OAT's recipe at BAAT's CPU budget. Use with:
 #   lerobot-baat-train-tokenizer --config_path=configs/tokenizer_oat_cpu.yaml --dataset.repo_id=ID --dataset.root=DIR --output_dir=DIR
 # kind oat sets OAT's recipe (lerobot_baat/tokenizer/oat_tokenizer.py has each default and its source):
 # L=16 register tokens with causal attention among them, FSQ (8,5,5,5), nested dropout k ~ U{1..16}, the
@@ -6,7 +6,7 @@
 # Same steps, batch, lr schedule, width (d_model 256, 4 heads), layers (2 + 2) and dropout as
 # configs/tokenizer_cpu.yaml (BAAT's); the one difference is backbone attention (the transformer encoder
 # whose register tokens OAT's causal mask needs; BAAT's preset uses the MLP backbone), which makes a step
-# several times dearer on a CPU (README "Tokenizer kinds" for the measured cost).
+# several times dearer on a CPU (docs/benchmarks.md has the measured cost).
 steps: 6000
 batch_size: 128
 lr: 0.002

@@ -2,8 +2,8 @@
 """Closed-loop boundary jumps of a trained BAAT policy, with the decoder's history on vs off.
 
     python scripts/benchmark_boundary_jumps.py --policy-path RUN/checkpoints/last/pretrained_model \\
-        --dataset-root outputs/i8/data --repo-id local/metaworld_cpu \\
-        --tasks reach-v3,drawer-open-v3,door-open-v3,button-press-v3 --episodes 2 --out outputs/i11/jumps_mw
+        --dataset-root outputs/quickstart_cpu/data --repo-id local/metaworld_cpu \\
+        --tasks reach-v3,drawer-open-v3,door-open-v3,button-press-v3 --episodes 2 --out outputs/jumps_mw
 
 The dataset's recorder picks the env (``metaworld_state`` or ``aloha_state``, as in the comparison
 harness); evaluation seeds ``--seed ..`` must be ones the demonstrations did not use. Each task runs

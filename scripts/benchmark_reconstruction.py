@@ -1,4 +1,4 @@
-"""Tokenizer fidelity on one dataset: reference codes and BAAT variants in one table (README "Reconstruction").
+"""Tokenizer fidelity on one dataset: reference codes and BAAT variants in one table (docs/harness.md).
 
 Every row is measured on the same data: held-out episodes (the split `lerobot-baat-train-tokenizer` makes with
 the preset's `eval_fraction` and `seed`) for the chunk MSE, the boundary jumps and the held-out replay success

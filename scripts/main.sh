@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's main job: venv + benchmark extras, then the MetaWorld MT50 quickstart on the CPU preset.
+# The main job: venv + benchmark extras, then the MetaWorld MT50 quickstart on the CPU preset.
 #   scripts/main.sh [--preset smoke|cpu|paper] [--out DIR]     (default: --preset cpu)
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -43,7 +43,7 @@ case "$EMBODIMENT" in
   aloha)
     case "$PRESET" in
       smoke) TASKS="transfer_cube"; DEMOS=3; EVAL_EPISODES=2; EVAL_BATCH=2; EPISODE_LENGTH=400 ;;
-      # The measured recipe is configs/baat_aloha_cpu.yaml (docs/results/aloha/run3_unimodal_demos/).
+      # The measured recipe is configs/baat_aloha_cpu.yaml (docs/benchmarks.md).
       cpu)   TASKS="transfer_cube"; DEMOS=30; EVAL_EPISODES=20; EVAL_BATCH=10; EPISODE_LENGTH=400 ;;
       *) echo "quickstart.sh: --preset for --embodiment aloha must be one of smoke, cpu; got '${PRESET}'" >&2; exit 2 ;;
     esac

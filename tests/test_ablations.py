@@ -1,6 +1,6 @@
 """The ablation tables in one command (lerobot_baat.benchmark.ablations, scripts/ablations_metaworld.py): the
 rows and their tokenizer flags in a dry run, shared rows trained once, --tables checked, and the table writer
-on a fake result (a real smoke run of Table VIII on two tasks takes ~2.5 min here: README)."""
+on a fake result (a real smoke run of Table VIII on two tasks takes a few minutes: docs/harness.md)."""
 
 import importlib
 import json

@@ -1,6 +1,6 @@
 """The comparison harness and its learning-rate sweep (`lerobot_baat.benchmark.compare` / `.sweep_lr`, behind
 scripts/compare_metaworld.py and scripts/sweep_lr_metaworld.py): input checks and the
-commands they would run (the full runs are documented commands, see the README; the smoke preset takes
+commands they would run (the full runs are documented commands, see docs/harness.md; the smoke preset takes
 ~5 minutes)."""
 
 import importlib
@@ -385,7 +385,7 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
 
 
 def test_machine_info_names_the_cpu_model_and_the_numeric_packages(compare):
-    """Two runs in one venv on different hosts differ (2026-12-21): the record names the host's CPU model and
+    """Two runs in one venv on different hosts differ: the record names the host's CPU model and
     the versions of torch, numpy and mujoco, read from this machine."""
     from importlib.metadata import version
 
@@ -426,7 +426,7 @@ def commands(out):
 
 def test_dry_run_on_an_aloha_dataset_is_the_measured_aloha_recipe(compare, aloha_demos, tmp_path):
     """The dataset's recorder picks aloha_state, the ALOHA tokenizer preset, the cpu preset's 2000 steps at batch
-    64 with one data worker, 20 episodes of transfer_cube, and ALOHA's learning rates (docs/results/aloha/)."""
+    64 with one data worker, 20 episodes of transfer_cube, and ALOHA's learning rates (docs/benchmarks.md)."""
     for embodiment_flag in ([], ["--embodiment", "aloha"]):
         out = tmp_path / f"dry{len(embodiment_flag)}"
         assert compare.main(aloha_args(aloha_demos, out, "--dry-run", "--preset", "cpu", *embodiment_flag)) == 0

@@ -14,7 +14,7 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("tokenizer_*.yaml")), ids=lambda p: p.name)
 def test_tokenizer_configs_parse(path):
-    cfg = draccus.parse(TrainTokenizerConfig, config_path=str(path), args=["--dataset.repo_id=x", "--output_dir=/tmp/x"])
+    cfg = draccus.parse(TrainTokenizerConfig, config_path=str(path), args=["--dataset.repo_id=x", "--output_dir=out"])
     stated = yaml.safe_load(path.read_text())
     assert cfg.steps == stated["steps"] and cfg.batch_size == stated["batch_size"]
     for k, v in stated.get("tokenizer", {}).items():

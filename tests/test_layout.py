@@ -1,4 +1,4 @@
-"""The package layout shows the architecture (README "Layout"): imports point one way,
+"""The package layout shows the architecture (docs/design.md): imports point one way,
 benchmark -> policy -> tokenizer, and LeRobot's configuration never pulls in the modeling."""
 
 import ast

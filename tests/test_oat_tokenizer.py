@@ -1,4 +1,4 @@
-"""Kind "oat" (issue 9): OAT's recipe on BAATTokenizer.
+"""Kind "oat": OAT's recipe on BAATTokenizer.
 
 Exact claims: with causal register attention the encoder output of slot l does not depend on the queries
 of slots > l (and does with BAAT's bidirectional attention); a slot past the decoded prefix k does not
@@ -200,7 +200,7 @@ def test_nested_dropout_orders_the_code_every_prefix_reconstructs(trained_pair):
     err = prefix_mse(nested, held_out, ks)
     base = prefix_mse(plain, held_out, ks)
     print(f"prefix MSE k={ks}: nested {err}, without nested dropout {base}")
-    # Measured (2026-12-18): nested [0.476, 0.447, 0.440, 0.441], without [1.23, 0.98, 0.69, 0.43].
+    # Measured once: nested [0.476, 0.447, 0.440, 0.441], without [1.23, 0.98, 0.69, 0.43].
     # Non-increasing in k (5 percent slack per doubling) and the whole code better than one slot.
     assert all(b <= a * 1.05 for a, b in zip(err, err[1:])), err
     assert err[-1] < 0.97 * err[0], err

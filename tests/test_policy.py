@@ -451,7 +451,7 @@ def test_trained_policy_reloaded_with_processors_acts_identically(trained_checkp
             expected = post(policy.select_action(seen, generator=torch.Generator().manual_seed(t)))
             actual = post2(loaded.select_action(seen2, generator=torch.Generator().manual_seed(t)))
             # Same weights (checked bit for bit by the load) can round differently in the last bit: torch
-            # 2.11.0+cu130 on the 2026-12-21 host gave 1.5e-8 between the two copies; a wrong weight or statistic
+            # 2.11.0+cu130 on one build host gave 1.5e-8 between the two copies; a wrong weight or statistic
             # moves actions >> 1e-6.
             torch.testing.assert_close(actual, expected, rtol=0, atol=1e-6, msg=f"{decoding} step {t}")
             emitted.append(expected)

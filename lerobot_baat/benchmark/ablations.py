@@ -6,7 +6,7 @@
 Each row is BAAT's recipe (the tokenizer preset, lerobot-baat-train-tokenizer, then BAAT's AR policy with
 lerobot-train and lerobot-eval) with one tokenizer field changed from the default row ``baat``, declared in
 ``compare.settings.ABLATION_VARIANTS`` (the harness's generic BAAT variants: method -> tokenizer overrides).
-Tables (the brief's / issue 9's numbering; by LaTeX order in baat-paper.tex the same tables are VI, VII,
+Tables (numbered as the harness names them; by LaTeX order in baat-paper.tex the same tables are VI, VII,
 VIII and V):
 
 * ``V`` (``tab:alignment``): lambda_align 0 (``baat_noalign``), 0.03, 0.1 (``baat``), 0.3
@@ -87,7 +87,7 @@ TABLES: dict[str, Table] = {
         Row("baat", "0.1 (default)", PAPER_BAAT),
         Row("baat_align0p3", "0.3", _sr(9.186e-4, 65.5, 57.9)),
     ), note="The paper's grid is 0, 0.05, 0.1, 0.3, 0.5 (0.05: MSE 5.101e-4, replay 76.3, policy 73.0; 0.5: "
-            "1.157e-2, 0.0, 0.0); issue 9 asks for 0.03 instead of 0.05, so that row has no paper number."),
+            "1.157e-2, 0.0, 0.0); this grid has 0.03 instead of 0.05, so that row has no paper number."),
     "VI": Table("VI", "pairing", "Pair construction", "tab:pairs", "LIBERO-All", (
         Row("baat_noalign", "none (the lambda 0 row)", PAPER_NOALIGN),
         Row("baat_pair_l2", "pointwise L2", _sr(1.051e-3, 64.6, 73.0)),

@@ -12,7 +12,7 @@ Frames: ``observation.state`` (14 joint positions, ``agent_pos``), ``observation
 50 fps. By default every demo runs the whole plan (``episode_length`` = 400 steps), past its first
 max-reward step (where evaluation stops), so it shows the complete handover; ``--stop_on_success=true``
 ends each demo there instead. Demos ended at first success (213 steps) trained an ACT that lifted the
-cube but never reached the handover (0/20, docs/results/aloha/).
+cube but never reached the handover (0/20).
 
 Seeds: attempt ``k`` resets with ``seed + k`` (default base 100000; ``lerobot-eval`` seeds its
 episodes from ``--seed``, 1000 in this project, so the two never meet). ``meta/baat_record_seeds.json``

@@ -13,7 +13,7 @@ Two ways to the frozen tokenizer, both through `lerobot-train`:
 
 Normalization: the tokenizer owns action normalization (it is a self-contained artifact with its own
 statistics), so ACTION must stay IDENTITY in `normalization_mapping`; LeRobot's normalizer handles the
-observations only. See README "Normalization".
+observations only. See docs/design.md.
 """
 
 from __future__ import annotations
@@ -106,7 +106,7 @@ class BAATConfig(PreTrainedConfig):
     # by "baat" and "bin".
     constrained_decoding: bool = True
 
-    # ---- real-time chunking (`lerobot-rollout --inference.type=rtc`; README "Real-time chunking") ----
+    # ---- real-time chunking (`lerobot-rollout --inference.type=rtc`; docs/deployment.md) ----
     # The decoder history of a chunk steered onto the previous chunk's leftover P, when the caller passes
     # none (LeRobot's RTC engine never does): "first_leftover" = P[0], the action executed at the
     # observation's own step (one step after the a_{t-1} of training); "junction" = P[d-1], the last

@@ -9,7 +9,7 @@ Post-processor:
 The standard steps keep LeRobot's registry names, which `lerobot-train` (resume/finetune),
 `lerobot-eval`, `lerobot-rollout` and the async server address by name. `normalization_mapping` keeps
 ACTION at IDENTITY, so the normalizer/unnormalizer only touch observations: the tokenizer alone
-normalizes actions (README "Normalization"). `baat_action_tokenizer` turns each training sample's action
+normalizes actions (docs/design.md). `baat_action_tokenizer` turns each training sample's action
 window (B, 1 + H, A) -- the executed history then the chunk, as `action_delta_indices` asks -- into BAAT
 labels (B, L, M) under `action.baat_labels`, through the policy's `TokenLabeler` (offline table lookup by
 the sample's `index`). It does nothing without actions (inference) or before the tokenizer is frozen

@@ -23,7 +23,7 @@ actions, the units `predict_action_chunk(history=...)` takes. A `baat` post-proc
 unchanged (ACTION is IDENTITY in its normalization; only observations are normalized and the tokenizer
 owns action normalization), so it is also exactly what the client received. The server only knows what it
 sent: when the client's `aggregate_fn_name` blends overlapping chunks (`weighted_average`, `average`), the
-robot executed a blend, not the history used here (README, "Async inference").
+robot executed a blend, not the history used here (docs/deployment.md).
 
 Other policy types served by it run exactly as in LeRobot's server.
 """

@@ -6,7 +6,7 @@ config (`--policy.tokenizer.*`). `kind` chooses the tokenizer: "baat" (the paper
 the dataset's chunks; fast_tokenizer.py) or "oat" (OAT's recipe on BAAT's machinery, learned;
 oat_tokenizer.py documents its defaults and their sources). Defaults are the paper's sizes;
 `configs/tokenizer_cpu.yaml` holds the sizes we use on a 2-core CPU (`tokenizer_config_from_yaml` reads a
-preset file; README for the measured step times).
+preset file; docs/benchmarks.md for the measured step times).
 """
 
 from __future__ import annotations
@@ -135,7 +135,7 @@ class BAATTokenizerConfig:
     smooth_l1_beta: float = 0.1
     # Share of each training batch ("diffusion", "flow") trained at the sampler's deterministic start
     # (x = 0 at the pure-noise level), where decoding must rely on Z_q and a_{t-1} alone; the rest keep
-    # uniformly sampled noise levels. 0 = the plain uniform schedule. README "Reconstruction" measures it.
+    # uniformly sampled noise levels. 0 = the plain uniform schedule.
     code_only_fraction: float = 0.0
     # Probability that a training chunk's history is dropped (decoded as an episode's first chunk), so
     # the no-history path that every first chunk takes is trained on more than ~1.5 percent of the chunks.
@@ -171,7 +171,7 @@ class BAATTokenizerConfig:
     # Floor of the RMS normalizer, so near-still chunks are not divided by ~0 (normalized units).
     matching_eps: float = 0.05
 
-    # ---- action normalization (owned by the tokenizer; see README "Normalization") ----
+    # ---- action normalization (owned by the tokenizer; see docs/design.md) ----
     # "mean_std" (z-score per dim), "min_max" (the per-dim [min, max] to [-1, 1]) or "q01_q99" (the per-dim
     # [1st, 99th] percentiles to [-1, 1]). None = the kind's: "mean_std" for "baat", "q01_q99" for "bin",
     # where it is the bin range ("q01_q99" or "min_max" only).
@@ -200,7 +200,7 @@ class BAATTokenizerConfig:
     # 256 = RT-2 (the token cache stores labels as uint8 up to 256 bins, int32 above).
     num_bins: int = 256
 
-    # ---- kind "fast" only (fast_tokenizer.py; README "Tokenizer kinds") ----
+    # ---- kind "fast" only (fast_tokenizer.py; docs/tokenizer.md) ----
     # DCT coefficients (normalized units, orthonormal DCT-II over the H steps of each dim) are multiplied by
     # this and rounded to integers: a coefficient is kept to within 0.5 / fast_scale, so a chunk decodes
     # with an MSE of at most 0.25 / fast_scale^2 in normalized units. 10 = FAST's default.

@@ -10,7 +10,7 @@ saturate (measured in the project notes: dq/dz drops from ~0.9 at 0 to <0.01 at 
 
 `MLPChunkEncoder` is the `backbone="mlp"` alternative: the flattened chunk through residual MLP blocks, then
 the same norm and projection to L x M scalars. One token per chunk instead of H + L makes a training step
-~10x cheaper on a CPU (README "Reconstruction").
+~10x cheaper on a CPU (scripts/benchmark_tokenizer.py measures it).
 """
 
 from __future__ import annotations

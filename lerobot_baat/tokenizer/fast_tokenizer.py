@@ -43,7 +43,7 @@ coefficient range of the fit, which maps values to characters.
 Why not LeRobot's `UniversalActionProcessor` (lerobot/policies/molmoact2/molmoact2_hf_model/action_tokenizer.py,
 the same algorithm): importing it imports `lerobot.policies` and `transformers` (`PreTrainedTokenizerFast`,
 `ProcessorMixin`) and the molmoact2 model module with its hub helpers. Here `transformers` is not even
-installed, and importing `lerobot.policies` alone took 5.8 s (`python -X importtime`, 2026-12-18, 2-core
+installed, and importing `lerobot.policies` alone took 5.8 s (`python -X importtime`, 2-core
 machine under load) against 0.4 s for `tokenizers` + `scipy.fft`. Its decode also asserts and returns a
 zero chunk on any malformed sequence, it clips only below the fitted range, and it pickles nothing but
 saves through `transformers`. So this module implements the same steps on `tokenizers` (imported only

@@ -1,5 +1,5 @@
 """OATTokenizer (`kind="oat"`): OAT's recipe (Ordered Action Tokenization, Liu, Han, Gao, Zhao, Chen and Du
-2026, arXiv 2602.04215) on BAAT's machinery, the paper's OAT baseline (issue 9).
+2026, arXiv 2602.04215) on BAAT's machinery, the paper's OAT baseline.
 
 It is `BAATTokenizer` with another configuration, nothing of its own but the kind: the same attention
 encoder with L slot ("register") tokens, FSQ, the single-pass (`transformer`) decoder, the same training

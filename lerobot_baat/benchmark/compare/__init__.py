@@ -32,16 +32,15 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   their base in its job, and refused without their base in ``--methods``: ``baat_exec8`` / ``act_exec8``
   (``--policy.n_action_steps=8``: replanning twice as often as the paper's 16 of 20), ``baat_exec1`` (every step:
   each chunk decoded from the action just executed), ``act_te`` (every step with ACT's temporal ensembling,
-  ``--policy.temporal_ensemble_coeff=0.01``) and, opt-in, ``act_exec1`` (every step without it). Until 2026-12-22
-  (session 16) ``baat_exec8`` / ``act_exec8`` trained a copy of their base with the same seed.
-* ``baat_bin`` (issue 9, opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
+  ``--policy.temporal_ensemble_coeff=0.01``) and, opt-in, ``act_exec1`` (every step without it).
+* ``baat_bin`` (opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
   tokenizer (``lerobot-baat-train-tokenizer --tokenizer.kind=bin``: 256 uniform bins per dim over the
   dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).
-* ``baat_fast`` (issue 9, opt-in): the same on the FAST tokenizer (``--tokenizer.kind=fast``: a per-dim DCT
+* ``baat_fast`` (opt-in): the same on the FAST tokenizer (``--tokenizer.kind=fast``: a per-dim DCT
   over the chunk, scale 10 and round, BPE with 1024 tokens over the coefficient stream, fitted without a
   gradient step; variable length, decoded under the constraint that the sequence decodes). Its held-out
   tokens per chunk and malformed decodes (metrics.json "fast") are reported beside the tokenizer's MSE.
-* ``baat_oat`` (issue 9, opt-in): the same on an OAT tokenizer, trained (``--tokenizer.kind=oat``: causal
+* ``baat_oat`` (opt-in): the same on an OAT tokenizer, trained (``--tokenizer.kind=oat``: causal
   register tokens, nested dropout, single-pass decoder, MSE; no history, no alignment) from
   ``configs/tokenizer_oat_<preset>.yaml``, BAAT's tokenizer preset with the attention backbone;
   ``--tokenizer-steps`` and ``--lr-tokenizer`` apply to it as to baat's.
@@ -77,18 +76,11 @@ dataset, which cost ~25% more evaluation time here.
 Warm-up: each method's scheduler warm-up is ``min(its default, steps // 10)`` (BAAT 200, Diffusion 500,
 MLP 100; ACT has no scheduler), so a short budget is not spent warming up.
 
-Learning rates (``--lr-<method>``; ``DEFAULT_LRS`` says where each embodiment's were measured). MetaWorld:
-tuned for the ``cpu`` preset with ``scripts/sweep_lr_metaworld.py``
-on 2026-12-13 (MT50 x 10 perturbed demos, 1000 steps at batch 64, training seed 1000, scored on MT50 x 2
-episodes with lerobot-eval seeds 2000-2001, which neither the demos nor the comparison's seeds use; BAAT's
-policy stage on the quickstart's tokenizer). Mean success per learning rate, best in brackets:
-ACT 1e-4: 35, [3e-4: 45], 1e-3: 30 (LeRobot's preset is 1e-5, for ~100k-step runs); Diffusion 1e-4: 22,
-[3e-4: 24], 1e-3: 21; MLP 3e-4: 33, 1e-3: 48, 3e-3: 59, [1e-2: 71], 3e-2: 10; BAAT 3e-4: 22, 1e-3: 27,
-3e-3: 29, [1e-2: 32], 3e-2: 15. The defaults below are those best values; the tables are in
-``docs/results/lr_sweep/``. BAAT's tokenizer keeps its preset's 1e-3 (not swept: each point costs a
-tokenizer training). With 100 tuning episodes per point, differences under ~10 points are noise.
-ALOHA: the values of the measured transfer-cube runs (``docs/results/aloha/run_*.sh``: 30 demos, 2000
-steps at batch 64), not swept.
+Learning rates (``--lr-<method>``): ``DEFAULT_LRS`` in ``compare.settings``. MetaWorld's were tuned for the
+``cpu`` preset with ``scripts/sweep_lr_metaworld.py`` (tuning episodes on lerobot-eval seeds that neither the demos
+nor the comparison's seeds use; BAAT's policy stage on one tokenizer); ALOHA's are those of the measured
+transfer-cube runs, not swept. BAAT's tokenizer keeps its preset's learning rate (each sweep point would cost a
+tokenizer training). The sweep's tables and the measured values are in docs/benchmarks.md.
 
 After its evaluation, every pipeline times its checkpoint (``latency``), and every tokenizer method replays
 its tokenizer on ``--replay-episodes-per-task`` recorded demos per task (``replay``, last: it needs only the

@@ -102,7 +102,7 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
 
 
 # Each method's paired difference is taken against each of these that ran (itself excepted): the paper's BAAT
-# (16 of 20) and BAAT replanning every step (EVAL_ROWS), its best schedule measured (README "Result (2026-12-22)").
+# (16 of 20) and BAAT replanning every step (EVAL_ROWS), its best schedule measured (docs/benchmarks.md).
 PAIRED_REFERENCES = ("baat", "baat_exec1")
 
 

@@ -23,10 +23,10 @@ REPO_ROOT = Path(__file__).resolve().parents[3]  # the checkout: configs/ and th
 DEFAULT_ALIGN_WEIGHT = 0.1
 BAAT_VARIANTS: dict[str, dict[str, object]] = {
     "baat": {}, "baat_noalign": {"align_weight": 0.0},
-    # the fidelity setting of the loss (README "Reconstruction fidelity"): half the MSE, a weaker policy
+    # the fidelity setting of the loss: half the MSE, a weaker policy (docs/benchmarks.md)
     "baat_beta1": {"smooth_l1_beta": 1.0}, "baat_beta1_noalign": {"smooth_l1_beta": 1.0, "align_weight": 0.0},
-    # OAT's nested dropout on BAAT's own tokenizer (every prefix of slots trained to decode; README "Result
-    # (2026-12-21)"): ordered codes, BAAT's encoder, alignment and history-conditioned diffusion decoder kept
+    # OAT's nested dropout on BAAT's own tokenizer (every prefix of slots trained to decode): ordered codes,
+    # BAAT's encoder, alignment and history-conditioned diffusion decoder kept
     "baat_nested": {"nested_dropout": "uniform"},
     "baat_hlgauss": {},  # baat's tokenizer; its policy trains on soft targets (POLICY_OVERRIDES)
     "baat_deep": {},  # baat's tokenizer; its AR policy has 4 layers instead of the cpu preset's 2 (POLICY_OVERRIDES)
@@ -50,7 +50,7 @@ BAAT_VARIANTS.update(ABLATION_VARIANTS)
 # method's. row -> (the method whose checkpoint it evaluates, {policy field: value}), given to lerobot-eval and to the
 # latency stage as `--policy.<field>=<value>`. The base method must be in --methods too. exec8: replanning twice as
 # often as the paper's 16 of 20; exec1: every step; te: every step with ACT's temporal ensembling (coefficient 0.01,
-# the value LeRobot's ACTConfig notes ACT used). README "Result (2026-12-22, session 15)": BAAT every step above ACT.
+# the value LeRobot's ACTConfig notes ACT used).
 EVAL_ROWS: dict[str, tuple[str, dict[str, object]]] = {
     "baat_exec8": ("baat", {"n_action_steps": 8}), "act_exec8": ("act", {"n_action_steps": 8}),
     "baat_exec1": ("baat", {"n_action_steps": 1}), "act_exec1": ("act", {"n_action_steps": 1}),
@@ -114,16 +114,11 @@ SHARES_BAAT_TOKENIZER = tuple(m for m in POLICY_OVERRIDES if m in BAAT_VARIANTS 
 # The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
 LR_METHODS = ("baat", "act", "diffusion", "mlp_bc")
 DEFAULT_LRS = {
-    # Tuned by scripts/sweep_lr_metaworld.py on the cpu preset, 2026-12-13 at 1000 steps (docs/results/lr_sweep/).
-    # Re-checked at the comparison's 3000 steps on 2026-12-21 (docs/results/lr_sweep_3000_20261221/, tuning seeds
-    # 2000-2002, one training seed, 150 episodes per point): act 3e-4 52.7% > 1e-4 45.3%, kept; baat 1e-3 58.7% >
-    # 1e-2 50.0% there, but on the evaluation seeds (2 training seeds, 1000 episodes each) 1e-3 gave 54.6% vs
-    # 1e-2's 57.9% (paired -3.3 +- 1.5, both seeds lower): the smaller measurement's pick did not replicate, baat
-    # keeps 1e-2 (README "Learning rates re-checked at the comparison's 3000 steps").
+    # Tuned by scripts/sweep_lr_metaworld.py on the cpu preset and re-checked at the comparison's 3000 steps on
+    # the evaluation seeds, where baat's 1e-2 beat the sweep's 1e-3 pick on both training seeds (docs/benchmarks.md).
     "metaworld": {"baat": 1e-2, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
-    # Not swept. baat 1e-3 and act 3e-4: docs/results/aloha/run_baat.sh, run_act.sh (2026-12-15, 30
-    # transfer-cube demos, 2000 steps at batch 64); mlp_bc 1e-2: the floor of issue 12's ALOHA measurement;
-    # diffusion: MetaWorld's tuned value (never run on ALOHA).
+    # Not swept: baat 1e-3 and act 3e-4 are the measured transfer-cube runs' values (30 demos, 2000 steps at
+    # batch 64), mlp_bc 1e-2 the floor's; diffusion takes MetaWorld's tuned value (never run on ALOHA).
     "aloha": {"baat": 1e-3, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
 }
 DEFAULT_WARMUP = {"baat": 200, "diffusion": 500, "mlp_bc": 100}
@@ -137,7 +132,7 @@ ACT_FLAGS = [
     '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}',
 ]
 # BAAT's trained rows run the paper's schedule, 16 of 20, like ACT_FLAGS' ACT: the MetaWorld CPU preset replans every
-# step since 2026-12-22 (configs/baat_metaworld_cpu.yaml), and replanning every step is the baat_exec1 row (EVAL_ROWS).
+# step (configs/baat_metaworld_cpu.yaml), and replanning every step is the baat_exec1 row (EVAL_ROWS).
 BAAT_TRAIN_FLAGS = ["--policy.n_action_steps=16"]
 DIFFUSION_FLAGS = [
     "--policy.type=diffusion", "--policy.n_obs_steps=2", "--policy.horizon=16", "--policy.n_action_steps=8",
@@ -146,7 +141,7 @@ DIFFUSION_FLAGS = [
     '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}',
 ]
 MLP_BC_FLAGS = ["--policy.type=mlp_bc"]
-CONFIGS_DIR = REPO_ROOT / "configs"  # every BAAT preset lives here (issue 10: one source per preset)
+CONFIGS_DIR = REPO_ROOT / "configs"  # every BAAT preset lives here: one source per preset
 LOG_NOISE = ("torchcodec", "libav", "FFmpeg", "load_library", "ctypes", "_dlopen", "direct cause", "Could not load")
 
 
@@ -163,12 +158,12 @@ PRESETS = {  # embodiment -> preset name -> defaults
     "metaworld": {
         # Plumbing only: tens of steps, 2 short evaluation episodes per task.
         "smoke": Preset(steps=30, batch_size=32, eval_episodes=2, episode_length=200),
-        # The real CPU run (MT50): see the README for the measured costs behind the step budget.
+        # The real CPU run (MT50): docs/benchmarks.md has the measured costs behind the step budget.
         "cpu": Preset(steps=3000, batch_size=64, eval_episodes=10, episode_length=None),
     },
     "aloha": {
         "smoke": Preset(steps=30, batch_size=32, eval_episodes=2, episode_length=None),
-        # The measured transfer-cube recipe (docs/results/aloha/run_*.sh): 2000 steps at batch 64, one data
+        # The measured transfer-cube recipe (docs/benchmarks.md): 2000 steps at batch 64, one data
         # worker, 20 evaluation episodes (~10 s).
         "cpu": Preset(steps=2000, batch_size=64, eval_episodes=20, episode_length=None, num_workers=1),
     },

@@ -1,4 +1,4 @@
-"""`--robot.type=baat_sim`: a driver-free simulated robot for `lerobot-rollout` (README "Real-time chunking").
+"""`--robot.type=baat_sim`: a driver-free simulated robot for `lerobot-rollout` (docs/deployment.md).
 
 LeRobot 0.6.1 ships no robot that runs without hardware or downloads (`unitree_g1`'s simulation needs
 `unitree_sdk2py` and a hub env; `make_robot_from_config`'s `mock_robot` imports LeRobot's own test suite,

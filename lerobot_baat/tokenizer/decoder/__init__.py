@@ -96,9 +96,8 @@ def make_decoder(
         num_train_timesteps: T of the discrete cosine schedule ("diffusion" only).
         num_inference_steps: default sampler steps ("diffusion": DDIM steps <= T; "flow": Euler steps).
         smooth_l1_beta: rho's quadratic-to-linear switch in eq. 5, in normalized action units (the paper
-            gives none). On MetaWorld MT50 (6000 steps, 2 seeds, README "Reconstruction fidelity"), 1.0
-            halves the held-out MSE (0.014-0.018 vs 0.024-0.030) but the AR policy on those tokens succeeds
-            less (51.6% vs 57.0%): 0.1 stays the default.
+            gives none). On MetaWorld MT50, 1.0 halves the held-out MSE but the AR policy on those tokens
+            succeeds less (docs/benchmarks.md): 0.1 stays the default.
         code_only_fraction: share of each training batch ("diffusion", "flow") put at the sampler's
             deterministic start (x = 0 at the pure-noise level) instead of a uniform noise level, so the
             code-only regime where decoding starts gets its share of the gradient. 0 = uniform levels.
