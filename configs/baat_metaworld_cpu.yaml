@@ -13,7 +13,8 @@ policy:
   device: cpu
   push_to_hub: false
   # Replan every control step, decoding each chunk from the action just executed: better than the paper's
-  # 16 of 20 on every training seed measured (docs/benchmarks.md). --policy.n_action_steps=16 is the paper's.
+  # 16 of 20 on every training seed measured (docs/benchmarks.md). --policy.n_action_steps=16 is the paper's
+  # (the comparison harness's baat_exec16 row evaluates it on baat's checkpoint).
   n_action_steps: 1
   dim_model: 128
   n_layers: 2

@@ -3,7 +3,7 @@
 Importing this package registers, in LeRobot's registries:
 - the policy type `baat` (`BAATConfig`; LeRobot finds `BAATPolicy` in `modeling_baat` and
   `make_baat_pre_post_processors` in `processor_baat` by its naming convention),
-- the processor step `baat_action_tokenizer` and the LR scheduler `baat_two_stage`,
+- the LR scheduler `baat_two_stage`,
 - the environment types `metaworld_state` and `aloha_state`,
 - the robot type `baat_sim`, a driver-free simulated robot for `lerobot-rollout`,
 - the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
@@ -21,7 +21,7 @@ from lerobot_baat.benchmark.envs.aloha_state import AlohaStateEnvConfig
 from lerobot_baat.benchmark.envs.metaworld_state import MetaworldStateEnvConfig
 from lerobot_baat.benchmark.sim_robot import BAATSimConfig
 from lerobot_baat.policy.configuration_baat import BAATConfig
-from lerobot_baat.policy.processor_baat import BAATActionTokenizerStep, make_baat_pre_post_processors
+from lerobot_baat.policy.processor_baat import make_baat_pre_post_processors
 from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer.base import ActionTokenizer
@@ -45,7 +45,6 @@ __all__ = [
     "FSQ",
     "ActionTokenizer",
     "AlohaStateEnvConfig",
-    "BAATActionTokenizerStep",
     "BAATConfig",
     "BAATPolicy",
     "BAATSimConfig",

@@ -20,12 +20,12 @@ from lerobot_baat.benchmark.envs.aloha_state import (
     replay_success,
 )
 from lerobot_baat.benchmark.record_aloha import (
-    SEEDS_FILE,
     load_recorded_seeds,
     main,
     parse_args,
     record_aloha,
 )
+from lerobot_baat.benchmark.recording import SEEDS_FILE
 
 SEED = 100_000
 START_ACTION = np.concatenate([START_ARM_POSE[:6], [1.0], START_ARM_POSE[8:14], [1.0]]).astype(np.float32)

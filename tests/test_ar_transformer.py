@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from lerobot_baat.policy.ar_transformer import FactorizedARTransformer, ordinal_soft_targets
+from lerobot_baat.policy.ar_transformer import FactorizedARTransformer
 
 LEVELS = (8, 5, 5, 5)
 L = 6
@@ -73,46 +73,6 @@ def test_loss_matches_manual_factorized_nll():
         logp = lg.log_softmax(-1).gather(-1, labels[..., m : m + 1]).squeeze(-1)  # (B, L)
         manual -= logp.sum(1)
     torch.testing.assert_close(loss, manual / (L * len(LEVELS)))
-
-
-def test_ordinal_soft_targets_are_the_gaussian_mass_of_each_level_bin():
-    """HL-Gauss: N(c, std^2) integrated over [j - 1/2, j + 1/2], renormalized over the K levels (scipy as the
-    independent reference)."""
-    from scipy.stats import norm
-
-    k, std = 5, 0.75
-    got = ordinal_soft_targets(torch.tensor([2, 0, 4]), k, std)  # (3, K)
-    for row, c in zip(got, (2, 0, 4), strict=True):
-        mass = norm.cdf(torch.arange(k) + 0.5, loc=c, scale=std) - norm.cdf(torch.arange(k) - 0.5, loc=c, scale=std)
-        torch.testing.assert_close(row, torch.tensor(mass / mass.sum(), dtype=torch.float32))
-    assert got[0, 2] == pytest.approx(0.4950, abs=1e-3) and got[0, 1] == pytest.approx(got[0, 3].item())
-    torch.testing.assert_close(ordinal_soft_targets(torch.tensor([3]), 8, 0.05), torch.eye(8)[3:4])
-
-
-def test_soft_target_loss_charges_near_misses_less_and_zero_std_is_eq8():
-    """With target_std > 0 the loss is the cross-entropy against the soft targets (manual), a prediction one
-    level off costs less than one three levels off (one-hot CE charges both the same), and target_std=0 is
-    the one-hot loss of eq. (8)."""
-    model = make_model()
-    labels = random_labels(3)
-    logits = model(random_prefix(3), labels)
-    hard, _ = model.loss(logits, labels, reduction="none")
-    torch.testing.assert_close(model.loss(logits, labels, reduction="none", target_std=0.0)[0], hard)
-    soft, _ = model.loss(logits, labels, reduction="none", target_std=0.75)
-    manual = torch.zeros(3)
-    for m, (lg, k) in enumerate(zip(logits, LEVELS, strict=True)):
-        manual -= (ordinal_soft_targets(labels[..., m], k, 0.75) * lg.log_softmax(-1)).sum((1, 2))
-    torch.testing.assert_close(soft, manual / (L * len(LEVELS)))
-
-    # one sample, one slot, a factor of 8 levels with true level 2: logits peaked at 3 vs at 5
-    one = FactorizedARTransformer(levels=(8,), num_slots=1, d_model=8, n_layers=1, n_heads=1, dim_feedforward=8,
-                                  dropout=0.0)
-    target = torch.tensor([[[2]]])
-    near, far = (torch.full((1, 1, 8), -4.0).index_fill_(-1, torch.tensor([j]), 4.0) for j in (3, 5))
-    assert one.loss([near], target, target_std=0.75)[0] < one.loss([far], target, target_std=0.75)[0] - 1.0
-    torch.testing.assert_close(one.loss([near], target)[0], one.loss([far], target)[0])
-    with pytest.raises(ValueError, match="target_std"):
-        model.loss(logits, labels, target_std=-0.1)
 
 
 def test_causality_over_slots():
@@ -194,6 +154,10 @@ def test_generate_cache_equivalence_float32_trained_model_and_empty_prefix():
         loss.backward()
         opt.step()
     torch.testing.assert_close(model.generate(prefix), greedy_uncached(model, prefix), rtol=0, atol=0)
+    # One environment: its single-row steps take generation's matrix-vector path (`_linear`), the same numbers.
+    for row in range(8):
+        one = prefix[row : row + 1]
+        torch.testing.assert_close(model.generate(one), greedy_uncached(model, one), rtol=0, atol=0)
     empty = prefix[:, :0]
     torch.testing.assert_close(model.generate(empty), greedy_uncached(model, empty), rtol=0, atol=0)
 
@@ -263,16 +227,3 @@ def test_input_validation():
         model.generate(random_prefix(2), temperature=-1.0)
     with pytest.raises(ValueError, match="n_heads"):
         FactorizedARTransformer(LEVELS, L, d_model=30, n_layers=1, n_heads=4, dim_feedforward=8, dropout=0.0)
-
-
-def test_generate_returns_the_label_distributions_it_chose_from():
-    model = make_model().double()
-    prefix = random_prefix(5).double()
-    labels, probs = model.generate(prefix, return_probs=True)
-    assert torch.equal(labels, model.generate(prefix))  # the same greedy labels
-    assert probs.shape == (5, L, len(LEVELS), max(LEVELS)) and probs.dtype == torch.float32
-    torch.testing.assert_close(probs.argmax(-1), labels, rtol=0, atol=0)
-    logits = model(prefix, labels)  # teacher forcing on the chosen labels recomputes every slot's logits
-    for m, k in enumerate(LEVELS):
-        torch.testing.assert_close(probs[..., m, :k], logits[m].softmax(-1).float(), rtol=1e-5, atol=1e-6)
-        assert bool((probs[..., m, k:] == 0).all())  # nothing beyond K_m

@@ -2,13 +2,14 @@
 
 Exact claims: an in-range action decodes within half a bin ((hi - lo) / (2 K), raw units), out-of-range
 values clip to the end bins, the range is the dataset's 1st..99th percentiles (or min..max), the artifact
-records its kind and reloads with the same labels and fingerprint (which covers the range), a baat
-artifact saved before `kind` existed still loads as baat with its fingerprint, bad inputs are refused
-naming the field, and `lerobot-train --policy.type=baat` trains on bin tokens, saves, reloads and acts.
+records its kind and reloads with the same labels and fingerprint (which covers the range), an
+artifact whose config.json has other fields than this version's is refused naming them, bad inputs are
+refused naming the field, and `lerobot-train --policy.type=baat` trains on bin tokens, saves, reloads and acts.
 """
 
 import hashlib
 import json
+import re
 
 import draccus
 import numpy as np
@@ -30,7 +31,8 @@ from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer.base import ActionTokenizer, make_tokenizer
 from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
 from lerobot_baat.tokenizer.chunks import load_episode_actions, split_episodes
-from lerobot_baat.tokenizer.config import ADDED_LATER, FAST_ONLY_FIELDS, BAATTokenizerConfig
+from lerobot_baat.tokenizer.base import read_tokenizer_config
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig
 from lerobot_baat.tokenizer.train import (
     TokenizerDatasetConfig,
     TrainTokenizerConfig,
@@ -136,28 +138,42 @@ def test_fingerprint_covers_the_range_and_the_bins():
     assert ranged_tokenizer(64).fingerprint() != tok.fingerprint()
     other_range = make_tokenizer(bin_config(num_bins=32, normalization="min_max"), tok.action_loc, tok.action_scale)
     assert other_range.fingerprint() != tok.fingerprint()
-    # Fields the bin kind does not read do not change its identity.
-    unused = make_tokenizer(bin_config(num_bins=32, d_model=64, align_weight=0.3), tok.action_loc, tok.action_scale)
-    assert unused.fingerprint() == tok.fingerprint()
 
 
-def test_baat_artifact_saved_before_kind_existed_loads_as_baat(tmp_path):
+def test_fingerprint_hashes_the_config_as_it_is_and_the_weights():
     tok = BAATTokenizer(tiny_tokenizer_config(action_dim=D))
-    tok.save_pretrained(tmp_path / "t")
-    path = tmp_path / "t" / "config.json"
-    meta = json.loads(path.read_text())
-    assert meta["config"]["kind"] == "baat"
-    for field in ("kind", "num_bins", *FAST_ONLY_FIELDS, *ADDED_LATER):  # a config.json written before these fields existed
-        del meta["config"][field]
-    path.write_text(json.dumps(meta))
-    again = ActionTokenizer.from_pretrained(tmp_path / "t")
-    assert isinstance(again, BAATTokenizer) and again.fingerprint() == tok.fingerprint()
-    # ... and the fingerprint is the one computed before `kind` existed (offline label caches stay valid).
-    h = hashlib.sha256(json.dumps(meta["config"], sort_keys=True, default=list).encode())
+    h = hashlib.sha256(json.dumps(tok.config.to_dict(), sort_keys=True, default=list).encode())
     for name, tensor in sorted(tok.state_dict().items()):
         h.update(name.encode())
         h.update(tensor.contiguous().numpy().tobytes())
-    assert again.fingerprint() == h.hexdigest()[:16]
+    assert tok.fingerprint() == h.hexdigest()[:16]
+
+
+def test_artifact_of_another_config_layout_is_refused_naming_the_fields(tmp_path):
+    """A config.json written by another version (here: fields since removed, and fields it did not have yet)
+    is refused, naming the file and each unknown and missing field, by the loader and by the config reader."""
+    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=D))
+    tok.save_pretrained(tmp_path / "t")
+    config = tok.config.to_dict()
+    for removed in ("history_noise", "displacement_weight", "displacement_dims"):
+        config[removed] = None
+    for added_since in ("kind", "rec_loss"):
+        del config[added_since]
+    path = tmp_path / "t" / "config.json"
+    path.write_text(json.dumps({"type": "baat_tokenizer", "format_version": 1, "config": config}, indent=2))
+    message = re.escape(f"{path} was written by another version of BAATTokenizerConfig: unknown fields "
+                        "['displacement_dims', 'displacement_weight', 'history_noise'], "
+                        "missing fields ['kind', 'rec_loss']")
+    with pytest.raises(ValueError, match=message):
+        ActionTokenizer.from_pretrained(tmp_path / "t")
+    with pytest.raises(ValueError, match=message):
+        read_tokenizer_config(str(tmp_path / "t"))
+    # Missing fields alone are refused too (they are not filled in with today's defaults).
+    config = tok.config.to_dict()
+    del config["rec_loss"]
+    path.write_text(json.dumps({"type": "baat_tokenizer", "format_version": 1, "config": config}, indent=2))
+    with pytest.raises(ValueError, match=re.escape("unknown fields [], missing fields ['rec_loss']")):
+        ActionTokenizer.from_pretrained(tmp_path / "t")
 
 
 # ---------------------------------------------------------------- bad input
@@ -261,7 +277,7 @@ def test_policy_fits_bins_from_dataset_stats_and_trains_from_the_first_step(tiny
     assert not cfg.trains_tokenizer and cfg.get_scheduler_preset().tokenizer_steps == 0
     policy, pre, post, ds = build(tiny_dataset, cfg)
     assert isinstance(policy.tokenizer, BinTokenizer)
-    assert policy.ar.levels == (32,) * D and policy.ar.num_slots == H
+    assert policy.model.ar.levels == (32,) * D and policy.model.ar.num_slots == H
     stats = LeRobotDatasetMetadata(tiny_dataset[0], root=tiny_dataset[1]).stats["action"]
     lo, hi = (torch.as_tensor(stats[k], dtype=torch.float32) for k in ("q01", "q99"))
     torch.testing.assert_close(policy.tokenizer.action_loc - policy.tokenizer.action_scale, lo, rtol=0, atol=1e-5)
@@ -272,7 +288,7 @@ def test_policy_fits_bins_from_dataset_stats_and_trains_from_the_first_step(tiny
     assert out["stage"] == 2 and np.isfinite(out["ar_loss"])
     assert policy.labeler.num_lookups >= 5 and policy.labeler.num_encoded <= 1  # the table after the first step
     batch = pre(next(it))
-    assert torch.equal(batch["action.baat_labels"], policy.tokenizer.encode(batch["action"][:, 1:]))
+    assert torch.equal(policy.labeler.labels(batch["action"][:, 1:], batch["index"]), policy.tokenizer.encode(batch["action"][:, 1:]))
     policy.eval()
     policy.reset()
     obs = {"observation.state": torch.randn(2, 4), "observation.environment_state": torch.randn(2, 6), "task": ["a", "b"]}
@@ -350,41 +366,16 @@ def test_tokenizer_path_of_a_bin_artifact_decides_the_kind(fitted, tmp_path):
 
     path = str(fitted[1] / "tokenizer")
     cfg = BAATConfig(tokenizer_path=path, n_action_steps=6)  # the nested config is the default baat one
+    assert cfg.tokenizer.kind == "baat"  # construction reads nothing; first use does
+    cfg.resolve_tokenizer()
     assert cfg.tokenizer.kind == "bin" and cfg.tokenizer.num_bins == 64 and not cfg.trains_tokenizer
     assert BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin", num_bins=64), tokenizer_path=path,
-                      n_action_steps=6).tokenizer.horizon == H
+                      n_action_steps=6).resolve_tokenizer().horizon == H
     with pytest.raises(ValueError, match="tokenizer.num_bins: given 32, tokenizer has 64"):
-        BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin", num_bins=32), tokenizer_path=path, n_action_steps=6)
+        BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin", num_bins=32), tokenizer_path=path,
+                   n_action_steps=6).resolve_tokenizer()
     baat_dir = tmp_path / "baat"
     BAATTokenizer(tiny_tokenizer_config(action_dim=D)).save_pretrained(baat_dir)
     with pytest.raises(ValueError, match="tokenizer.kind: given 'bin', tokenizer has 'baat'"):
-        BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin"), tokenizer_path=str(baat_dir), n_action_steps=6)
-
-
-def test_expected_coords_are_the_mean_bin_centre_and_fast_has_none():
-    from lerobot_baat.tokenizer.base import make_tokenizer
-
-    tok = make_tokenizer(BAATTokenizerConfig(kind="bin", horizon=4, action_dim=2, num_bins=8))
-    labels = torch.tensor([[[0, 7], [3, 4], [5, 5], [1, 6]]])  # (1, H=4, D=2)
-    one_hot = torch.nn.functional.one_hot(labels, 8).float()
-    torch.testing.assert_close(tok.expected_coords(one_hot), tok.labels_to_coords(labels), rtol=0, atol=0)
-    half = (one_hot + torch.nn.functional.one_hot(labels.clamp(max=6) + 1, 8).float()) / 2  # p = 1/2 on k and k + 1
-    mid = (tok.labels_to_coords(labels) + tok.labels_to_coords(labels.clamp(max=6) + 1)) / 2
-    torch.testing.assert_close(tok.expected_coords(half), mid)
-    with pytest.raises(ValueError, match=r"probs must have shape \(B, L=4, M=2, K>=8\), got \(1, 4, 2, 5\)"):
-        tok.expected_coords(one_hot[..., :5])
-    fast = make_tokenizer(BAATTokenizerConfig(kind="fast", horizon=4, action_dim=2))
-    with pytest.raises(ValueError, match="tokenizer kind 'fast': its labels are not ordered values"):
-        fast.expected_coords(one_hot)
-
-
-def test_bin_decoding_with_autograd_gives_the_same_chunk_and_a_gradient():
-    """`decode_coords_differentiable` (the policy's action-space loss) is `decode_coords` with autograd: the
-    same raw chunk, and d chunk / d centre is the normalization's scale."""
-    tok = ranged_tokenizer()
-    z = torch.rand(2, tok.config.num_slots, tok.config.num_factors) * 2 - 1
-    z.requires_grad_(True)
-    out = tok.decode_coords_differentiable(z)
-    torch.testing.assert_close(out, tok.decode_coords(z.detach()), rtol=0, atol=0)
-    out.sum().backward()
-    torch.testing.assert_close(z.grad, tok.action_scale.expand_as(z).float(), rtol=0, atol=0)
+        BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin"), tokenizer_path=str(baat_dir),
+                   n_action_steps=6).resolve_tokenizer()

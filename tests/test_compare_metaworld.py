@@ -62,11 +62,10 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     assert len(trains) == 10 and len(evals) == 18 and len(tokenizers) == 4
     for c in trains:
         assert {"--steps=7", "--batch_size=5", "--policy.device=cpu", "--policy.push_to_hub=false"} <= set(c)
-    # BAAT's and ACT's trained rows both run the paper's 16 of 20 (the MetaWorld CPU preset replans every step: the
-    # harness's own flag sets the baat row's schedule, baat_exec1 is every step)
-    for method in ("baat", "baat_noalign", "act"):
+    # BAAT's trained rows run their policy preset as it is, its schedule included; ACT's recipe executes 16 of 20.
+    for method, schedule in (("baat", []), ("baat_noalign", []), ("act", ["--policy.n_action_steps=16"])):
         rows = [c for c in trains if any(a.startswith(f"--job_name={method}_s") for a in c)]
-        assert len(rows) == 2 and all("--policy.n_action_steps=16" in c for c in rows)
+        assert len(rows) == 2 and all([a for a in c if "n_action_steps" in a] == schedule for c in rows)
     for c in evals:
         assert {"--seed=500", "--eval.n_episodes=3", "--env.type=metaworld_state", "--env.task=reach-v3"} <= set(c)
     # After each evaluation, the latency of the very checkpoint it evaluated (batch 1, one thread).
@@ -117,23 +116,6 @@ def test_dry_run_writes_the_same_harness_for_every_method(compare, demos, tmp_pa
     assert "--policy.optimizer_lr=0.01" in mlp
 
 
-def test_beta1_rows_change_only_the_loss_transition(compare, demos, tmp_path):
-    """baat_beta1 (opt-in) is baat's recipe with --tokenizer.smooth_l1_beta=1.0 and nothing else."""
-    out = tmp_path / "beta"
-    assert compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,baat_beta1,baat_beta1_noalign")) == 0
-    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
-    tok = {m: next(c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer") and f"/{m}/" in " ".join(c))
-           for m in ("baat", "baat_beta1", "baat_beta1_noalign")}
-
-    def flags(c, m):
-        return {a.replace(f"/{m}/", "/M/") for a in c}
-
-    assert flags(tok["baat_beta1"], "baat_beta1") ^ flags(tok["baat"], "baat") == {"--tokenizer.smooth_l1_beta=1.0"}
-    assert flags(tok["baat_beta1_noalign"], "baat_beta1_noalign") ^ flags(tok["baat_beta1"], "baat_beta1") == {
-        "--tokenizer.align_weight=0.0", "--tokenizer.align_weight=0.1"}
-    assert "baat_beta1" not in compare.settings.DEFAULT_METHODS
-
-
 def test_kind_names_are_the_ar_policy_on_that_kind(compare, demos, tmp_path):
     """`--methods bin,fast,oat,baat` (the paper's row names) runs baat_bin / baat_fast / baat_oat; naming a method
     twice through an alias is refused, naming the flag."""
@@ -144,65 +126,6 @@ def test_kind_names_are_the_ar_policy_on_that_kind(compare, demos, tmp_path):
     with pytest.raises(ValueError, match="--methods: a method is named twice"):
         resolve("bin,baat_bin")
     assert not (tmp_path / "o").exists()
-
-
-def test_nested_row_changes_only_the_nested_dropout(compare, demos, tmp_path):
-    """baat_nested (opt-in) is baat's recipe with --tokenizer.nested_dropout=uniform and nothing else."""
-    out = tmp_path / "nested"
-    assert compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,baat_nested")) == 0
-    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
-
-    def flags(m, tool):
-        c = next(c for c in cmds if c[0].endswith(tool) and f"/{m}/" in " ".join(c))
-        return {a.replace(f"/{m}/", "/M/").replace(f"--job_name={m}_", "--job_name=M_") for a in c}
-
-    assert flags("baat_nested", "lerobot-baat-train-tokenizer") ^ flags("baat", "lerobot-baat-train-tokenizer") == {
-        "--tokenizer.nested_dropout=uniform"}
-    assert flags("baat_nested", "lerobot-train") == flags("baat", "lerobot-train")
-    assert "baat_nested" not in compare.settings.DEFAULT_METHODS
-
-
-@pytest.mark.parametrize("method, flag", [("baat_hlgauss", "--policy.ordinal_target_std=0.75"),
-                                          ("baat_deep", "--policy.n_layers=4"),
-                                          ("baat_ema", "--policy.ema_decay=0.998"),
-                                          ("baat_actloss", "--policy.action_loss_weight=1.0 --policy.decoding=expected")])
-def test_policy_stage_rows_change_only_their_flag_and_reuse_baats_tokenizer(compare, demos, tmp_path, method, flag):
-    """baat_hlgauss / baat_deep / baat_ema / baat_actloss (opt-in) train baat's policy with its flags changed (soft
-    targets / 4 AR layers / a weight average / the action-space loss and expected decoding) and nothing else, on --baat-tokenizer when given (no tokenizer stage of their own)."""
-    tok = tmp_path / "tok"
-    tok.mkdir()
-    (tok / "config.json").write_text("{}")
-    out = tmp_path / "hl"
-    assert compare.main(args_for(demos, out, "--dry-run", "--methods", f"baat,{method}", "--baat-tokenizer", str(tok))) == 0
-    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
-    assert not [c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer")]
-
-    def train(m):
-        c = next(c for c in cmds if c[0].endswith("lerobot-train") and f"/{m}/" in " ".join(c))
-        return {a.replace(f"/{m}/", "/M/").replace(f"--job_name={m}_", "--job_name=M_") for a in c}
-
-    assert train(method) ^ train("baat") == set(flag.split())
-    assert f"--policy.tokenizer_path={tok.resolve()}" in train(method)
-    assert method not in compare.settings.DEFAULT_METHODS
-    # baat's replay stage measures the shared tokenizer; the variant does not replay it again ...
-    replays = [n for n in (out / "commands.txt").read_text().splitlines() if n.endswith(" replay (dry run)")]
-    assert [n.split(" seed ")[0] for n in replays] == ["# baat"]
-    # ... unless baat is not in the invocation.
-    alone = tmp_path / "hl_alone"
-    assert compare.main(args_for(demos, alone, "--dry-run", "--methods", method, "--baat-tokenizer", str(tok))) == 0
-    assert f"# {method} seed 1000 replay (dry run)" in (alone / "commands.txt").read_text().splitlines()
-    # The report gives the variant baat's replay numbers of the same seed.
-    s = compare.resolve_settings(compare.build_parser().parse_args(
-        args_for(demos, tmp_path / "hl_s", "--methods", f"baat,{method}", "--baat-tokenizer", str(tok))))
-    per_task = {"a": {"success_rate": 0.5, "n_episodes": 2, "successes": [True, False]}}
-    base = {"per_task": per_task, "mean_success": 0.5, "train_wall_s": 1.0, "eval_wall_s": 1.0, "policy_train_cpu_s": 1.0}
-    pipelines = [compare.Pipeline("baat", 1, None, result={**base, "replay_success_rate": 0.6, "replay_episodes": 9,
-                                                          "replay_ground_truth_success_rate": 1.0,
-                                                          "replay_success_rate_tail": 0.8}),
-                 compare.Pipeline(method, 1, None, result=dict(base))]
-    methods = compare.report.summarize(s, pipelines)
-    assert (methods[method]["replay_success_rate"], methods[method]["replay_success_rate_tail"]) == (0.6, 0.8)
-    assert pipelines[1].result["replay_episodes"] == 9
 
 
 # ------------------------------------------------------------------ scripts/sweep_lr_metaworld.py
@@ -266,10 +189,41 @@ def test_schedule_rows_need_their_base_method(compare, demos, tmp_path):
     """A schedule row evaluates its base method's checkpoint: without the base in --methods it is refused, naming
     both, before anything is written."""
     out = tmp_path / "alone"
-    with pytest.raises(ValueError, match="--methods: act_te evaluates act's checkpoint .EVAL_ROWS., so expected act in "
-                                         "--methods too, got 'baat,act_te'"):
+    with pytest.raises(ValueError, match="--methods: act_te evaluates act's checkpoint .a schedule row., so expected act "
+                                         "in --methods too, got 'baat,act_te'"):
         compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,act_te"))
     assert not out.exists()
+
+
+def test_baat_runs_its_preset_and_the_schedule_rows_name_what_they_evaluate(compare, demos, aloha_demos, tmp_path):
+    """`baat` is the policy preset as it is: the MetaWorld cpu preset replans every step (n_action_steps 1), so
+    there the paper's 16 of 20 is the baat_exec16 row and baat_exec1 would repeat baat's row: it is left out of the
+    default --methods and refused by name; on ALOHA (16 of 20) the other way round."""
+    def resolve(args):
+        return compare.resolve_settings(compare.build_parser().parse_args(args))
+
+    metaworld = resolve(args_for(demos, tmp_path / "a", "--preset", "cpu"))
+    aloha = resolve(aloha_args(aloha_demos, tmp_path / "b", "--preset", "cpu"))
+    schedules = ["baat_exec16", "baat_exec8", "baat_exec1", "act_exec8", "act_te"]
+    assert [m for m in metaworld.methods if m in schedules] == ["baat_exec16", "baat_exec8", "act_exec8", "act_te"]
+    assert [m for m in aloha.methods if m in schedules] == ["baat_exec8", "baat_exec1", "act_exec8", "act_te"]
+    with pytest.raises(ValueError, match=r"--methods: baat_exec1 evaluates --policy.n_action_steps=1 on baat's "
+                                         r"checkpoint, which is baat's own schedule \(baat_metaworld_cpu.yaml\)"):
+        resolve(args_for(demos, tmp_path / "c", "--preset", "cpu", "--methods", "baat,baat_exec1"))
+    with pytest.raises(ValueError, match=r"--methods: baat_exec16 evaluates --policy.n_action_steps=16 .*\(baat_aloha_cpu"):
+        resolve(aloha_args(aloha_demos, tmp_path / "d", "--preset", "cpu", "--methods", "baat,baat_exec16"))
+    # ACT's recipe executes 16 of 20: every step (act_exec1) is another schedule.
+    assert resolve(args_for(demos, tmp_path / "e", "--methods", "act,act_exec1")).methods == ["act", "act_exec1"]
+    assert not any((tmp_path / x).exists() for x in "abcde")
+
+
+def test_removed_methods_are_refused(compare, demos, tmp_path):
+    """The rows of experiments that measured no gain are gone (CHANGELOG.md has their numbers)."""
+    for method in ("baat_hlgauss", "baat_ema", "baat_actloss", "baat_deep", "baat_nested", "baat_beta1",
+                   "baat_beta1_noalign"):
+        with pytest.raises(ValueError, match=f"--methods: expected a comma list among .*got 'baat,{method}'"):
+            compare.main(args_for(demos, tmp_path / method, "--dry-run", "--methods", f"baat,{method}"))
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_schedule_rows_run_after_their_base_and_share_its_fate(compare, monkeypatch):

@@ -367,6 +367,59 @@ def test_cosine_schedule_and_ddim_steps():
     assert steps == list(range(99, -1, -1))
 
 
+# T divisible by the number of steps: there diffusers' DDIM step lands on the next "trailing" timestep, as ours
+# does (with a remainder it steps to t - T // N, off its own timestep list, where ours takes the next one).
+DDIM_CASES = [(20, 4), (50, 5), (100, 10), (100, 1), (100, 20), (100, 100)]
+
+
+@pytest.mark.parametrize(("num_train", "num_steps"), DDIM_CASES)
+@pytest.mark.parametrize("with_prefix", [False, True])
+def test_schedule_timesteps_and_every_ddim_step_match_diffusers(num_train, num_steps, with_prefix, monkeypatch):
+    """The hand-written squared-cosine schedule, trailing timesteps and deterministic DDIM update are diffusers'
+    DDIMScheduler's (LeRobot's Diffusion Policy uses it) for x0-prediction without clipping, to 1e-6: from each
+    network input of the decoder's sampler (seeded noise first), DDIMScheduler.step gives the next input, and
+    from the last, the decoded chunk; the real-time-chunking prefix is blended into the clean estimate before
+    each step as the decoder does. The steps are compared on one alpha-bar table (ours, once pinned to
+    diffusers'): diffusers' float32 cumulative product differs from ours (float64, then rounded) by up to
+    ~1e-7, which 1 / sqrt(alpha_bar) amplifies past 1e-6 near pure noise."""
+    diffusers = pytest.importorskip("diffusers")
+    from lerobot_baat.tokenizer.decoder.functional import blend_prefix
+
+    scheduler = diffusers.DDIMScheduler(
+        num_train_timesteps=num_train, beta_schedule="squaredcos_cap_v2", prediction_type="sample",
+        timestep_spacing="trailing", clip_sample=False, set_alpha_to_one=True,
+    )
+    dec = randomize_zero_init(tiny("diffusion", num_train_timesteps=num_train)).eval()
+    torch.testing.assert_close(dec.alpha_bar, scheduler.alphas_cumprod, rtol=0, atol=1e-6)
+    scheduler.set_timesteps(num_steps)
+    assert dec.ddim_timesteps(num_steps) == scheduler.timesteps.tolist()
+    scheduler.alphas_cumprod = dec.alpha_bar.clone()
+
+    _, z_q, history, history_mask = inputs()
+    g = torch.Generator().manual_seed(5)
+    prefix = weights = None
+    if with_prefix:
+        prefix = torch.randn(B, H, D, generator=g)
+        weights = torch.linspace(1.0, 0.0, H).expand(B, H).contiguous()
+    seen = []  # (x, t) of each network call of the decoder's sampler
+    network = dec.predict_clean
+
+    def spy(x, t, *args):
+        seen.append((x.clone(), t.clone()))
+        return network(x, t, *args)
+
+    monkeypatch.setattr(dec, "predict_clean", spy)
+    ours = dec.sample(z_q, history, history_mask, num_steps=num_steps, generator=torch.Generator().manual_seed(7),
+                      prefix=prefix, prefix_weights=weights)
+    assert len(seen) == num_steps
+    next_inputs = [x for x, _ in seen[1:]] + [ours]  # what each step produced
+    with torch.no_grad():
+        for (x, t_ours), t, produced in zip(seen, scheduler.timesteps, next_inputs, strict=True):
+            assert (t_ours == t).all()
+            x0 = blend_prefix(network(x, t_ours, z_q, history, history_mask), prefix, weights)
+            torch.testing.assert_close(produced, scheduler.step(x0, t, x).prev_sample, rtol=0, atol=1e-6)
+
+
 @pytest.mark.parametrize(
     "kind,steps,lr", [("diffusion", 300, 1e-2), ("flow", 300, 1e-2), ("transformer", 150, 3e-3)]
 )

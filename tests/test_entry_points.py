@@ -5,23 +5,22 @@ pyproject.toml's `[project.scripts]` (run as installed next to this interpreter)
 every module of the package that `python -m` can run (a module with a `__main__` guard, a package with a
 `__main__.py` or a guard in its `__init__.py`). LeRobot's own commands are run with our registered types
 selected, and their help must show that type's config class: LeRobot prints usage, and exits 0, even for a
-type it does not know. Two commands run at a time, each in its own process forked from one that has imported
-torch (tests/forking_runner.py: the import is most of a `--help`'s time); every failure is reported.
+type it does not know. Each command is a real process started exactly as a user types it (the installed
+console script, `python scripts/x.py`, `python -m module`), two at a time; every failure is reported.
 """
 
 import ast
-import json
 import os
 import re
 import subprocess
 import sys
 import tomllib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = REPO / "lerobot_baat"
 BIN = Path(sys.executable).parent
-RUNNER = Path(__file__).resolve().parent / "forking_runner.py"
 ENV = {"HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
 TIMEOUT_S = 120  # one `--help`; an import of torch and LeRobot takes seconds
 WORKERS = 2
@@ -36,13 +35,13 @@ LEROBOT_COMMANDS = {
 
 
 def console_scripts() -> list[list[str]]:
-    """The installed `[project.scripts]` files: `python FILE` runs them as their shebang line does."""
+    """The installed `[project.scripts]` files, run as a user runs them (through their shebang line)."""
     scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
     return [[str(BIN / name)] for name in sorted(scripts)]
 
 
 def script_files() -> list[list[str]]:
-    return [[str(path)] for path in sorted((REPO / "scripts").glob("*.py"))]
+    return [[sys.executable, str(path)] for path in sorted((REPO / "scripts").glob("*.py"))]
 
 
 def has_main_guard(path: Path) -> bool:
@@ -69,7 +68,7 @@ def runnable_modules() -> list[str]:
 
 
 def python_modules() -> list[list[str]]:
-    return [["-m", name] for name in runnable_modules()]
+    return [[sys.executable, "-m", name] for name in runnable_modules()]
 
 
 def lerobot_commands() -> list[list[str]]:
@@ -92,29 +91,19 @@ def lerobot_headers() -> list[list[str]]:
             for types in LEROBOT_COMMANDS.values()]
 
 
-def start_help(commands: list[list[str]], cwd: Path) -> subprocess.Popen:
-    """Start `python *argv --help` for each argv, through tests/forking_runner.py, WORKERS at a time."""
-    request = cwd / "request.json"
-    request.write_text(json.dumps({"commands": [[*argv, "--help"] for argv in commands], "cwd": str(cwd),
-                                   "workers": WORKERS, "timeout_s": TIMEOUT_S}))
-    return subprocess.Popen([sys.executable, str(RUNNER), str(request)], env={**os.environ, **ENV},
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def help_results(runner: subprocess.Popen, n: int) -> list[dict]:
-    """The runner's result per command; its own deadline: every command timing out, WORKERS at a time."""
+def run_help(argv: list[str], cwd: Path) -> dict:
+    """`argv --help` in its own process, killed after TIMEOUT_S."""
     try:
-        out, err = runner.communicate(timeout=TIMEOUT_S * n / WORKERS + 60)
-    except subprocess.TimeoutExpired:
-        runner.kill()
-        out, err = runner.communicate()
-    assert runner.returncode == 0, f"{RUNNER.name} failed ({runner.returncode}):\n{err[-3000:]}"
-    return json.loads(out)
+        done = subprocess.run([*argv, "--help"], cwd=cwd, env={**os.environ, **ENV}, capture_output=True,
+                              text=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired as err:
+        return {"timed_out": True, "returncode": None, "stdout": err.stdout or "", "stderr": err.stderr or ""}
+    return {"timed_out": False, "returncode": done.returncode, "stdout": done.stdout, "stderr": done.stderr}
 
 
 def failure(argv: list[str], result: dict, must_print: list[str]) -> str | None:
     """None when it exited 0 printing "usage" and every string of `must_print`; else what went wrong."""
-    shown = " ".join(Path(a).name if a.startswith("/") else a for a in [*argv, "--help"])
+    shown = " ".join(Path(a).name if a.startswith("/") else a for a in [*argv, "--help"] if a != sys.executable)
     if result["timed_out"]:
         return f"{shown}: no exit within {TIMEOUT_S} s"
     missing = [s for s in must_print if s not in result["stdout"]]
@@ -132,7 +121,7 @@ def failure(argv: list[str], result: dict, must_print: list[str]) -> str | None:
 def test_collection_finds_the_known_entry_points():
     """The collectors see what they must: an empty list would make the test below pass vacuously."""
     assert "lerobot-baat-policy-server" in {Path(c[0]).name for c in console_scripts()}
-    assert "compare_metaworld.py" in {Path(c[0]).name for c in script_files()}
+    assert "compare_metaworld.py" in {Path(c[-1]).name for c in script_files()}
     modules = runnable_modules()
     assert {"lerobot_baat.policy.server", "lerobot_baat.benchmark.replay_sr"} <= set(modules), modules
     assert "lerobot_baat.benchmark.compare" in modules, "the compare package's `python -m` entry"
@@ -143,11 +132,9 @@ def test_every_entry_point_prints_its_help(tmp_path):
     not_installed = [Path(argv[0]).name for argv in scripts if not Path(argv[0]).is_file()]
     assert not not_installed, f"not installed next to {sys.executable}: {not_installed} (pip install -e .)"
     commands = scripts + script_files() + python_modules() + lerobot_commands()
-    runner = start_help(commands, tmp_path)
-    try:
-        headers = lerobot_headers()  # imports LeRobot here while the runner works
-    finally:
-        results = help_results(runner, len(commands))
+    with ThreadPoolExecutor(WORKERS) as pool:
+        results = list(pool.map(lambda argv: run_help(argv, tmp_path), commands))
+    headers = lerobot_headers()
     must_print = [[] for _ in range(len(commands) - len(headers))] + headers
     failures = [f for argv, result, must in zip(commands, results, must_print)
                 if (f := failure(argv, result, must)) is not None]

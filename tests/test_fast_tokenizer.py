@@ -12,6 +12,7 @@ acts in raw units, and `lerobot-train` saves and reloads it.
 """
 
 import json
+from pathlib import Path
 
 import draccus
 import numpy as np
@@ -214,7 +215,7 @@ def test_constrained_decoding_only_emits_decodable_sequences(tok10):
     # A policy that prefers single-coefficient tokens: filling H * D values with them needs more slots than
     # the cap, so only a look-ahead over the remaining slots keeps the sequences decodable.
     with torch.no_grad():
-        bias = ar.heads[0].bias
+        bias = ar.head.bias
         bias.fill_(-5.0)
         bias[torch.from_numpy(tok._token_len == 1)] = 5.0
         bias[tok.end_id] = 0.0
@@ -261,14 +262,72 @@ def test_save_load_preserves_labels_decodes_fingerprint_and_records_kind(tok10, 
         BinTokenizer.from_pretrained(tmp_path / "t")
 
 
+def test_push_to_hub_uploads_the_saved_artifact(tok10, tmp_path, monkeypatch):
+    """push_to_hub (LeRobot's HubMixin) uploads one folder holding exactly what save_pretrained writes, the BPE
+    file included; save_pretrained(push_to_hub=True) saves locally and uploads the same. No network: HfApi is faked."""
+    from types import SimpleNamespace
+
+    uploads = []
+
+    class FakeApi:
+        def __init__(self, token=None):
+            pass
+
+        def create_repo(self, repo_id, private=None, exist_ok=False):
+            return SimpleNamespace(repo_id=repo_id)
+
+        def upload_folder(self, repo_id, folder_path, **kwargs):
+            folder = Path(folder_path)
+            uploads.append((repo_id, {p.name: p.read_bytes() for p in folder.iterdir()}))
+            return f"https://hub/{repo_id}/commit"
+
+    monkeypatch.setattr("lerobot.utils.hub.HfApi", FakeApi)
+    assert tok10.push_to_hub("user/fast") == "https://hub/user/fast/commit"
+    tok10.save_pretrained(tmp_path / "t", push_to_hub=True, repo_id="user/fast2")
+    saved = {p.name: p.read_bytes() for p in (tmp_path / "t").iterdir()}
+    assert [repo for repo, _ in uploads] == ["user/fast", "user/fast2"]
+    assert sorted(saved) == sorted(["config.json", "model.safetensors", "normalization.json", "metrics.json", "README.md",
+                                    BPE_NAME])
+    for _, files in uploads:
+        assert files == saved
+
+
+def test_saving_over_an_artifact_replaces_it_whole(tok10, tmp_path):
+    """No file of the previous artifact stays behind (a stale fast_bpe.json beside a bin tokenizer)."""
+    tok10.save_pretrained(tmp_path / "t")
+    ranged = build_tokenizer(BAATTokenizerConfig(kind="bin", horizon=H, num_bins=16), smooth_chunks(50).reshape(-1, D))
+    ranged.save_pretrained(tmp_path / "t")
+    assert BPE_NAME not in {p.name for p in (tmp_path / "t").iterdir()}
+    assert isinstance(ActionTokenizer.from_pretrained(tmp_path / "t"), BinTokenizer)
+    assert not [p for p in tmp_path.iterdir() if p.name != "t"]  # no temp dir left beside it
+
+
+def test_from_pretrained_downloads_a_hub_id_and_reads_a_directory_without_the_hub(tok10, tmp_path, monkeypatch):
+    import huggingface_hub
+
+    tok10.save_pretrained(tmp_path / "t")
+    calls = []
+
+    def fake_snapshot_download(repo_id, **kwargs):
+        calls.append((repo_id, kwargs))
+        return str(tmp_path / "t")
+
+    monkeypatch.setattr(huggingface_hub, "snapshot_download", fake_snapshot_download)
+    assert ActionTokenizer.from_pretrained(tmp_path / "t").fingerprint() == tok10.fingerprint()
+    assert calls == []  # a local directory: no hub call
+    again = ActionTokenizer.from_pretrained("user/fast", revision="v1", local_files_only=True)
+    assert isinstance(again, FastTokenizer) and again.fingerprint() == tok10.fingerprint()
+    ((repo_id, kwargs),) = calls
+    assert repo_id == "user/fast" and kwargs["revision"] == "v1" and kwargs["local_files_only"] is True
+    assert {"*.json", "*.safetensors"} <= set(kwargs["allow_patterns"])
+
+
 def test_fingerprint_covers_the_bpe_and_the_fast_fields(tok10):
     other_data = build_tokenizer(tok10.config, smooth_chunks(1500, seed=3).reshape(-1, D), smooth_chunks(1500, seed=3))
     assert other_data.fingerprint() != tok10.fingerprint()  # another BPE (and range)
     refit = fitted_tokenizer()
     assert refit.fingerprint() == tok10.fingerprint()  # the fit is deterministic
     assert fitted_tokenizer(scale=11.0).fingerprint() != tok10.fingerprint()
-    # A baat tokenizer's identity has none of the fast fields (its fingerprints are unchanged).
-    assert not [k for k in BAATTokenizerConfig(action_dim=D).identity_dict() if k.startswith("fast_")]
 
 
 @pytest.mark.parametrize(
@@ -377,10 +436,10 @@ def test_policy_trains_on_fast_labels_and_acts_in_raw_units(tiny_dataset, fitted
     tok, out = fitted
     path = str(out / "tokenizer")
     cfg = tiny_policy_config(tokenizer=BAATTokenizerConfig(), tokenizer_path=path, tokenizer_steps=0)
-    assert cfg.tokenizer.kind == "fast" and not cfg.trains_tokenizer and cfg.constrained_decoding
+    assert cfg.resolve_tokenizer().kind == "fast" and not cfg.trains_tokenizer and cfg.constrained_decoding
     policy, pre, post, ds = build(tiny_dataset, cfg)
     assert isinstance(policy.tokenizer, FastTokenizer) and policy.tokenizer.fingerprint() == tok.fingerprint()
-    assert policy.ar.levels == (129,) and policy.ar.num_slots == tok.config.fast_max_tokens + 1
+    assert policy.model.ar.levels == (129,) and policy.model.ar.num_slots == tok.config.fast_max_tokens + 1
     optimizer, scheduler = make_optim(policy, 8)
     it = batches(ds, 16)
     first = None
@@ -390,7 +449,7 @@ def test_policy_trains_on_fast_labels_and_acts_in_raw_units(tiny_dataset, fitted
     assert o["stage"] == 2 and np.isfinite(o["ar_loss"]) and o["ar_loss"] < first
     assert policy.labeler.num_lookups >= 7 and policy.labeler.num_encoded <= 1  # the offline table
     batch = pre(next(it))
-    labels = batch["action.baat_labels"]
+    labels = policy.labeler.labels(batch["action"][:, 1:], batch["index"])
     assert torch.equal(labels, policy.tokenizer.encode(batch["action"][:, 1:]))
     # The policy's loss skips the padding after the first END: other padding, same loss.
     policy.eval()

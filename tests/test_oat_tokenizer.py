@@ -3,8 +3,8 @@
 Exact claims: with causal register attention the encoder output of slot l does not depend on the queries
 of slots > l (and does with BAAT's bidirectional attention); a slot past the decoded prefix k does not
 change the decoded chunk; training samples k over 1..L; the MSE option is the loss that is returned;
-the artifact records `kind: oat` and reloads with the same labels and fingerprint; BAAT's fingerprint
-does not hash the new fields at their defaults. Measured claim (a tiny tokenizer on smooth
+the artifact records `kind: oat` and reloads with the same labels and fingerprint; the fingerprint
+hashes every config field (the ordered-tokenization options among them). Measured claim (a tiny tokenizer on smooth
 chunks, 300 steps): with nested dropout the prefix error does not increase with k (5 percent slack) and
 the 1-slot prefix is at least 2x better than without nested dropout. Then `lerobot-baat-train-tokenizer --tokenizer.kind=oat`, the AR
 policy on oat labels (`lerobot-train --policy.tokenizer_path`, select_action) and the harness row.
@@ -239,16 +239,17 @@ def test_save_load_records_kind_and_keeps_labels_and_fingerprint(tmp_path):
     assert "OAT action tokenizer" in (tmp_path / "t" / "README.md").read_text()
 
 
-def test_baat_fingerprint_does_not_hash_the_new_fields_at_their_defaults():
+def test_fingerprint_hashes_every_config_field():
+    """The same weights under a config that differs in one field (kind's options included) are another tokenizer."""
+    import copy
+    import dataclasses
+
     torch.manual_seed(0)
     baat = BAATTokenizer(BAATTokenizerConfig(action_dim=D, **TINY))
-    ident = baat.config.identity_dict()
-    assert not {"kind", "register_attention", "nested_dropout", "rec_loss"} & set(ident)
-    for change in ({"rec_loss": "mse"}, {"register_attention": "causal"}, {"nested_dropout": "uniform"}):
-        other = BAATTokenizerConfig(action_dim=D, **TINY, **change)
-        assert set(other.identity_dict()) - set(ident) == set(change)  # hashed once set
-    # The oat kind hashes its kind: same weights under kind baat would give another fingerprint.
-    assert oat_config().identity_dict()["kind"] == "oat"
+    for change in ({"rec_loss": "mse"}, {"register_attention": "causal"}, {"smooth_l1_beta": 1.0}, {"num_bins": 8}):
+        other = copy.deepcopy(baat)
+        other.config = dataclasses.replace(baat.config, **change)
+        assert other.fingerprint() != baat.fingerprint(), change
 
 
 # ---------------------------------------------------------------- training CLI and the AR policy
@@ -279,7 +280,7 @@ def test_policy_trains_an_oat_tokenizer_then_the_ar_and_acts(tiny_dataset):
     cfg = tiny_policy_config(tokenizer=BAATTokenizerConfig(kind="oat", **TINY), tokenizer_steps=3)
     assert cfg.trains_tokenizer
     policy, pre, post, ds = build(tiny_dataset, cfg)
-    assert isinstance(policy.tokenizer, OATTokenizer) and policy.ar.num_slots == L
+    assert isinstance(policy.tokenizer, OATTokenizer) and policy.model.ar.num_slots == L
     optimizer, scheduler = make_optim(policy, 6)
     out = train_steps(policy, pre, optimizer, scheduler, batches(ds, 16), 6)
     assert out["stage"] == 2 and np.isfinite(out["ar_loss"])

@@ -1,7 +1,9 @@
-"""The `baat` policy inside LeRobot's factories: contracts, stages, history, save/load and bad input."""
+"""The `baat` policy inside LeRobot's factories: contracts, stages, history, save/load, bad input and its
+pinned decisions."""
 
 import copy
 import re
+from pathlib import Path
 
 import pytest
 import torch
@@ -10,7 +12,7 @@ from policy_testing import batches, build, make_optim, tiny_policy_config, train
 
 import lerobot_baat  # noqa: F401  (registers "baat")
 from lerobot_baat.policy.modeling_baat import BAATPolicy
-from lerobot_baat.policy.processor_baat import LABELS_KEY
+from lerobot_baat.policy.token_cache import LABELS_KEY
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 
 
@@ -36,7 +38,6 @@ def test_registration_and_processor_names(tiny_dataset):
     pre_names = [getattr(s, "_registry_name", None) for s in pre.steps]
     assert pre_names == [
         "rename_observations_processor", "to_batch_processor", "device_processor", "normalizer_processor",
-        "baat_action_tokenizer",
     ]
     assert [getattr(s, "_registry_name", None) for s in post.steps] == ["unnormalizer_processor", "device_processor"]
 
@@ -57,11 +58,11 @@ def test_stage_switch_freezes_tokenizer_and_spares_policy(tiny_dataset):
     policy, pre, _, ds = build(tiny_dataset, cfg)
     optimizer, scheduler = make_optim(policy, total_steps=12)
     it = batches(ds, 16)
-    ar_before = copy.deepcopy(policy.ar.state_dict())
+    ar_before = copy.deepcopy(policy.model.ar.state_dict())
     tok_before = copy.deepcopy(policy.tokenizer.state_dict())
     out = train_steps(policy, pre, optimizer, scheduler, it, 6)
     assert out["stage"] == 1 and "rec_loss" in out
-    for k, v in policy.ar.state_dict().items():  # no decay, no update of the policy in stage 1
+    for k, v in policy.model.ar.state_dict().items():  # no decay, no update of the policy in stage 1
         assert torch.equal(v, ar_before[k]), k
     assert any(not torch.equal(v, tok_before[k]) for k, v in policy.tokenizer.state_dict().items())
     tok_frozen = copy.deepcopy(policy.tokenizer.state_dict())
@@ -69,12 +70,12 @@ def test_stage_switch_freezes_tokenizer_and_spares_policy(tiny_dataset):
     assert out["stage"] == 2 and "acc_f0" in out
     for k, v in policy.tokenizer.state_dict().items():  # bit-identical while stage 2 trains
         assert torch.equal(v, tok_frozen[k]), k
-    assert any(not torch.equal(v, ar_before[k]) for k, v in policy.ar.state_dict().items())
+    assert any(not torch.equal(v, ar_before[k]) for k, v in policy.model.ar.state_dict().items())
     assert int(policy.train_step) == 12
-    # Stage 2 batches carry labels from the offline table, put there by the processor step.
+    # Stage 2 took its labels from the offline table, by each sample's index.
+    assert policy.labeler.num_lookups == 6 and policy.labeler.num_encoded == 0 and policy.labeler.cache is not None
     batch = pre(next(it))
-    assert batch[LABELS_KEY].shape == (16, 4, 4)
-    assert policy.labeler.num_lookups > 0 and policy.labeler.cache is not None
+    assert policy.labeler.cache.lookup(batch["index"]).shape == (16, 4, 4)
 
 
 def test_tokenizer_steps_must_be_below_steps():
@@ -113,7 +114,7 @@ def test_raw_chunk_round_trip_through_processors(scaled_dataset):
         "index": torch.tensor(idx), **{k: torch.stack([s[k] for s in samples]) for k in obs_keys},
     })
     assert torch.equal(batch["action"], raw)  # ACTION stays raw: IDENTITY in the normalizer
-    labels = batch[LABELS_KEY]  # put there by the baat_action_tokenizer step (offline table)
+    labels = policy.labeler.labels(batch["action"][:, 1:], batch["index"])  # the offline table's
     assert torch.equal(labels, policy.tokenizer.encode(raw[:, 1:]))
     decoded = post(policy.tokenizer.decode(labels, batch["action"][:, 0]))
     chunk = raw[:, 1:]
@@ -190,7 +191,9 @@ def test_tokenizer_path_overfits_one_batch_with_labels_in_range(tiny_dataset, sa
     from lerobot_baat.policy.configuration_baat import BAATConfig
 
     cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
-    assert cfg.tokenizer.horizon == 8  # adopted from the saved tokenizer before the dataset is built
+    assert cfg.tokenizer.horizon == 20  # nothing is read at construction
+    assert cfg.action_delta_indices == list(range(-1, 8))  # the saved tokenizer's H, read before the dataset is built
+    assert cfg.tokenizer.horizon == 8 and cfg.tokenizer.num_slots == 4  # and recorded for config.json
     policy, pre, _, ds = build(tiny_dataset, cfg)
     assert not any(p.requires_grad for p in policy.tokenizer.parameters())
     batch = pre(next(batches(ds, 8)))
@@ -202,83 +205,45 @@ def test_tokenizer_path_overfits_one_batch_with_labels_in_range(tiny_dataset, sa
         assert labels[..., m].min() >= 0 and labels[..., m].max() < k
 
 
-def test_ordinal_target_std_trains_soft_distributions_around_the_right_level(tiny_dataset, saved_tokenizer):
-    """policy.ordinal_target_std reaches the loss: overfitting one batch with HL-Gauss targets (std 0.75 levels)
-    keeps the argmax on the true level but leaves about half the mass beside it, where one-hot targets
-    (std 0) put nearly all of it there. FAST's BPE ids are not ordered, so the option is refused for them."""
-    from lerobot_baat.policy.configuration_baat import BAATConfig
-    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
-
-    def p_true_after_overfitting(std):
-        torch.manual_seed(0)
-        cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, ordinal_target_std=std)
-        policy, pre, _, ds = build(tiny_dataset, cfg)
-        batch = pre(next(batches(ds, 8)))
-        out = overfit_one_batch(policy, batch)
-        assert min(out[f"acc_f{m}"] for m in range(4)) > 0.95, out
-        with torch.no_grad():
-            labels = batch[LABELS_KEY] if LABELS_KEY in batch else policy.labeler.labels(batch["action"][:, 1:], batch.get("index"))
-            logits = policy.ar(policy._encode_observation(batch), labels)
-            return torch.stack([lg.softmax(-1).gather(-1, labels[..., m : m + 1]).mean()
-                                for m, lg in enumerate(logits)]).mean().item()
-
-    assert p_true_after_overfitting(0.0) > 0.9
-    assert 0.35 < p_true_after_overfitting(0.75) < 0.7
-    with pytest.raises(ValueError, match="ordinal_target_std > 0 needs a tokenizer kind with ordered labels"):
-        BAATConfig(ordinal_target_std=0.5, tokenizer=BAATTokenizerConfig(kind="fast"))
-
-
-def test_ema_decay_averages_stage_two_weights_acts_with_them_and_saves_them(tiny_dataset, tmp_path):
-    """policy.ema_decay = 0.75: the average follows avg <- 0.75 avg + 0.25 w over the stage-2 steps only (the
-    first copies w; stage-1 steps leave it untouched); in eval mode the labels' probabilities are those of a
-    policy holding the averaged weights, not the raw ones; training uses the raw ones; a reload from disk holds
-    the same average and acts identically."""
-    torch.manual_seed(0)
-    policy, pre, _, ds = build(tiny_dataset, tiny_policy_config(tokenizer_steps=2, ema_decay=0.75))
-    optimizer, scheduler = make_optim(policy, total_steps=10)
-    it = batches(ds, 16)
-    train_steps(policy, pre, optimizer, scheduler, it, 2)  # stage 1
-    assert int(policy.ema.n_averaged) == 0
-    raw = policy._policy_network()
-    expected = None
-    for _ in range(4):  # stage 2
-        train_steps(policy, pre, optimizer, scheduler, it, 1)
-        w = {k: v.clone() for k, v in raw.named_parameters()}
-        expected = w if expected is None else {k: 0.75 * expected[k] + 0.25 * w[k] for k in w}
-    assert int(policy.ema.n_averaged) == 4
-    averaged = dict(policy.ema.module.named_parameters())
-    for k, v in expected.items():
-        torch.testing.assert_close(averaged[k], v, rtol=0, atol=1e-6, msg=k)
-    assert max((averaged[k] - v).abs().max().item() for k, v in raw.named_parameters()) > 1e-3
-
-    def probs(p):
-        p.eval()
-        return p.predict_labels(obs_batch(4), return_probs=True)[1]
-
-    holding_average = copy.deepcopy(policy)
-    holding_average.ema = None
-    holding_average._policy_network().load_state_dict(policy.ema.module.state_dict())
-    holding_raw = copy.deepcopy(policy)
-    holding_raw.ema = None
-    torch.testing.assert_close(probs(policy), probs(holding_average), rtol=0, atol=1e-6)
-    assert (probs(policy) - probs(holding_raw)).abs().max() > 1e-3
-    policy.train()
-    assert policy._acting_network()["ar"] is policy.ar  # training (and its loss) uses the raw weights
-
-    policy.save_pretrained(tmp_path / "ckpt")
-    again = BAATPolicy.from_pretrained(tmp_path / "ckpt")
-    assert int(again.ema.n_averaged) == 4
-    torch.testing.assert_close(probs(again), probs(policy), rtol=0, atol=0)
-    with pytest.raises(ValueError, match=r"ema_decay must be in \[0, 1\) \(0 = off\), got 1.0"):
-        tiny_policy_config(ema_decay=1.0)
-
-
 def test_tokenizer_path_conflicts_and_bad_paths(tiny_dataset, saved_tokenizer, tmp_path):
+    """Conflicting nested fields and a missing tokenizer are errors where the tokenizer is first needed."""
+    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=tiny_tokenizer_config(horizon=12))
     with pytest.raises(ValueError, match="tokenizer.horizon: given 12, tokenizer has 8"):
-        tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=tiny_tokenizer_config(horizon=12))
-    cfg = tiny_policy_config(tokenizer_path=str(tmp_path / "nowhere"))
-    with pytest.raises(FileNotFoundError, match="Cannot read a BAAT tokenizer"):
-        build(tiny_dataset, cfg)
+        cfg.action_delta_indices
+    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=tiny_tokenizer_config(), n_action_steps=9)
+    with pytest.raises(ValueError, match=r"n_action_steps must be in \[1, tokenizer.horizon=8\], got 9"):
+        cfg.chunk_size
+    nowhere = str(tmp_path / "nowhere")
+    with pytest.raises(FileNotFoundError, match=rf"BAATConfig.tokenizer_path='{re.escape(nowhere)}': no BAAT tokenizer config.json"):
+        build(tiny_dataset, tiny_policy_config(tokenizer_path=nowhere))
+
+
+def test_config_construction_reads_nothing(monkeypatch, tmp_path):
+    """Building a config with a tokenizer_path that does not exist reads no file and no hub, also through
+    config.json (draccus): the readers are made to fail. The tokenizer is read where it is first needed, and
+    a missing one is an error naming the field, the path and the file."""
+    import huggingface_hub
+    from lerobot.configs import PreTrainedConfig
+
+    from lerobot_baat.tokenizer import base
+
+    def no_reading(*args, **kwargs):
+        raise AssertionError(f"read at construction: {args} {kwargs}")
+
+    monkeypatch.setattr(base, "read_tokenizer_config", no_reading)
+    monkeypatch.setattr(base.ActionTokenizer, "from_pretrained", classmethod(no_reading))
+    monkeypatch.setattr(huggingface_hub, "hf_hub_download", no_reading)
+    missing = str(tmp_path / "no_tokenizer_here")
+    cfg = tiny_policy_config(tokenizer_path=missing)
+    assert not cfg.trains_tokenizer and cfg.get_scheduler_preset().tokenizer_steps == 0
+    cfg.save_pretrained(tmp_path / "cfg")
+    again = PreTrainedConfig.from_pretrained(tmp_path / "cfg")
+    assert again.tokenizer_path == missing
+    monkeypatch.undo()
+    message = rf"BAATConfig.tokenizer_path='{re.escape(missing)}': no BAAT tokenizer config.json there"
+    for first_use in (lambda c: c.action_delta_indices, lambda c: c.chunk_size, BAATPolicy):
+        with pytest.raises(FileNotFoundError, match=message):
+            first_use(copy.deepcopy(again))
 
 
 def test_tokenizer_action_dim_must_match_dataset(tiny_dataset, tmp_path):
@@ -428,7 +393,7 @@ def test_trained_policy_reloaded_with_processors_acts_identically(trained_checkp
 
     ck = trained_checkpoints
     policy, pre, post, ds = ck["policy"], ck["pre"], ck["post"], ck["ds"]
-    for part in ("tokenizer.", "ar.", "obs_encoder."):  # trained, not at init
+    for part in ("tokenizer.", "model.ar.", "model.obs_encoder."):  # trained, not at init
         assert any(not torch.equal(v, ck["init"][k]) for k, v in policy.state_dict().items() if k.startswith(part))
     torch.manual_seed(1234)  # anything the reload fails to restore gets an init unlike the original's
     loaded = BAATPolicy.from_pretrained(ck["paths"]["stage2"])
@@ -494,8 +459,6 @@ def test_cameras_and_state_only_batches():
     """A camera policy trains and acts (ResNet-18 trunk, random init), and a state-only policy needs no task."""
     from lerobot.configs.types import FeatureType, PolicyFeature
 
-    from lerobot_baat.policy.configuration_baat import BAATConfig
-
     stats = {"action": {"mean": torch.zeros(4), "std": torch.ones(4), "min": -torch.ones(4), "max": torch.ones(4)}}
     cam = tiny_policy_config(
         input_features={
@@ -513,11 +476,10 @@ def test_cameras_and_state_only_batches():
     loss.backward()
     assert out["stage"] == 1 and torch.isfinite(loss)
     assert any(p.grad is not None for p in policy.tokenizer.parameters())
-    assert all(p.grad is None for p in policy.obs_encoder.parameters())
+    assert all(p.grad is None for p in policy.model.obs_encoder.parameters())
     assert policy.select_action({k: v for k, v in batch.items() if not k.startswith("action")}).shape == (2, 4)
-    state_only = BAATConfig(**{**vars(tiny_policy_config()), "use_task": False,
-                               "input_features": {"observation.state": PolicyFeature(FeatureType.STATE, (4,))},
-                               "output_features": {"action": PolicyFeature(FeatureType.ACTION, (4,))}})
+    state_only = tiny_policy_config(use_task=False, input_features={"observation.state": PolicyFeature(FeatureType.STATE, (4,))},
+                                    output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))})
     assert BAATPolicy(state_only, dataset_stats=stats).select_action({"observation.state": torch.randn(3, 4)}).shape == (3, 4)
 
 
@@ -528,7 +490,7 @@ def test_cameras_and_state_only_batches():
         ({"n_action_steps": 9}, r"n_action_steps must be in \[1, tokenizer.horizon=8\], got 9"),
         ({"n_action_steps": 0}, r"n_action_steps must be in \[1, tokenizer.horizon=8\], got 0"),
         ({"tokenizer_steps": 0}, "tokenizer_steps must be >= 1 when no tokenizer_path is given, got 0"),
-        ({"decoding": "beam"}, r"decoding must be one of \['greedy', 'sample', 'expected'\], got 'beam'"),
+        ({"decoding": "expected"}, r"decoding must be one of \['greedy', 'sample'\], got 'expected'"),
         ({"temperature": 0.0}, "temperature must be > 0, got 0.0"),
         ({"top_k": 0}, "top_k must be >= 1 or None, got 0"),
         ({"decoder_inference_steps": 0}, "decoder_inference_steps must be >= 1 or None, got 0"),
@@ -537,7 +499,6 @@ def test_cameras_and_state_only_batches():
         ({"dim_feedforward": 0}, "dim_feedforward must be >= 1, got 0"),
         ({"dropout": 1.0}, r"dropout must be in \[0, 1\), got 1.0"),
         ({"n_obs_steps": 2}, "n_obs_steps must be 1"),
-        ({"ordinal_target_std": -0.5}, r"ordinal_target_std must be >= 0 \(0 = one-hot targets\), got -0.5"),
     ],
 )
 def test_config_validation_errors(overrides, message):
@@ -661,107 +622,96 @@ def test_batch_size_cannot_change_inside_an_episode(tiny_dataset, saved_tokenize
         policy.select_action(obs_batch(1))
 
 
-def test_expected_decoding_feeds_the_decoder_the_mean_coordinates(tiny_dataset, saved_tokenizer):
-    from lerobot_baat.policy.configuration_baat import BAATConfig
-    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+# ---------------------------------------------------------------- stage 1 with the tokenizer's continuity losses
+def test_stage_one_trains_the_overlap_and_boundary_losses(tiny_dataset):
+    """With tokenizer.overlap_weight > 0 the action window also covers the chunk S = overlap_shift steps later
+    (action_delta_indices -1..S+H-1), stage 1 hands that chunk and its padding to the tokenizer, and both
+    continuity terms are in stage 1's loss and log: on the same batch and seed, the loss with both weights at 1
+    exceeds the loss with both at 0 by exactly boundary_loss + overlap_loss. The shifted chunk is the dataset's
+    chunk S frames later."""
+    import dataclasses
 
-    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
-    policy, *_ = build(tiny_dataset, cfg)
-    policy.eval()
-    obs, history = obs_batch(3), torch.randn(3, 4)
-    greedy = policy.predict_action_chunk(obs, history=history)
-    _, probs = policy.predict_labels(obs, return_probs=True)
-    policy.config.decoding = "expected"
-    chunk = policy.predict_action_chunk(obs, history=history)
-    expected = policy.tokenizer.decode_coords(policy.tokenizer.expected_coords(probs), history,
-                                              num_steps=policy.config.decoder_inference_steps)
-    torch.testing.assert_close(chunk, expected, rtol=0, atol=0)
-    assert not torch.allclose(chunk, greedy)  # an untrained policy's distributions are far from one-hot
-    with pytest.raises(ValueError, match="decoding='expected' needs a tokenizer kind with ordered labels"):
-        BAATConfig(decoding="expected", tokenizer=BAATTokenizerConfig(kind="fast"))
-
-
-def _stage_two_batch(policy, pre, ds, b=8):
-    """A preprocessed stage-2 batch whose last 3 chunk steps are padding in every other row."""
-    batch = pre(next(batches(ds, b)))
-    pad = batch.get("action_is_pad", torch.zeros(batch["action"].shape[:2], dtype=torch.bool)).clone()
-    pad[::2, -3:] = True
-    batch["action_is_pad"] = pad
-    return batch
-
-
-def test_action_loss_adds_the_l1_of_the_decoded_expected_chunk_to_the_cross_entropy(tiny_dataset, saved_tokenizer):
-    """policy.action_loss_weight w: stage 2's loss is the cross-entropy plus w times the mean L1, in the
-    tokenizer's normalized units over the valid steps only, between the demonstrated chunk and the chunk the
-    tokenizer decodes (with the executed history) from the expected coordinates of the teacher-forced label
-    distributions; computed here independently with the public no-grad decoder. w = 0 is eq. (8) alone.
-    FAST's BPE ids have no mean coordinate, and a negative weight is no weight: both refused."""
-    from lerobot_baat.policy.configuration_baat import BAATConfig
-    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
-
-    torch.manual_seed(0)
-    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, action_loss_weight=0.5)
+    h, s = 8, 3
+    cfg = tiny_policy_config(tokenizer=tiny_tokenizer_config(boundary_weight=1.0, overlap_weight=1.0, overlap_shift=s))
+    assert cfg.action_delta_indices == list(range(-1, s + h))
     policy, pre, _, ds = build(tiny_dataset, cfg)
-    batch = _stage_two_batch(policy, pre, ds)
-    policy.eval()  # no dropout anyway; the same numbers in both calls
-    with torch.no_grad():
-        loss, out = policy.forward(batch)
-        per_sample, _ = policy.forward(batch, reduction="none")
-        policy.config.action_loss_weight = 0.0
-        ce, out_ce = policy.forward(batch)
-        ce_per_sample, _ = policy.forward(batch, reduction="none")
-        policy.config.action_loss_weight = 0.5
-        tok = policy.tokenizer
-        history, history_mask, chunk, valid = policy._split_action_window(batch)
-        labels = policy.labeler.labels(chunk, batch.get("index"))
-        logits = policy.ar(policy._encode_observation(batch), labels)
-        probs = torch.stack([torch.nn.functional.pad(lg.softmax(-1), (0, 8 - lg.shape[-1])) for lg in logits], dim=2)
-        decoded = tok.decode_coords(tok.expected_coords(probs), history, history_mask)
-        err = (tok.normalize(decoded) - tok.normalize(chunk)).abs().mean(-1)  # (B, H)
-        want_per_sample = torch.stack([err[i][valid[i]].mean() for i in range(len(err))])  # (B,)
-        want = want_per_sample.mean()
-    assert not valid.all() and valid.any(dim=1).all()
-    assert "action_loss" not in out_ce and abs(out["ar_loss"] - out_ce["ar_loss"]) < 1e-6
-    torch.testing.assert_close(out["action_loss"], want.item(), rtol=1e-5, atol=1e-6)
-    torch.testing.assert_close(loss, ce + 0.5 * want, rtol=1e-5, atol=1e-6)
-    torch.testing.assert_close(per_sample, ce_per_sample + 0.5 * want_per_sample, rtol=1e-5, atol=1e-6)
-    assert want.item() > 0.05  # an untrained policy's decoded chunk is far from the demonstration
-    with pytest.raises(ValueError, match="action_loss_weight > 0 needs a tokenizer kind with ordered labels"):
-        BAATConfig(action_loss_weight=1.0, tokenizer=BAATTokenizerConfig(kind="fast"))
-    with pytest.raises(ValueError, match=r"action_loss_weight must be a finite number >= 0 \(0 = off\), got -0.1"):
-        BAATConfig(action_loss_weight=-0.1)
+    batch = pre(next(batches(ds, 16)))
+    seen = {}
+    compute_loss = policy.tokenizer.compute_loss
 
+    def spy(*args, **kwargs):
+        seen.update(kwargs)
+        return compute_loss(*args, **kwargs)
 
-def test_action_loss_trains_the_policy_through_the_frozen_decoder(tiny_dataset, saved_tokenizer):
-    """Minimizing the action loss alone (AdamW on the policy, one batch, 40 steps) brings the decoded expected
-    chunk from farther than the tokenizer's own reconstruction of the true labels to closer than it: the
-    gradient reaches the AR model through the decoder; the tokenizer's weights stay bit-identical (frozen)."""
-    from lerobot_baat.policy.action_loss import action_space_loss
-    from lerobot_baat.policy.configuration_baat import BAATConfig
-
-    torch.manual_seed(0)
-    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer)
-    policy, pre, _, ds = build(tiny_dataset, cfg)
-    batch = _stage_two_batch(policy, pre, ds)
-    tok_before = copy.deepcopy(policy.tokenizer.state_dict())
-    history, history_mask, chunk, valid = policy._split_action_window(batch)
-    labels = policy.labeler.labels(chunk, batch.get("index"))
-    optimizer = torch.optim.AdamW([*policy.obs_encoder.parameters(), *policy.ar.parameters()], lr=3e-3)
+    policy.tokenizer.compute_loss = spy
     policy.train()
-    losses = []
-    for _ in range(40):
-        logits = policy.ar(policy._encode_observation(batch), labels)
-        loss = action_space_loss(policy.tokenizer, logits, chunk, valid, history, history_mask)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(loss.item())
-    with torch.no_grad():  # the same distance for the tokenizer's own reconstruction (one-hot distributions)
-        own = torch.nn.functional.one_hot(labels, 8).float()  # (B, L, M, K_max)
-        floor = action_space_loss(policy.tokenizer, [(own[:, :, m] * 1e4)[..., :k] for m, k in
-                                  enumerate(cfg.tokenizer.fsq_levels)], chunk, valid, history, history_mask).item()
-    # From above the tokenizer's own reconstruction distance to below it (expected coordinates lie between
-    # the levels, where one-hot labels cannot).
-    assert losses[0] > 1.1 * floor and losses[-1] < floor, (floor, losses)
-    for k, v in policy.tokenizer.state_dict().items():
-        assert torch.equal(v, tok_before[k]), k
+    torch.manual_seed(0)
+    loss_on, out_on = policy.forward(batch)
+    weighted = policy.tokenizer.config
+    policy.tokenizer.config = dataclasses.replace(weighted, boundary_weight=0.0, overlap_weight=0.0)
+    torch.manual_seed(0)
+    loss_off, out_off = policy.forward(batch)
+    policy.tokenizer.config = weighted
+    assert out_on["stage"] == 1 and out_on["overlap_loss"] > 0 and out_on["boundary_loss"] > 0
+    assert "overlap_loss" not in out_off and "boundary_loss" not in out_off
+    torch.testing.assert_close(loss_on - loss_off, torch.tensor(out_on["overlap_loss"] + out_on["boundary_loss"]),
+                               rtol=1e-4, atol=1e-6)
+    # The chunk S frames later, with its own padding past the episode's end.
+    nxt, nxt_valid = seen["next_actions"], seen["next_valid"]
+    assert nxt.shape == (16, h, 4) and nxt_valid.shape == (16, h)
+    episode_end = {int(e): int(ds.meta.episodes["dataset_to_index"][int(e)]) for e in batch["episode_index"].unique()}
+    checked = 0
+    for b, (i, e) in enumerate(zip(batch["index"].tolist(), batch["episode_index"].tolist(), strict=True)):
+        if i + s < episode_end[e]:
+            later = ds[i + s]
+            assert torch.equal(nxt[b], later["action"][1 : 1 + h]), b
+            assert torch.equal(nxt_valid[b], ~later["action_is_pad"][1 : 1 + h]), b
+            checked += 1
+    assert checked > 8 and not nxt_valid.all()
+
+
+# ---------------------------------------------------------------- the pinned decisions
+PINNED = Path(__file__).parent / "artifacts" / "baat_pinned_outputs.safetensors"
+
+
+def pinned_policy():
+    """The tiny policy of tests/artifacts/baat_pinned_outputs.safetensors, with that file's weights, and the file.
+
+    The file holds a tiny state-only policy's weights (random, scaled so that the greedy choices are far from
+    ties: the smallest top-1/top-2 logit margin is 0.009), three observations and a history, and what the code
+    gave on them before the AR decision loop was made faster: the greedy labels, the labels sampled at
+    temperature 1 / top-k 3 with generator seed 0, and the decoded chunks with and without the history (decoder
+    noise from torch.manual_seed(0)). Regenerate it only for an intended change of decisions, from the code
+    before that change, and say so in the changelog; a new parameter layout only renames its weight keys."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from safetensors.torch import load_file
+
+    pinned = load_file(PINNED)
+    cfg = tiny_policy_config(n_layers=2, use_task=False, input_features={
+        "observation.state": PolicyFeature(FeatureType.STATE, (4,)),
+        "observation.environment_state": PolicyFeature(FeatureType.ENV, (6,)),
+    }, output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))})
+    policy = BAATPolicy(cfg)
+    weights = {k.removeprefix("weights."): v.float() if v.is_floating_point() else v for k, v in pinned.items()
+               if k.startswith("weights.")}
+    policy.load_state_dict(weights, strict=True)
+    return policy.eval(), pinned
+
+
+def test_decisions_are_pinned():
+    """Greedy and sampled labels are exactly the pinned ones, for the batch of three and for one environment
+    alone (whose steps take generation's single-row path); the decoded chunks match to float rounding."""
+    policy, pinned = pinned_policy()
+    obs = {k: pinned[f"inputs.{k}"] for k in ("observation.state", "observation.environment_state")}
+    assert torch.equal(policy.predict_labels(obs), pinned["expected.greedy_labels"])
+    for row in range(3):
+        alone = {k: v[row : row + 1] for k, v in obs.items()}
+        assert torch.equal(policy.predict_labels(alone), pinned["expected.greedy_labels"][row : row + 1]), row
+    policy.config.decoding, policy.config.temperature, policy.config.top_k = "sample", 1.0, 3
+    sampled = policy.predict_labels(obs, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(sampled, pinned["expected.sampled_labels"])
+    policy.config.decoding, policy.config.top_k = "greedy", None
+    for history, key in ((pinned["inputs.history"], "expected.chunk"), (None, "expected.chunk_no_history")):
+        torch.manual_seed(0)
+        chunk = policy.predict_action_chunk(obs, history=history)
+        torch.testing.assert_close(chunk, pinned[key], rtol=0, atol=1e-5, msg=key)

@@ -17,7 +17,6 @@ from lerobot_baat.benchmark.envs.metaworld_state import (
 )
 from lerobot_baat.benchmark.metaworld_experts import replay_success
 from lerobot_baat.benchmark.record_metaworld import (
-    SEEDS_FILE,
     HumanLikePerturbation,
     PerturbationConfig,
     RecordMetaworldConfig,
@@ -27,6 +26,7 @@ from lerobot_baat.benchmark.record_metaworld import (
     parse_args,
     record_metaworld,
 )
+from lerobot_baat.benchmark.recording import SEEDS_FILE
 
 TASKS = "reach-v3,window-close-v3"  # two short expert tasks (~50 and ~80 steps)
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from lerobot_baat.tokenizer import soft_dtw
-from lerobot_baat.tokenizer.soft_dtw import pairwise_l2, pairwise_soft_dtw, select_pairs, soft_dtw_divergence
+from lerobot_baat.tokenizer.soft_dtw import COSTS, pairwise_l2, pairwise_soft_dtw, select_pairs, soft_dtw_divergence
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
@@ -169,15 +169,32 @@ def test_pairwise_l2_matches_brute_force():
 # ------------------------------------------------------------------------------------------------
 # select_pairs
 # ------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("cost", ["soft_dtw", "divergence", "l2"])
-def test_select_pairs_order_matches_brute_force(cost):
-    x = torch.randn(9, 5, 2, dtype=torch.float64)
+def reference_costs(x: torch.Tensor, cost: str) -> np.ndarray:
     if cost == "l2":
-        costs = ref_matrix(x, lambda a, b: float(((a - b) ** 2).sum()))
-    else:
-        costs = ref_matrix(x, lambda a, b: ref_soft_dtw(a, b, 0.1))
-        if cost == "divergence":
-            costs = costs - 0.5 * (np.diag(costs)[:, None] + np.diag(costs)[None, :])
+        return ref_matrix(x, lambda a, b: float(((a - b) ** 2).sum()))
+    costs = ref_matrix(x, lambda a, b: ref_soft_dtw(a, b, 0.1))
+    if cost == "divergence":
+        costs = costs - 0.5 * (np.diag(costs)[:, None] + np.diag(costs)[None, :])
+    return costs
+
+
+def amplitude_varied(seed: int = 0) -> torch.Tensor:
+    """(9, 5, 2) sequences at amplitudes e^N(0, 1): the three costs rank their pairs differently on them."""
+    g = torch.Generator().manual_seed(seed)
+    amplitude = torch.randn(9, 1, 1, generator=g, dtype=torch.float64).exp()
+    return torch.randn(9, 5, 2, generator=g, dtype=torch.float64) * amplitude
+
+
+def test_the_three_costs_select_different_pairs_on_the_test_sequences():
+    """Guard for the test below: a cost computed as another one would select other pairs."""
+    x = amplitude_varied()
+    assert len({tuple(ref_select(reference_costs(x, cost), 10)) for cost in COSTS}) == len(COSTS)
+
+
+@pytest.mark.parametrize("cost", COSTS)
+def test_select_pairs_order_matches_brute_force(cost):
+    x = amplitude_varied()
+    costs = reference_costs(x, cost)
     pairs = select_pairs(x, k=10, gamma=0.1, cost=cost)
     assert pairs.shape == (10, 2) and pairs.dtype == torch.long
     assert (pairs[:, 0] < pairs[:, 1]).all()
@@ -188,7 +205,7 @@ def test_select_pairs_order_matches_brute_force(cost):
 
 def test_select_pairs_default_cost_is_raw_soft_dtw():
     x = torch.randn(8, 5, 2, dtype=torch.float64)
-    assert torch.equal(select_pairs(x, 6, 0.1), select_pairs(x, 6, 0.1, cost="soft_dtw"))
+    assert torch.equal(select_pairs(x, 6, 0.1), select_pairs(x, 6, 0.1, cost="raw"))
 
 
 def test_select_pairs_groups_excluded():
@@ -252,6 +269,6 @@ def test_bad_inputs_raise_value_error_naming_the_argument():
         select_pairs(x, 2, 0.1, groups=torch.zeros(4, 1, dtype=torch.long))
     with pytest.raises(ValueError, match=r"groups must have an integer dtype, got dtype=torch.float32"):
         select_pairs(x, 2, 0.1, groups=torch.zeros(4))
-    expected = r"cost must be one of \('soft_dtw', 'divergence', 'l2'\), got cost='dtw'"
+    expected = r"cost must be one of \('raw', 'divergence', 'l2'\), got cost='dtw'"
     with pytest.raises(ValueError, match=expected):
         select_pairs(x, 2, 0.1, cost="dtw")

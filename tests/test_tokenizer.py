@@ -120,34 +120,28 @@ def test_pairs_selected_ahead_train_the_same_weights_as_inline(tiny_dataset, tmp
         assert torch.equal(a, b), k
 
 
-def test_ema_artifact_is_the_weight_average_and_resumes(tiny_dataset, tmp_path):
-    from safetensors.torch import load_file
+def test_cli_trains_the_overlap_loss_on_the_chunk_shift_steps_later(tiny_dataset, tmp_path, monkeypatch, caplog):
+    """overlap_weight > 0: every step's compute_loss gets the chunk overlap_shift steps later (its first H - S
+    steps are this chunk's last ones), and the boundary and overlap terms are logged."""
+    import logging
 
-    decay = 0.9
-    full = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "a", steps=3, save_freq=1, ema_decay=decay))
+    shift, seen = 3, []
+    original = BAATTokenizer.compute_loss
 
-    def raw(step):
-        return load_file(str(tmp_path / "a" / "checkpoints" / f"{step:06d}" / "training_state" / "raw_weights.safetensors"))
+    def spy(self, actions, history, history_mask, **kw):
+        seen.append((actions, kw.get("next_actions"), kw.get("next_valid")))
+        return original(self, actions, history, history_mask, **kw)
 
-    w1, w2, w3 = raw(1), raw(2), raw(3)
-    final = full.state_dict()
-    name = "encoder.in_proj.weight" if "encoder.in_proj.weight" in w1 else next(k for k in w1 if k.endswith("weight"))
-    # avg_1 = w_1, avg_k = decay avg_{k-1} + (1 - decay) w_k
-    expected = decay * (decay * w1[name] + (1 - decay) * w2[name]) + (1 - decay) * w3[name]
-    assert (w3[name] - w1[name]).abs().max() > 1e-4  # the weights moved, so the average is not the last step's
-    torch.testing.assert_close(final[name], expected, atol=1e-6, rtol=1e-5)
-    assert not torch.allclose(final[name], w3[name], atol=1e-5)
-    # The checkpoint's tokenizer/ is the average too, and a resumed run ends on the same average.
-    died_after(tmp_path / "a", tmp_path / "b", step=2, last=3)
-    resumed = train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "b", steps=3, save_freq=1, ema_decay=decay, resume=True))
-    for (k, a), (_, b) in zip(final.items(), resumed.state_dict().items(), strict=True):
-        assert torch.allclose(a, b, atol=1e-6), k
-
-
-def test_bad_ema_decay_is_refused(tiny_dataset, tmp_path):
-    with pytest.raises(ValueError, match=r"--ema_decay must be in \[0, 1\).*got 1.0"):
-        _train_cfg(*tiny_dataset, tmp_path / "x", ema_decay=1.0)
-    assert not (tmp_path / "x").exists()
+    monkeypatch.setattr(BAATTokenizer, "compute_loss", spy)
+    tokenizer = tiny_tokenizer_config(boundary_weight=0.1, overlap_weight=0.1, overlap_shift=shift)
+    with caplog.at_level(logging.INFO, logger="lerobot_baat.tokenizer.train"):
+        train_tokenizer(_train_cfg(*tiny_dataset, tmp_path / "o", tokenizer=tokenizer, steps=2, log_freq=1, save_freq=0))
+    assert len(seen) == 2
+    for actions, nxt, valid in seen:
+        assert nxt is not None and nxt.shape == actions.shape and valid.shape == actions.shape[:2]
+        assert torch.equal(nxt[:, : actions.shape[1] - shift], actions[:, shift:])
+    logged = [r.getMessage() for r in caplog.records if r.getMessage().startswith("step ")]
+    assert len(logged) == 2 and all("boundary_loss=" in m and "overlap_loss=" in m for m in logged)
 
 
 def test_output_dir_of_another_run_is_refused(tiny_dataset, trained):
@@ -265,16 +259,3 @@ def test_smooth_synthetic_chunks_reconstruct_within_a_fixed_budget():
     test = chunks(512, torch.Generator().manual_seed(99))
     mse = ((tok.decode(tok.encode(test)) - test) ** 2).mean().item()
     assert mse < 0.08, mse
-
-
-def test_expected_coords_of_fsq_labels_are_the_mean_levels():
-    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=4))
-    levels = tok.config.fsq_levels
-    g = torch.Generator().manual_seed(0)
-    labels = torch.stack([torch.randint(0, k, (3, tok.config.num_slots), generator=g) for k in levels], -1)
-    one_hot = torch.nn.functional.one_hot(labels, max(levels)).float()
-    torch.testing.assert_close(tok.expected_coords(one_hot), tok.labels_to_coords(labels), rtol=0, atol=0)
-    upper = torch.minimum(labels + 1, torch.tensor(levels) - 1)
-    mix = 0.25 * one_hot + 0.75 * torch.nn.functional.one_hot(upper, max(levels)).float()
-    torch.testing.assert_close(tok.expected_coords(mix),
-                               0.25 * tok.labels_to_coords(labels) + 0.75 * tok.labels_to_coords(upper))

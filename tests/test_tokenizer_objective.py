@@ -1,8 +1,8 @@
 """Eq. (6) inside the tokenizer, and the ablation options exercised where the tokenizer uses them.
 
-Each test names the claim it guards; each was checked by breaking the code (dropping the alignment term,
-detaching it, ignoring ``pairing`` / ``pair_cost`` / ``pair_exclusion`` / ``normalization``) and watching
-it fail.
+Each test names the claim it guards; each was checked by breaking the code (dropping the alignment, boundary or
+overlap term, detaching it, shifting the overlap, ignoring ``pairing`` / ``pair_cost`` / ``pair_exclusion`` /
+``normalization``) and watching it fail.
 """
 
 import numpy as np
@@ -145,58 +145,115 @@ def test_min_max_normalization_maps_each_dim_onto_minus_one_one():
     torch.testing.assert_close(z.std(0, unbiased=False), torch.ones(D, dtype=torch.float64), atol=1e-6, rtol=0)
 
 
-def captured_training_history(tok: BAATTokenizer, monkeypatch) -> tuple[torch.Tensor, torch.Tensor]:
-    """(normalized true history, history the decoder was trained on) for one compute_loss call."""
-    seen = {}
+# ---------------------------------------------------------------- continuity losses (Section III-C)
+S = 3  # overlap_shift of the overlap tests (< H)
+
+
+def window_batch(seed: int = 0):
+    """Chunks cut from longer noisy sines: (actions (B, H, D), history (B, D), history mask (B,), the chunk S
+    steps later (B, H, D), its valid mask (B, H)); the history is the step before each chunk."""
+    g = torch.Generator().manual_seed(seed)
+    t = torch.linspace(0, 1.5, 1 + H + S)
+    phase = torch.rand(B, 1, D, generator=g) * 6.28
+    seq = torch.sin(6.28 * t[None, :, None] + phase) + 0.1 * torch.randn(B, 1 + H + S, D, generator=g)
+    present, next_valid = torch.ones(B, dtype=torch.bool), torch.ones(B, H, dtype=torch.bool)
+    return seq[:, 1 : 1 + H], seq[:, 0], present, seq[:, 1 + S :], next_valid
+
+
+def decoding_tokenizer(**overrides) -> BAATTokenizer:
+    """A tokenizer without alignment whose decoder's output differs from step to step (its head is zero at
+    init, which predicts the anchor m * a_{t-1} at every step: a shifted or misaligned step would go unseen)."""
+    tok = make_tokenizer(pairing="none", **overrides)
+    torch.nn.init.normal_(tok.decoder.backbone.head.weight, std=0.1)
+    return tok
+
+
+def continuity_loss(tok: BAATTokenizer, monkeypatch, hmask=None, next_valid=None, seed: int = 1):
+    """(loss, stats, every parameter's gradient, the decoder's training_prediction calls (inputs and pred))."""
+    actions, history, mask, nxt, valid = window_batch()
+    calls = []
     original = tok.decoder.training_prediction
 
-    def spy(a, z_q, hist, hmask, valid):
-        seen["hist"] = hist.detach().clone()
-        return original(a, z_q, hist, hmask, valid)
+    def spy(a, codes, hist, hm, v):
+        pred, rec = original(a, codes, hist, hm, v)
+        calls.append({"a": a.detach(), "hist": hist.detach(), "hmask": hm.clone(), "pred": pred.detach()})
+        return pred, rec
 
     monkeypatch.setattr(tok.decoder, "training_prediction", spy)
-    g = torch.Generator().manual_seed(5)
-    actions, history = torch.randn(64, H, D, generator=g), torch.randn(64, D, generator=g)
-    tok.compute_loss(actions, history, torch.ones(64, dtype=torch.bool))
-    return tok.normalize(history), seen["hist"]
+    tok.zero_grad()
+    torch.manual_seed(seed)  # the decoder's noise levels and noise
+    loss, stats = tok.compute_loss(actions, history, mask if hmask is None else hmask, next_actions=nxt,
+                                   next_valid=valid if next_valid is None else next_valid)
+    loss.backward()
+    grads = [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in tok.parameters()]
+    return loss, stats, grads, calls
 
 
-def test_history_noise_perturbs_the_training_history_by_its_std(monkeypatch):
-    true, trained_on = captured_training_history(make_tokenizer(history_noise=0.0, pairing="none"), monkeypatch)
-    torch.testing.assert_close(trained_on, true, rtol=0, atol=0)
-    true, trained_on = captured_training_history(make_tokenizer(history_noise=0.3, pairing="none"), monkeypatch)
-    noise = trained_on - true  # normalized units: the std is in the tokenizer's normalized space
-    assert abs(noise.mean().item()) < 0.06 and 0.26 < noise.std().item() < 0.34
-    with pytest.raises(ValueError, match="history_noise"):
-        tiny_tokenizer_config(history_noise=-0.1)
+def assert_adds_weight_times_term(term: str, monkeypatch, **options):
+    """The term is logged > 0, the total is the total without it plus weight x term, and its gradient is
+    linear in the weight (it reaches the parameters, undetached)."""
+    weight = f"{term}_weight"
+    loss0, stats0, g0, _ = continuity_loss(decoding_tokenizer(**options), monkeypatch)
+    loss1, stats1, g1, _ = continuity_loss(decoding_tokenizer(**{weight: 0.5}, **options), monkeypatch)
+    _, _, g2, _ = continuity_loss(decoding_tokenizer(**{weight: 1.0}, **options), monkeypatch)
+    assert f"{term}_loss" not in stats0
+    assert stats1["rec_loss"] == stats0["rec_loss"]  # the same draws: only the term differs
+    assert stats1[f"{term}_loss"] > 1e-3
+    assert loss1.item() == pytest.approx(loss0.item() + 0.5 * stats1[f"{term}_loss"], rel=1e-6)
+    delta = [a - r for a, r in zip(g1, g0, strict=True)]
+    assert sum(d.abs().sum().item() for d in delta) > 1e-4
+    for d, dd, r in zip(delta, g2, g0, strict=True):
+        torch.testing.assert_close(dd - r, 2 * d, rtol=1e-3, atol=1e-6)
 
 
-def test_displacement_loss_weighs_an_error_by_how_long_it_persists():
-    """The running-sum loss: one step's error eps at step h0 stays in the sums of steps h0..H-1; the gripper
-    (the last dim, left out by default) and padded steps add nothing; compute_loss adds weight x the term."""
-    from lerobot_baat.tokenizer.baat_tokenizer import displacement_loss
+def test_boundary_loss_adds_weight_times_the_term(monkeypatch):
+    assert_adds_weight_times_term("boundary", monkeypatch)
 
-    target = torch.zeros(2, H, D)
-    pred = target.clone()
-    eps, h0, beta = 0.05, 3, 1.0
-    pred[0, h0, 0] = eps
-    dims = [0, 1]
-    expected = (H - h0) * 0.5 * eps**2 / beta / (2 * H * len(dims))  # quadratic branch of Smooth-L1
-    assert displacement_loss(pred, target, None, dims, beta).item() == pytest.approx(expected, rel=1e-5)
-    late = target.clone()
-    late[0, H - 1, 0] = eps  # the same error at the last step counts once
-    assert displacement_loss(late, target, None, dims, beta).item() == pytest.approx(expected / (H - h0), rel=1e-5)
-    gripper = target.clone()
-    gripper[:, :, D - 1] = 1.0
-    assert displacement_loss(gripper, target, None, dims, beta).item() == 0.0
-    valid = torch.ones(2, H, dtype=torch.bool)
-    valid[0, h0] = False  # the error sits on a padded step (later steps stay valid: it must not enter their sums)
-    assert displacement_loss(pred, target, valid, dims, beta).item() == 0.0
 
-    tok = make_tokenizer(displacement_weight=0.5, align_weight=0.0)
-    assert tok.config.resolved_displacement_dims() == [0, 1]
-    loss, stats, _ = loss_and_encoder_grads(tok)
-    assert stats["displacement_loss"] > 1e-4
-    assert loss.item() == pytest.approx(stats["rec_loss"] + 0.5 * stats["displacement_loss"], rel=1e-5)
-    with pytest.raises(ValueError, match=r"displacement_dims must be distinct indices in \[0, 3\), got \[3\]"):
-        tiny_tokenizer_config(action_dim=D, displacement_weight=0.1, displacement_dims=[3])
+def test_boundary_loss_is_the_first_increment_error_where_history_is_present(monkeypatch):
+    """Smooth-L1 between the predicted and true first increment a_0 - a_{-1}, over the rows with a history."""
+    tok = decoding_tokenizer(boundary_weight=0.5)
+    hmask = torch.arange(B) % 3 != 0
+    _, stats, _, calls = continuity_loss(tok, monkeypatch, hmask=hmask)
+    (call,) = calls
+    pred, a, hist = call["pred"], call["a"], call["hist"]
+    expected = torch.nn.functional.smooth_l1_loss(pred[hmask, 0] - hist[hmask], a[hmask, 0] - hist[hmask],
+                                                  beta=tok.config.smooth_l1_beta)
+    assert stats["boundary_loss"] == pytest.approx(expected.item(), rel=1e-6)
+    _, stats, _, _ = continuity_loss(tok, monkeypatch, hmask=torch.zeros(B, dtype=torch.bool))
+    assert stats["boundary_loss"] == 0.0  # no history anywhere: no first increment to match
+
+
+def test_overlap_loss_adds_weight_times_the_term(monkeypatch):
+    assert_adds_weight_times_term("overlap", monkeypatch, overlap_shift=S)
+
+
+def test_overlap_loss_compares_the_two_reconstructions_on_their_overlap(monkeypatch):
+    """The chunk S steps later is decoded with the action before it (a_{S-1}, inside this chunk) as its
+    history, and the two reconstructions agree on their H - S shared steps; next_valid masks them."""
+    tok = decoding_tokenizer(overlap_weight=0.5, overlap_shift=S)
+    _, stats, _, calls = continuity_loss(tok, monkeypatch)
+    this, later = calls
+    torch.testing.assert_close(later["a"], tok.normalize(window_batch()[3]), rtol=0, atol=0)
+    torch.testing.assert_close(later["hist"], this["a"][:, S - 1], rtol=0, atol=0)
+    assert bool(later["hmask"].all())
+    diff = torch.nn.functional.smooth_l1_loss(this["pred"][:, S:], later["pred"][:, : H - S],
+                                              beta=tok.config.smooth_l1_beta, reduction="none")  # (B, H - S, D)
+    assert stats["overlap_loss"] == pytest.approx(diff.mean().item(), rel=1e-6)
+    next_valid = torch.ones(B, H, dtype=torch.bool)
+    next_valid[: B // 2, 1 : H - S] = False  # steps of the later chunk marked padding are left out
+    _, stats, _, calls = continuity_loss(tok, monkeypatch, next_valid=next_valid)
+    this, later = calls
+    diff = torch.nn.functional.smooth_l1_loss(this["pred"][:, S:], later["pred"][:, : H - S],
+                                              beta=tok.config.smooth_l1_beta, reduction="none")
+    kept = next_valid[:, : H - S, None].expand_as(diff)
+    assert stats["overlap_loss"] == pytest.approx(diff[kept].mean().item(), rel=1e-6)
+
+
+def test_overlap_loss_without_the_later_chunk_is_refused():
+    tok = make_tokenizer(pairing="none", overlap_weight=0.5, overlap_shift=S)
+    actions, history, mask, _, _ = window_batch()
+    with pytest.raises(ValueError, match=r"overlap_weight=0.5 needs next_actions \(the chunk overlap_shift=3 steps"):
+        tok.compute_loss(actions, history, mask)
+    with pytest.raises(ValueError, match=r"overlap_shift must be < horizon=8 for the overlap loss, got 8"):
+        tiny_tokenizer_config(action_dim=D, overlap_weight=0.5, overlap_shift=H)

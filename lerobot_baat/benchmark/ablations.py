@@ -5,7 +5,7 @@
 
 Each row is BAAT's recipe (the tokenizer preset, lerobot-baat-train-tokenizer, then BAAT's AR policy with
 lerobot-train and lerobot-eval) with one tokenizer field changed from the default row ``baat``, declared in
-``compare.settings.ABLATION_VARIANTS`` (the harness's generic BAAT variants: method -> tokenizer overrides).
+``compare.settings.METHODS`` (the harness's methods: each ablation row's ``Method.tokenizer`` overrides).
 Tables (numbered as the harness names them; by LaTeX order in baat-paper.tex the same tables are VI, VII,
 VIII and V):
 
@@ -49,7 +49,7 @@ from pathlib import Path
 
 from lerobot_baat.benchmark import compare
 from lerobot_baat.benchmark.compare.report import resumed_note
-from lerobot_baat.benchmark.compare.settings import BAAT_VARIANTS, DEFAULT_METHODS, tokenizer_overrides
+from lerobot_baat.benchmark.compare.settings import DEFAULT_METHODS, METHODS, tokenizer_overrides
 
 logger = logging.getLogger("ablations_metaworld")
 DEFAULT_ROW = "baat"
@@ -322,8 +322,8 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError("--methods: not used by the ablations (their rows come from --tables), got "
                          f"{args.methods!r}")
     methods = table_methods(keys)
-    bad = [m for m in methods if m not in BAAT_VARIANTS]
-    assert not bad, bad  # every row is a BAAT tokenizer variant
+    bad = [m for m in methods if METHODS[m].align_weight is None]
+    assert not bad, bad  # every row is trained from the BAAT tokenizer preset
     args.methods = ",".join(methods)
     s = compare.resolve_settings(args)
     dataset = compare.check_eval_seeds(s)
@@ -358,11 +358,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     write_outputs(doc, s.out)
     print((s.out / "ablations.md").read_text())
-    failed = [p for p in pipelines if p.error]
-    if failed:
-        logger.error("%d run(s) failed: %s", len(failed), [f"{p.method}/seed{p.seed}" for p in failed])
-        return 1
-    return 0
+    return compare.exit_status(pipelines)
 
 
 if __name__ == "__main__":

@@ -54,26 +54,17 @@ an existing ``root`` is refused and nothing is left behind on any error.
 
 from __future__ import annotations
 
-import json
-import logging
-import os
-import shutil
-import time
-import uuid
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import draccus
 import numpy as np
-from tqdm import tqdm
-from tqdm.contrib.logging import logging_redirect_tqdm
 
+from lerobot_baat.benchmark.embodiments import METAWORLD
 from lerobot_baat.benchmark.envs.metaworld_state import (
-    ACTION_DIM,
     ACTION_NAMES,
-    AGENT_POS_DIM,
     AGENT_POS_NAMES,
-    ENV_STATE_DIM,
     ENV_STATE_NAMES,
     METAWORLD_FPS,
     METAWORLD_MAX_PATH_LENGTH,
@@ -82,12 +73,18 @@ from lerobot_baat.benchmark.envs.metaworld_state import (
     task_list,
 )
 from lerobot_baat.benchmark.metaworld_experts import ExpertEpisode, make_expert_policy, run_expert_episode
+from lerobot_baat.benchmark.recording import (
+    Attempt,
+    RecordConfig,
+    Recorder,
+    RecordSummary,
+    dataset_features,
+    parse_config,
+    read_seeds,
+    recorded_seeds,
+    run_cli,
+)
 
-logger = logging.getLogger(__name__)
-
-SEEDS_FILE = "meta/baat_record_seeds.json"
-SEEDS_FORMAT_VERSION = 1
-DEFAULT_BASE_SEED = 100_000
 _TASK_INDEX = {name: i for i, name in enumerate(sorted(TASK_DESCRIPTIONS))}  # perturbation RNG stream id
 NOISE_KINDS = ("smooth", "iid")
 
@@ -96,14 +93,17 @@ NOISE_KINDS = ("smooth", "iid")
 class PerturbationConfig:
     """Human-like perturbation knobs (see the module docstring)."""
 
-    # Per-episode speed factor range on the xyz command.
+    # Per-episode speed factor range on the xyz command: its lower end.
     speed_min: float = 0.7
+    # Upper end of the speed factor range.
     speed_max: float = 1.3
-    # Per-step probability of starting a pause, and the most pauses per episode.
+    # Per-step probability of starting a pause.
     pause_prob: float = 0.01
+    # Most pauses per episode.
     max_pauses: int = 2
-    # Pause length range in steps (inclusive).
+    # Shortest pause, in steps.
     pause_min_steps: int = 3
+    # Longest pause, in steps (inclusive).
     pause_max_steps: int = 10
     # Per-step std of the Gaussian noise on the xyz command, in action units (1 = 1 cm per step).
     noise_std: float = 0.05
@@ -222,217 +222,59 @@ def run_demo_episode(
 
 
 @dataclass
-class RecordMetaworldConfig:
+class RecordMetaworldConfig(RecordConfig):
     # Task names, comma list, mt10 / mt25 / mt50, or LeRobot's difficulty groups (easy, medium, ...).
     tasks: str = "mt50"
-    # Successful episodes to keep per task.
-    episodes_per_task: int = 50
-    # Output folder (must not exist). Default: $HF_LEROBOT_HOME/<repo_id>.
-    root: Path | None = None
-    # Dataset id written in the metadata. Default: local/metaworld_<tasks>.
-    repo_id: str | None = None
-    # Base reset seed: attempt k of every task resets with seed + k.
-    seed: int = DEFAULT_BASE_SEED
-    # Attempts per task before giving up on reaching episodes_per_task. Default: 2 * episodes_per_task + 10.
-    max_attempts_per_task: int | None = None
     # Step limit per episode (MetaWorld's max_path_length is 500).
     episode_length: int = METAWORLD_MAX_PATH_LENGTH
     # Human-like perturbation of the expert (speed, pauses, noise); false records the plain expert.
     perturb: bool = True
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
 
-    def __post_init__(self):
-        for name in ("episodes_per_task", "episode_length"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
-        if self.max_attempts_per_task is None:
-            self.max_attempts_per_task = 2 * self.episodes_per_task + 10
-        elif self.max_attempts_per_task < self.episodes_per_task:
-            raise ValueError(
-                "max_attempts_per_task: expected an integer >= episodes_per_task "
-                f"({self.episodes_per_task}), got {self.max_attempts_per_task}"
-            )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
-        self.task_names = task_list(self.tasks, field_name="tasks")
-        if self.repo_id is None:
-            slug = "_".join(t.strip().lower() for t in self.tasks.split(",") if t.strip())
-            self.repo_id = f"local/metaworld_{slug}"
-        if self.root is None:
-            from lerobot.utils.constants import HF_LEROBOT_HOME
+    def resolve_tasks(self) -> list[str]:
+        return task_list(self.tasks, field_name="tasks")
 
-            self.root = HF_LEROBOT_HOME / self.repo_id
-        self.root = Path(self.root).expanduser()
+    def default_repo_id(self) -> str:
+        return "local/metaworld_" + "_".join(t.strip().lower() for t in self.tasks.split(",") if t.strip())
 
 
-@dataclass
-class TaskRecordStats:
-    kept: int = 0
-    dropped: int = 0
-    kept_seeds: list[int] = field(default_factory=list)
-    dropped_seeds: list[int] = field(default_factory=list)
-    frames: int = 0
+class MetaworldRecorder(Recorder):
+    """MetaWorld's scripted expert in ``MetaworldStateEnv``, perturbed (``cfg.perturb``); an episode is kept when
+    it succeeds."""
 
+    config_class = RecordMetaworldConfig
+    recorder = None
+    fps = METAWORLD_FPS
+    robot_type = "sawyer"
+    task_descriptions = TASK_DESCRIPTIONS
+    progress_label = "MetaWorld demos"
 
-@dataclass
-class RecordSummary:
-    root: Path
-    repo_id: str
-    num_episodes: int
-    num_frames: int
-    per_task: dict[str, TaskRecordStats]
-    seconds: float
+    def features(self) -> dict[str, dict]:
+        return dataset_features(AGENT_POS_NAMES, ENV_STATE_NAMES, ACTION_NAMES)
 
+    def settings(self) -> dict:
+        cfg = self.cfg
+        return {"perturb": cfg.perturb, "perturbation": asdict(cfg.perturbation) if cfg.perturb else None}
 
-def dataset_features() -> dict[str, dict]:
-    return {
-        "observation.state": {"dtype": "float32", "shape": (AGENT_POS_DIM,), "names": AGENT_POS_NAMES},
-        "observation.environment_state": {
-            "dtype": "float32",
-            "shape": (ENV_STATE_DIM,),
-            "names": ENV_STATE_NAMES,
-        },
-        "action": {"dtype": "float32", "shape": (ACTION_DIM,), "names": ACTION_NAMES},
-    }
+    @contextmanager
+    def episodes(self, task: str) -> Iterator[Callable[[int], Attempt]]:
+        env = MetaworldStateEnv(task=task, render_mode=None, episode_length=self.cfg.episode_length)
+        policy = make_expert_policy(task)
+        perturbation = self.cfg.perturbation if self.cfg.perturb else None
 
-
-def _record_task(
-    cfg: RecordMetaworldConfig,
-    task: str,
-    dataset,
-    stats: TaskRecordStats,
-    episodes_meta: list[dict],
-    perturbation: PerturbationConfig | None,
-    progress: tqdm,
-) -> None:
-    """Attempt seeds ``cfg.seed + k`` for ``task`` until enough successes; add the kept episodes."""
-    env = MetaworldStateEnv(task=task, render_mode=None, episode_length=cfg.episode_length)
-    policy = make_expert_policy(task)
-    description = TASK_DESCRIPTIONS[task]
-    try:
-        for attempt in range(cfg.max_attempts_per_task):
-            if stats.kept >= cfg.episodes_per_task:
-                break
-            seed = cfg.seed + attempt
+        def run(seed: int) -> Attempt:
             episode, params = run_demo_episode(env, seed, perturbation, policy=policy)
-            if not episode.success:
-                stats.dropped += 1
-                stats.dropped_seeds.append(seed)
-                progress.set_postfix(task=task, dropped=stats.dropped)
-                continue
-            for t in range(episode.length):
-                dataset.add_frame(
-                    {
-                        "observation.state": episode.agent_pos[t],
-                        "observation.environment_state": episode.environment_state[t],
-                        "action": episode.actions[t],
-                        "task": description,
-                    }
-                )
-            dataset.save_episode()
-            episodes_meta.append(
-                {
-                    "episode_index": len(episodes_meta),
-                    "task": task,
-                    "seed": seed,
-                    "length": episode.length,
-                    "perturbation": params,
-                }
-            )
-            stats.kept += 1
-            stats.kept_seeds.append(seed)
-            stats.frames += episode.length
-            progress.update(1)
-            progress.set_postfix(task=task, dropped=stats.dropped)
-    finally:
-        env.close()
-    if stats.kept < cfg.episodes_per_task:
-        logger.warning(
-            "%s: only %d/%d successful episodes after %d attempts",
-            task,
-            stats.kept,
-            cfg.episodes_per_task,
-            cfg.max_attempts_per_task,
-        )
-    logger.info("%s: kept %d, dropped %d %s", task, stats.kept, stats.dropped, stats.dropped_seeds)
+            return Attempt(episode, episode.success, {"perturbation": params})
+
+        try:
+            yield run
+        finally:
+            env.close()
 
 
 def record_metaworld(cfg: RecordMetaworldConfig) -> RecordSummary:
     """Record ``cfg.tasks`` into a new LeRobotDataset at ``cfg.root`` (see the module docstring)."""
-    from lerobot.datasets import LeRobotDataset
-
-    root: Path = cfg.root
-    if root.exists():
-        raise FileExistsError(f"root: expected a path that does not exist yet, got existing {str(root)!r}")
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp_root = root.parent / f".{root.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    perturbation = cfg.perturbation if cfg.perturb else None
-    per_task = {task: TaskRecordStats() for task in cfg.task_names}
-    episodes_meta: list[dict] = []
-    start = time.perf_counter()
-    logger.info(
-        "Recording %d task(s) x %d episode(s) into %s (perturb=%s)",
-        len(cfg.task_names),
-        cfg.episodes_per_task,
-        root,
-        cfg.perturb,
-    )
-    try:
-        dataset = LeRobotDataset.create(
-            repo_id=cfg.repo_id,
-            fps=METAWORLD_FPS,
-            features=dataset_features(),
-            root=tmp_root,
-            robot_type="sawyer",
-            use_videos=False,
-        )
-        progress = tqdm(total=len(cfg.task_names) * cfg.episodes_per_task, desc="MetaWorld demos", unit="ep")
-        with logging_redirect_tqdm():
-            for task in cfg.task_names:
-                _record_task(cfg, task, dataset, per_task[task], episodes_meta, perturbation, progress)
-        progress.close()
-        if not episodes_meta:
-            raise RuntimeError(f"tasks: no successful episode for {cfg.task_names}; nothing to write")
-        dataset.finalize()
-        seeds_doc = {
-            "format_version": SEEDS_FORMAT_VERSION,
-            "repo_id": cfg.repo_id,
-            "tasks": cfg.tasks,
-            "base_seed": cfg.seed,
-            "episodes_per_task": cfg.episodes_per_task,
-            "max_attempts_per_task": cfg.max_attempts_per_task,
-            "episode_length": cfg.episode_length,
-            "perturb": cfg.perturb,
-            "perturbation": asdict(cfg.perturbation) if cfg.perturb else None,
-            "seeds": {task: s.kept_seeds for task, s in per_task.items()},
-            "dropped_seeds": {task: s.dropped_seeds for task, s in per_task.items()},
-            "episodes": episodes_meta,
-        }
-        (tmp_root / SEEDS_FILE).write_text(json.dumps(seeds_doc, indent=1))
-        if root.exists():
-            raise FileExistsError(f"root: {str(root)!r} appeared while recording; not overwriting it")
-        os.rename(tmp_root, root)
-    except BaseException:
-        shutil.rmtree(tmp_root, ignore_errors=True)
-        raise
-    summary = RecordSummary(
-        root=root,
-        repo_id=cfg.repo_id,
-        num_episodes=len(episodes_meta),
-        num_frames=sum(s.frames for s in per_task.values()),
-        per_task=per_task,
-        seconds=time.perf_counter() - start,
-    )
-    logger.info(
-        "Wrote %d episodes (%d frames) to %s in %.1f s; dropped per task: %s",
-        summary.num_episodes,
-        summary.num_frames,
-        root,
-        summary.seconds,
-        {task: s.dropped for task, s in per_task.items()},
-    )
-    return summary
+    return MetaworldRecorder(cfg).record()
 
 
 def load_recorded_seeds(root: str | Path, include_dropped: bool = False) -> dict[str, list[int]]:
@@ -440,45 +282,22 @@ def load_recorded_seeds(root: str | Path, include_dropped: bool = False) -> dict
 
     With ``include_dropped``, the seeds of failed (not recorded) attempts are appended too.
     """
-    path = Path(root) / SEEDS_FILE
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"root: expected a dataset written by lerobot-baat-record-metaworld with {path}"
-        )
-    doc = json.loads(path.read_text())
-    seeds = {task: list(map(int, s)) for task, s in doc["seeds"].items()}
-    if include_dropped:
-        for task, dropped in doc.get("dropped_seeds", {}).items():
-            seeds.setdefault(task, []).extend(map(int, dropped))
-    return seeds
+    return recorded_seeds(read_seeds(root, METAWORLD.recorder), include_dropped)
 
 
 def load_recorded_episodes(root: str | Path) -> list[dict]:
     """Per-episode records (episode_index, task, seed, length, perturbation) of a recorded dataset."""
-    path = Path(root) / SEEDS_FILE
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"root: expected a dataset written by lerobot-baat-record-metaworld with {path}"
-        )
-    return json.loads(path.read_text())["episodes"]
+    return read_seeds(root, METAWORLD.recorder)["episodes"]
 
 
 def parse_args(argv: list[str] | None = None) -> RecordMetaworldConfig:
     """Parse CLI flags (``sys.argv[1:]`` when ``argv`` is None) into a validated config."""
-    try:
-        return draccus.parse(config_class=RecordMetaworldConfig, args=argv)
-    except draccus.utils.ParsingError as err:
-        if isinstance(err.__cause__, ValueError):  # our __post_init__ message, not draccus' wrapper
-            raise err.__cause__ from None
-        raise
+    return parse_config(RecordMetaworldConfig, argv)
 
 
 def main(argv: list[str] | None = None) -> None:
     """Console script ``lerobot-baat-record-metaworld``."""
-    from lerobot.utils.utils import init_logging
-
-    init_logging()  # LeRobot's console logging (INFO), as its own scripts do
-    record_metaworld(parse_args(argv))
+    run_cli(MetaworldRecorder, argv)
 
 
 if __name__ == "__main__":

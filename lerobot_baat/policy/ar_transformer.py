@@ -6,90 +6,68 @@ A decoder-only transformer reads a sequence [prefix tokens, slot tokens]:
   position embedding. They attend to each other freely and never to slot tokens.
 - slot tokens: L tokens. The input of slot l is a learned BOS embedding for l = 0 and, for l > 0, the
   sum of the M per-factor label embeddings of slot l - 1 (teacher forcing in training, the model's own
-  samples at generation), plus a learned slot position embedding. Slot token l attends to the whole
+  choices at generation), plus a learned slot position embedding. Slot token l attends to the whole
   prefix and to slot tokens <= l.
 
-The output at slot token l predicts the M FSQ factors of slot l in parallel with one K_m-class linear
-head per factor, i.e. p(c_l^(m) | C^{<l}, o, g) of eq. (8). Training uses the factorized NLL averaged
-over the L * M factor labels, or over the slots a `mask` keeps (variable-length labels such as FAST's,
-whose slots after the end token are padding).
+The output at slot token l predicts the M FSQ factors of slot l in parallel, p(c_l^(m) | C^{<l}, o, g) of
+eq. (8): one Linear `head` of sum(K_m) outputs, factor m's K_m logits at rows offsets[m] = sum(K_<m).
+Training uses the factorized NLL averaged over the L * M factor labels, or over the slots a `mask` keeps
+(variable-length labels such as FAST's, whose slots after the end token are padding).
 
-Generation uses a key/value cache: the first pass processes the prefix and BOS, then one slot token per
-step. The cached and uncached paths run the same blocks with the same attention code; only the rows of
-the boolean mask and the source of the keys/values differ (a step's single new slot token, whose mask row is
-all True, runs without one). Generation applies the M heads as one stacked matmul (`_stacked_heads`). An optional `constraint` (a tokenizer's
-`decoding_constraint`, e.g. `FastDecodingConstraint`) restricts the labels each slot may take
-(`allowed(slot)` -> M (B, K_m) bool masks or None), is told the labels picked (`update(labels)`), and ends
-generation early once `done`, filling the remaining slots with its `pad_label`.
+Generation (`generate`) runs the same blocks and attention code as training, with a key/value cache
+preallocated for all P + L tokens: the first pass processes the prefix and BOS, then one slot token per
+step (whose mask row is all True, so it runs without a mask). A step is L sequential passes of a few dozen
+tiny ops, so its cost is per-op overhead, not arithmetic: the blocks call their layers functionally (a
+module call costs as much as the op), dropout is skipped outside training, the heads are applied as one
+matmul padded to (M, K_max) built once per call (`_padded_head`), and nothing in the loop syncs with the
+host. An optional `constraint` (a tokenizer's `decoding_constraint`, e.g. `FastDecodingConstraint`)
+restricts the labels each slot may take (`allowed(slot)` -> M (B, K_m) bool masks or None), is told the
+labels picked (`update(labels)`), and ends generation early once `done`, filling the remaining slots with
+its `pad_label`.
 """
 
 from __future__ import annotations
-
-import logging
-import math
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-logger = logging.getLogger(__name__)
-
-
-def ordinal_soft_targets(labels: Tensor, num_levels: int, std: float) -> Tensor:
-    """HL-Gauss targets over ordered levels (Imani & White 2018; Farebrother et al. 2024, "Stop Regressing").
-
-    The target of label c is the mass that N(c, std^2) (in level units) puts on each level's unit-wide bin
-    [j - 1/2, j + 1/2], renormalized over the K levels (the tails beyond the end bins are dropped), so that a
-    prediction one level off costs less than one three levels off.
-
-    Args:
-        labels: (...) integer labels in [0, K).
-        num_levels: K.
-        std: > 0, in levels.
-    Returns:
-        (..., K) float32 probabilities.
-    """
-    edges = torch.arange(num_levels + 1, device=labels.device, dtype=torch.float32) - 0.5  # (K + 1,)
-    cdf = 0.5 * (1.0 + torch.erf((edges - labels[..., None].float()) / (std * math.sqrt(2.0))))  # (..., K + 1)
-    mass = cdf[..., 1:] - cdf[..., :-1]  # (..., K)
-    return mass / mass.sum(-1, keepdim=True)
-
 
 class KVCache:
-    """Per-layer key/value buffers of the tokens processed so far (one generation call).
+    """Per-layer key/value buffers (B, h, max_len, dh) of one `generate` call, allocated up front (no
+    concatenation per step); `length` counts the tokens already written by every layer."""
 
-    Buffers are allocated on the first `update` of each layer with the dtype/device of its keys, sized
-    for `max_len` tokens; `length` counts the tokens already written by all layers.
-    """
-
-    def __init__(self, n_layers: int, max_len: int):
+    def __init__(self, n_layers: int, batch: int, n_heads: int, max_len: int, head_dim: int, like: Tensor):
         self.max_len = max_len
         self.length = 0
-        self._k: list[Tensor | None] = [None] * n_layers
-        self._v: list[Tensor | None] = [None] * n_layers
+        self._k = [like.new_empty(batch, n_heads, max_len, head_dim) for _ in range(n_layers)]
+        self._v = [like.new_empty(batch, n_heads, max_len, head_dim) for _ in range(n_layers)]
 
     def update(self, layer: int, k: Tensor, v: Tensor) -> tuple[Tensor, Tensor]:
-        """Append k, v (B, h, T, dh) of `layer` at position `length`; return all keys/values so far.
-
-        Returns:
-            k_all, v_all: (B, h, length + T, dh).
-        """
-        t = k.shape[2]
-        end = self.length + t
+        """Write k, v (B, h, T, dh) of `layer` at position `length`; return all keys/values so far,
+        (B, h, length + T, dh) views of the buffers."""
+        end = self.length + k.shape[2]
         if end > self.max_len:
             raise ValueError(f"KVCache overflow: expected at most max_len={self.max_len} tokens, got {end}")
-        if self._k[layer] is None:
-            b, h, _, dh = k.shape
-            self._k[layer] = k.new_empty(b, h, self.max_len, dh)
-            self._v[layer] = v.new_empty(b, h, self.max_len, dh)
-        k_buf, v_buf = self._k[layer], self._v[layer]
-        k_buf[:, :, self.length : end] = k
-        v_buf[:, :, self.length : end] = v
-        return k_buf[:, :, :end], v_buf[:, :, :end]
+        self._k[layer][:, :, self.length : end] = k
+        self._v[layer][:, :, self.length : end] = v
+        return self._k[layer][:, :, :end], self._v[layer][:, :, :end]
 
     def advance(self, t: int) -> None:
         """Mark t more tokens as processed (call once after all layers have been updated)."""
         self.length += t
+
+
+def _layer_norm(x: Tensor, ln: nn.LayerNorm) -> Tensor:
+    return torch.layer_norm(x, ln.normalized_shape, ln.weight, ln.bias, ln.eps)
+
+
+def _linear(x: Tensor, weight: Tensor, bias: Tensor) -> Tensor:
+    """F.linear; a single row (a generation step of one environment) through addmv, the matrix-vector
+    product F.linear reaches through more dispatch: the same numbers, in half the time at this size."""
+    if x.numel() == x.shape[-1]:
+        return torch.addmv(bias, weight, x.reshape(-1)).view(*x.shape[:-1], -1)
+    return F.linear(x, weight, bias)
 
 
 class SelfAttention(nn.Module):
@@ -103,26 +81,25 @@ class SelfAttention(nn.Module):
         self.qkv = nn.Linear(d_model, 3 * d_model)
         self.proj = nn.Linear(d_model, d_model)
 
-    def forward(self, x: Tensor, mask: Tensor, cache: KVCache | None = None, layer: int = 0) -> Tensor:
+    def forward(self, x: Tensor, mask: Tensor | None, cache: KVCache | None = None, layer: int = 0) -> Tensor:
         """
         Args:
             x: (B, T, d) the tokens being processed.
-            mask: (T, S) bool, True where query row t may attend to key column s; S = T without a cache,
-                S = cache.length + T with one.
+            mask: (T, S) bool, True where query row t may attend to key column s (None: every key); S = T
+                without a cache, S = cache.length + T with one.
             cache: keys/values of earlier tokens; this call's keys/values are appended to it.
         Returns:
             (B, T, d)
         """
         b, t, d = x.shape
-        q, k, v = self.qkv(x).view(b, t, 3, self.n_heads, self.head_dim).permute(2, 0, 3, 1, 4)
-        # q, k, v: (B, h, T, dh)
+        qkv = _linear(x, self.qkv.weight, self.qkv.bias).view(b, t, 3, self.n_heads, self.head_dim)
+        q, k, v = qkv.permute(2, 0, 3, 1, 4).unbind(0)  # (B, h, T, dh) each
         if cache is not None:
             k, v = cache.update(layer, k, v)  # (B, h, S, dh)
         y = F.scaled_dot_product_attention(
             q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
         )  # (B, h, T, dh)
-        y = y.transpose(1, 2).reshape(b, t, d)  # (B, T, d)
-        return self.proj(y)
+        return _linear(y.transpose(1, 2).reshape(b, t, d), self.proj.weight, self.proj.bias)  # (B, T, d)
 
 
 class TransformerBlock(nn.Module):
@@ -133,17 +110,18 @@ class TransformerBlock(nn.Module):
         self.ln1 = nn.LayerNorm(d_model)
         self.attn = SelfAttention(d_model, n_heads, dropout)
         self.ln2 = nn.LayerNorm(d_model)
-        self.ff = nn.Sequential(
-            nn.Linear(d_model, dim_feedforward),
-            nn.GELU(),
-            nn.Linear(dim_feedforward, d_model),
-        )
+        self.ff_in = nn.Linear(d_model, dim_feedforward)
+        self.ff_out = nn.Linear(dim_feedforward, d_model)
         self.drop1 = nn.Dropout(dropout)
         self.drop2 = nn.Dropout(dropout)
 
-    def forward(self, x: Tensor, mask: Tensor, cache: KVCache | None = None, layer: int = 0) -> Tensor:
-        x = x + self.drop1(self.attn(self.ln1(x), mask, cache, layer))
-        return x + self.drop2(self.ff(self.ln2(x)))
+    def forward(self, x: Tensor, mask: Tensor | None, cache: KVCache | None = None, layer: int = 0) -> Tensor:
+        # The layers' own functions on their parameters (module docstring: a generation step is all overhead).
+        a = self.attn.forward(_layer_norm(x, self.ln1), mask, cache, layer)
+        x = x + (self.drop1(a) if self.training else a)
+        f = _linear(_layer_norm(x, self.ln2), self.ff_in.weight, self.ff_in.bias)
+        f = _linear(F.gelu(f), self.ff_out.weight, self.ff_out.bias)
+        return x + (self.drop2(f) if self.training else f)
 
 
 class FactorizedARTransformer(nn.Module):
@@ -184,15 +162,17 @@ class FactorizedARTransformer(nn.Module):
         self.num_slots = num_slots
         self.d_model = d_model
         self.n_layers = n_layers
+        self.n_heads = n_heads
         self.max_prefix_len = max_prefix_len
 
-        # One table for all factors; factor m's labels are shifted by offsets[m] = sum(K_<m). Summing
-        # the M looked-up rows equals summing M separate per-factor embeddings.
-        self.register_buffer(
-            "_label_offsets",
-            torch.tensor([0, *levels[:-1]], dtype=torch.long).cumsum(0),
-            persistent=False,
-        )
+        # One table and one head for all factors; factor m's labels are shifted by offsets[m] = sum(K_<m).
+        # Summing the M looked-up rows equals summing M separate per-factor embeddings.
+        offsets = torch.tensor([0, *levels[:-1]], dtype=torch.long).cumsum(0)
+        self.register_buffer("_label_offsets", offsets, persistent=False)
+        # Row of each head output in the (M, K_max) layout of `_padded_head`.
+        k_max = max(levels)
+        rows = torch.cat([m * k_max + torch.arange(k) for m, k in enumerate(levels)])
+        self.register_buffer("_padded_rows", rows, persistent=False)
         self.label_embedding = nn.Embedding(sum(levels), d_model)
         self.bos = nn.Parameter(torch.zeros(d_model))
         self.slot_pos = nn.Parameter(torch.zeros(num_slots, d_model))
@@ -202,7 +182,7 @@ class FactorizedARTransformer(nn.Module):
             TransformerBlock(d_model, n_heads, dim_feedforward, dropout) for _ in range(n_layers)
         )
         self.ln_f = nn.LayerNorm(d_model)
-        self.heads = nn.ModuleList(nn.Linear(d_model, k) for k in levels)
+        self.head = nn.Linear(d_model, sum(levels))
         self._init_weights()
 
     @property
@@ -255,8 +235,8 @@ class FactorizedARTransformer(nn.Module):
 
     # ------------------------------------------------------------------------------------------- core
     def _embed_labels(self, labels: Tensor) -> Tensor:
-        """(..., M) labels -> (..., d) sum of the per-factor embeddings."""
-        return self.label_embedding(labels.long() + self._label_offsets).sum(-2)
+        """(..., M) int64 labels -> (..., d) sum of the per-factor embeddings."""
+        return torch.embedding(self.label_embedding.weight, labels + self._label_offsets).sum(-2)
 
     @staticmethod
     def _mask(prefix_len: int, start: int, t: int, device: torch.device) -> Tensor:
@@ -275,31 +255,25 @@ class FactorizedARTransformer(nn.Module):
         # spares building it and SDPA's conversion of it at each generation step.
         one_new_slot = cache is not None and x.shape[1] == 1 and start >= prefix_len
         mask = None if one_new_slot else self._mask(prefix_len, start, x.shape[1], x.device)
-        x = self.emb_drop(x)
+        if self.training:
+            x = self.emb_drop(x)
         for i, block in enumerate(self.blocks):
-            x = block(x, mask, cache, i)
+            x = block.forward(x, mask, cache, i)
         if cache is not None:
             cache.advance(x.shape[1])
-        return self.ln_f(x)
+        return _layer_norm(x, self.ln_f)
 
     def _logits(self, h: Tensor) -> list[Tensor]:
         """(..., d) -> M tensors (..., K_m)."""
-        return [head(h) for head in self.heads]
+        return list(self.head(h).split(self.levels, dim=-1))
 
-    def _stacked_heads(self) -> tuple[Tensor, Tensor]:
-        """The M heads as one (M * K_max, d) linear map for generation, factor m's rows padded from K_m to
-        K_max with zero weights and a -inf bias: one matmul per step, and the padded labels never win."""
-        k_max = max(self.levels)
-        weight = self.heads[0].weight.new_zeros(self.num_factors, k_max, self.d_model)
-        bias = self.heads[0].bias.new_full((self.num_factors, k_max), float("-inf"))
-        for m, head in enumerate(self.heads):
-            weight[m, : head.out_features] = head.weight
-            bias[m, : head.out_features] = head.bias
-        return weight.flatten(0, 1), bias.flatten()
-
-    def _stacked_logits(self, h: Tensor, stacked: tuple[Tensor, Tensor]) -> Tensor:
-        """(B, d) -> (B, M, K_max) float logits; -inf beyond K_m (the same numbers as `_logits`)."""
-        return F.linear(h, *stacked).view(h.shape[0], self.num_factors, -1).float()
+    def _padded_head(self) -> tuple[Tensor, Tensor]:
+        """`head` as a (M * K_max, d) linear map, factor m's rows padded from K_m to K_max with zero weights
+        and a -inf bias: generation applies it as one matmul per step, and the padded labels never win."""
+        n = self.num_factors * max(self.levels)
+        weight = self.head.weight.new_zeros(n, self.d_model).index_copy_(0, self._padded_rows, self.head.weight)
+        bias = self.head.bias.new_full((n,), float("-inf")).index_copy_(0, self._padded_rows, self.head.bias)
+        return weight, bias
 
     def _teacher_forced_tokens(self, prefix: Tensor, labels: Tensor) -> Tensor:
         """(B, P, d), (B, L, M) -> (B, P + L, d) input tokens."""
@@ -307,7 +281,7 @@ class FactorizedARTransformer(nn.Module):
         n = labels.shape[1]
         prefix_tok = prefix + self.prefix_pos[:p]  # (B, P, d)
         bos = self.bos.to(prefix.dtype).expand(b, 1, self.d_model)  # (B, 1, d)
-        prev = self._embed_labels(labels[:, : n - 1])  # (B, L-1, d)
+        prev = self._embed_labels(labels[:, : n - 1].long())  # (B, L-1, d)
         slot_tok = torch.cat([bos, prev.to(prefix.dtype)], dim=1) + self.slot_pos[:n]  # (B, L, d)
         return torch.cat([prefix_tok, slot_tok], dim=1)
 
@@ -339,8 +313,7 @@ class FactorizedARTransformer(nn.Module):
         return self._logits(h)
 
     def loss(
-        self, logits: list[Tensor], labels: Tensor, reduction: str = "mean", mask: Tensor | None = None,
-        target_std: float = 0.0,
+        self, logits: list[Tensor], labels: Tensor, reduction: str = "mean", mask: Tensor | None = None
     ) -> tuple[Tensor, list[float]]:
         """Factorized NLL of eq. (8): mean over the L * M factor labels of -log p(c_l^(m)).
 
@@ -350,8 +323,6 @@ class FactorizedARTransformer(nn.Module):
             reduction: "mean" gives a scalar (also averaged over B); "none" gives (B,) per-sample losses.
             mask: (B, L) bool, the slots that are targets (None = all): each sample's loss is the mean over
                 its kept slots' factors, and the accuracy counts kept slots only.
-            target_std: 0 = one-hot targets (eq. 8); > 0 = the cross-entropy against `ordinal_soft_targets`
-                of that std in levels (for labels that index ordered values, e.g. FSQ levels or bins).
         Returns:
             loss: scalar or (B,).
             per_factor_accuracy: M floats, the argmax accuracy of each factor over B * L.
@@ -367,28 +338,13 @@ class FactorizedARTransformer(nn.Module):
                     f"got shape {tuple(lg.shape)}"
                 )
         self._check_labels(labels, labels.shape[0])
-        if not target_std >= 0.0:
-            raise ValueError(f"target_std must be >= 0 (0 = one-hot targets), got {target_std}")
-
-        def target(m: int, k: int) -> Tensor:  # (B, L) class indices, or (B, K_m, L) probabilities
-            if target_std == 0.0:
-                return labels[..., m]
-            return ordinal_soft_targets(labels[..., m], k, target_std).transpose(1, 2)
-
+        labels = labels.long()
         nll = torch.stack(
-            [
-                F.cross_entropy(lg.float().transpose(1, 2), target(m, k), reduction="none")  # (B, L)
-                for m, (lg, k) in enumerate(zip(logits, self.levels, strict=True))
-            ],
+            [F.cross_entropy(lg.float().transpose(1, 2), labels[..., m], reduction="none") for m, lg in enumerate(logits)],
             dim=-1,
         )  # (B, L, M)
         if mask is None:
-            per_sample = nll.mean(dim=(1, 2))  # (B,)
-            with torch.no_grad():
-                acc = torch.stack(
-                    [(lg.argmax(-1) == labels[..., m]).float().mean() for m, lg in enumerate(logits)]
-                ).tolist()
-            return (per_sample.mean() if reduction == "mean" else per_sample), acc
+            mask = torch.ones(labels.shape[:2], dtype=torch.bool, device=labels.device)
         if mask.shape != labels.shape[:2] or mask.dtype != torch.bool:
             raise ValueError(f"mask must be a bool tensor of shape (B, L)={tuple(labels.shape[:2])}, got "
                              f"{mask.dtype} {tuple(mask.shape)}")
@@ -403,29 +359,26 @@ class FactorizedARTransformer(nn.Module):
 
     # ------------------------------------------------------------------------------------- generation
     def _pick(
-        self, h: Tensor, stacked: tuple[Tensor, Tensor], temperature: float, top_k: int | None,
-        generator: torch.Generator | None, allowed: list[Tensor] | None = None,
-    ) -> tuple[Tensor, Tensor]:
-        """(B, d) slot output -> ((B, M) labels, (B, M, K_max) logits), each factor chosen independently from
-        its head (among the `allowed` (B, K_m) labels of each factor when given; the logits are -inf outside
-        them and beyond K_m); `stacked` is `_stacked_heads()`."""
-        logits = self._stacked_logits(h, stacked)  # (B, M, K_max)
+        self, logits: Tensor, temperature: float, top_k: int | None, generator: torch.Generator | None,
+        allowed: list[Tensor] | None,
+    ) -> Tensor:
+        """(B, M, K_max) logits (-inf beyond K_m) -> (B, M) labels, each factor chosen independently (among
+        the `allowed` (B, K_m) labels of each factor when given)."""
         if allowed is not None:
             keep = torch.zeros_like(logits, dtype=torch.bool)
             for m, a in enumerate(allowed):
                 keep[:, m, : a.shape[-1]] = a
             logits = logits.masked_fill(~keep, float("-inf"))
         if temperature == 0.0:
-            return logits.argmax(-1), logits
+            return logits.argmax(-1)
         lg = logits / temperature
         if top_k is not None and top_k < lg.shape[-1]:
             # The k-th largest of factor m is -inf when top_k >= K_m (padding): nothing of it is dropped.
             kth = lg.topk(top_k, dim=-1).values[..., -1:]  # (B, M, 1)
             lg = lg.masked_fill(lg < kth, float("-inf"))
         probs = lg.softmax(-1).flatten(0, 1)  # (B * M, K_max)
-        return torch.multinomial(probs, 1, generator=generator).view(h.shape[0], self.num_factors), logits
+        return torch.multinomial(probs, 1, generator=generator).view(logits.shape[:2])
 
-    @torch.no_grad()
     def generate(
         self,
         prefix: Tensor,
@@ -433,8 +386,7 @@ class FactorizedARTransformer(nn.Module):
         top_k: int | None = None,
         generator: torch.Generator | None = None,
         constraint=None,
-        return_probs: bool = False,
-    ) -> Tensor | tuple[Tensor, Tensor]:
+    ) -> Tensor:
         """Autoregressively generate all L slots with a KV cache.
 
         The first pass processes the prefix and BOS; each later step processes one slot token (the
@@ -447,39 +399,44 @@ class FactorizedARTransformer(nn.Module):
             top_k: when sampling, keep only the top_k logits of each factor (ties with the k-th kept).
             generator: torch.Generator (on prefix's device) for reproducible sampling.
             constraint: None, or a tokenizer's `decoding_constraint` for this batch (module docstring).
-            return_probs: also return each slot's label distributions p(c_l^(m) | chosen c^{<l}, o)
-                (softmax of the logits at temperature 1, over the allowed labels).
         Returns:
-            labels: (B, L, M) int64 with labels[..., m] in [0, K_m); with `return_probs`, also
-            probs: (B, L, M, K_max) float32, summing to 1 over the first K_m entries of factor m, 0 beyond
-            (and 0 for the slots after a constraint's early end).
+            labels: (B, L, M) int64 with labels[..., m] in [0, K_m).
         """
         self._check_prefix(prefix)
         if not temperature >= 0.0:
             raise ValueError(f"temperature must be >= 0, got temperature={temperature}")
         if top_k is not None and top_k < 1:
             raise ValueError(f"top_k must be None or >= 1, got top_k={top_k}")
+        # Inference mode spares the loop's small ops autograd's bookkeeping; the clone returns an ordinary tensor.
+        with torch.inference_mode():
+            labels = self._generate(prefix, temperature, top_k, generator, constraint)
+        return labels.clone()
+
+    def _generate(self, prefix: Tensor, temperature: float, top_k: int | None, generator: torch.Generator | None,
+                  constraint) -> Tensor:
         b, p, d = prefix.shape
-        cache = KVCache(self.n_layers, p + self.num_slots)
-        labels = torch.empty(b, self.num_slots, self.num_factors, dtype=torch.long, device=prefix.device)
-        probs = prefix.new_zeros(b, self.num_slots, self.num_factors, max(self.levels), dtype=torch.float32) \
-            if return_probs else None
-        bos = (self.bos.to(prefix.dtype) + self.slot_pos[0]).expand(b, 1, d)  # (B, 1, d)
+        cache = KVCache(self.n_layers, b, self.n_heads, p + self.num_slots, d // self.n_heads, prefix)
+        slot_pos = self.slot_pos.to(prefix.dtype).unbind(0)  # L x (d,)
+        bos = (self.bos.to(prefix.dtype) + slot_pos[0]).expand(b, 1, d)  # (B, 1, d)
         x = torch.cat([prefix + self.prefix_pos[:p], bos], dim=1)  # (B, P + 1, d)
-        h = self._run(x, start=0, prefix_len=p, cache=cache)[:, -1]  # (B, d)
-        stacked = self._stacked_heads()
+        h = self._run(x, start=0, prefix_len=p, cache=cache)[:, -1:]  # (B, 1, d)
+        weight, bias = self._padded_head()  # (M * K_max, d), (M * K_max,)
+        chosen_slots = []
         for slot in range(self.num_slots):
+            logits = _linear(h, weight, bias).view(b, 1, self.num_factors, -1)  # (B, 1, M, K_max)
+            logits = logits if logits.dtype == torch.float32 else logits.float()
             allowed = constraint.allowed(slot) if constraint is not None else None
-            labels[:, slot], logits = self._pick(h, stacked, temperature, top_k, generator, allowed)  # (B, M)
-            if probs is not None:
-                probs[:, slot] = logits.softmax(-1)
+            chosen = self._pick(logits[:, 0], temperature, top_k, generator, allowed)[:, None]  # (B, 1, M)
+            chosen_slots.append(chosen)
             if constraint is not None:
-                constraint.update(labels[:, slot])
+                constraint.update(chosen[:, 0])
                 if constraint.done:  # every row has ended: the rest is padding
-                    labels[:, slot + 1 :] = constraint.pad_label
+                    pad = chosen.new_full((b, self.num_slots - slot - 1, self.num_factors), constraint.pad_label)
+                    chosen_slots.append(pad)
                     break
             if slot + 1 < self.num_slots:
-                x = (self._embed_labels(labels[:, slot]).to(prefix.dtype) + self.slot_pos[slot + 1])[:, None]
+                emb = self._embed_labels(chosen)  # (B, 1, d)
+                x = (emb if emb.dtype == prefix.dtype else emb.to(prefix.dtype)) + slot_pos[slot + 1]
                 # x: (B, 1, d), the token at position P + slot + 1
-                h = self._run(x, start=p + slot + 1, prefix_len=p, cache=cache)[:, -1]  # (B, d)
-        return (labels, probs) if return_probs else labels
+                h = self._run(x, start=p + slot + 1, prefix_len=p, cache=cache)  # (B, 1, d)
+        return torch.cat(chosen_slots, dim=1)  # (B, L, M)

@@ -5,7 +5,9 @@ One config for the tokenizer and the policy: the tokenizer's own dataclass is ne
 
 Two ways to the frozen tokenizer, both through `lerobot-train`:
 - `--policy.tokenizer_path=DIR_OR_HUB_ID`: a tokenizer trained by `lerobot-baat-train-tokenizer`; its
-  config replaces the nested one (explicitly set conflicting fields are an error).
+  config replaces the nested one (explicitly set conflicting fields are an error) when it is first needed
+  (`resolve_tokenizer`: `action_delta_indices`, which lerobot-train reads before the policy exists, or the
+  policy), never at construction: building a config reads no file and no hub.
 - none: the first `--policy.tokenizer_steps` steps train the tokenizer (stage 1, eq. 6), then it is
   frozen and the autoregressive policy trains for the remaining steps (stage 2, eq. 8). With
   `--policy.tokenizer.kind=bin` nothing is trained: the bins are fitted from the dataset's action
@@ -20,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import uuid
 from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
@@ -29,10 +30,8 @@ from lerobot.optim import AdamWConfig
 from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig, reconcile_tokenizer_config
 
-DECODING_MODES = ("greedy", "sample", "expected")
+DECODING_MODES = ("greedy", "sample")
 RTC_HISTORY_MODES = ("first_leftover", "junction", "none")
-# Tokenizer kinds whose labels index ordered values (FSQ levels, bins); FAST's BPE ids do not.
-ORDERED_LABEL_KINDS = ("baat", "oat", "bin")
 
 
 @PreTrainedConfig.register_subclass("baat")
@@ -40,7 +39,9 @@ ORDERED_LABEL_KINDS = ("baat", "oat", "bin")
 class BAATConfig(PreTrainedConfig):
     # ---- tokenizer (Sections III-A to III-C) ----
     # Nested tokenizer hyperparameters (`--policy.tokenizer.*`), used when the tokenizer is trained in
-    # stage 1; with `tokenizer_path` they are replaced by the saved tokenizer's config.
+    # stage 1; with `tokenizer_path` they are replaced by the saved tokenizer's config where it is first
+    # needed (`resolve_tokenizer`). With `overlap_weight` > 0 stage 1's action window also holds the chunk
+    # `overlap_shift` steps later (`next_chunk_shift`).
     tokenizer: BAATTokenizerConfig = field(default_factory=BAATTokenizerConfig)
     # A tokenizer directory or hub id written by `lerobot-baat-train-tokenizer`. None = train it in stage 1.
     tokenizer_path: str | None = None
@@ -50,8 +51,6 @@ class BAATConfig(PreTrainedConfig):
     # Directory of the offline label cache (labels of every chunk of a dataset, per tokenizer).
     # None = $HF_LEROBOT_HOME/baat_token_cache.
     token_cache_dir: str | None = None
-    # Identifies this run's label source to its processor step (set automatically; saved in config.json).
-    label_key: str = ""
 
     # ---- chunking and execution (Section III-D, Fig. 1) ----
     # Steps of each predicted chunk that are executed before replanning (16 of H=20 in the paper).
@@ -71,28 +70,19 @@ class BAATConfig(PreTrainedConfig):
     pretrained_backbone_weights: str | None = None
 
     # ---- autoregressive transformer (eq. 8) ----
+    # Width of the AR transformer and of the observation tokens it is conditioned on.
     dim_model: int = 512
+    # Transformer blocks of the AR model.
     n_layers: int = 4
+    # Attention heads per block; must divide dim_model.
     n_heads: int = 8
     # Feed-forward width; 4 * dim_model is common.
     dim_feedforward: int = 2048
+    # Dropout in the AR transformer and the observation encoder.
     dropout: float = 0.1
-    # Training targets of each factor: 0 = one-hot (the cross-entropy of eq. 8); > 0 = HL-Gauss soft targets,
-    # a Gaussian of this std in levels around the true level (`ordinal_soft_targets`), so that a near miss
-    # costs less than a far one. Kinds with ordered labels only ("baat", "oat", "bin").
-    ordinal_target_std: float = 0.0
-    # Weight of an auxiliary action-space loss added to eq. (8) in stage 2 (ours, not the paper's; 0 = off):
-    # each slot's teacher-forced label distributions give their expected coordinates, the frozen tokenizer
-    # decodes them with the executed history, and the mean L1 distance to the demonstrated chunk (the
-    # tokenizer's normalized units, valid steps) is added (action_loss.py `action_space_loss`). It charges a
-    # wrong label by how far it moves the action; it trains what decoding="expected" executes. Kinds with
-    # ordered labels ("baat", "oat", "bin").
-    action_loss_weight: float = 0.0
 
     # ---- decoding at inference ----
-    # "greedy" (argmax per factor), "sample" (temperature / top-k per factor) or "expected" (the greedy
-    # labels drive the AR chain, and the decoder gets each factor's mean coordinate under its predicted
-    # distribution instead of the argmax level's; kinds with ordered labels: "baat", "oat", "bin").
+    # "greedy" (argmax per factor) or "sample" (temperature / top-k per factor).
     decoding: str = "greedy"
     # Softmax temperature when decoding="sample".
     temperature: float = 1.0
@@ -127,31 +117,25 @@ class BAATConfig(PreTrainedConfig):
     )
 
     # ---- optimizer and schedule presets ----
-    # Peak learning rate of the AR policy (stage 2) and of the tokenizer (stage 1).
+    # Peak learning rate of the AR policy and the observation encoder (stage 2).
     optimizer_lr: float = 3e-4
+    # Peak learning rate of the tokenizer (stage 1).
     optimizer_tokenizer_lr: float = 3e-4
+    # Peak learning rate of the camera backbone (its own optimizer group, as in LeRobot's ACT).
     optimizer_lr_backbone: float = 1e-4
+    # AdamW weight decay of every group (parameters without gradients, e.g. the frozen tokenizer, are skipped).
     optimizer_weight_decay: float = 1e-4
+    # Gradient-norm clip of each optimizer step.
     optimizer_grad_clip_norm: float = 1.0
     # Warm-up steps at the start of each stage (cosine decay to 10% after it, per stage).
     scheduler_warmup_steps: int = 500
-    # Exponential moving average of the policy's weights (observation encoder and AR transformer) over the
-    # stage-2 optimizer steps: avg <- ema_decay * avg + (1 - ema_decay) * w after each step (`update()`), and
-    # acting (select_action, predict_action_chunk) uses the average once it has one step. 0 = off. The
-    # checkpoint holds both the raw weights (what training resumes) and the average (`ema.*` keys).
-    ema_decay: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not self.label_key:
-            self.label_key = uuid.uuid4().hex
-        if self.tokenizer_path is not None:
-            self._adopt_saved_tokenizer_config()
-        if self.n_action_steps < 1 or self.n_action_steps > self.tokenizer.horizon:
-            raise ValueError(
-                f"BAATConfig.n_action_steps must be in [1, tokenizer.horizon={self.tokenizer.horizon}], "
-                f"got {self.n_action_steps}"
-            )
+        # Whether `tokenizer` is final; with tokenizer_path it is completed at first use (`resolve_tokenizer`).
+        self._tokenizer_resolved = self.tokenizer_path is None
+        if self._tokenizer_resolved:
+            self._check_horizon()
         if self.temporal_ensemble_coeff is not None:
             if not math.isfinite(self.temporal_ensemble_coeff):
                 raise ValueError(f"BAATConfig.temporal_ensemble_coeff must be a finite number or None (off), "
@@ -165,16 +149,6 @@ class BAATConfig(PreTrainedConfig):
             )
         if self.decoding not in DECODING_MODES:
             raise ValueError(f"BAATConfig.decoding must be one of {list(DECODING_MODES)}, got {self.decoding!r}")
-        if self.decoding == "expected":
-            self._require_ordered_labels("decoding='expected'", "BPE ids have no mean")
-        if not self.ordinal_target_std >= 0.0:
-            raise ValueError(f"BAATConfig.ordinal_target_std must be >= 0 (0 = one-hot targets), got {self.ordinal_target_std}")
-        if self.ordinal_target_std > 0:
-            self._require_ordered_labels("ordinal_target_std > 0", f"ordinal_target_std={self.ordinal_target_std}")
-        if not (math.isfinite(self.action_loss_weight) and self.action_loss_weight >= 0.0):
-            raise ValueError(f"BAATConfig.action_loss_weight must be a finite number >= 0 (0 = off), got {self.action_loss_weight}")
-        if self.action_loss_weight > 0:
-            self._require_ordered_labels("action_loss_weight > 0", "its decoding must be differentiable in expected coordinates")
         if self.temperature <= 0:
             raise ValueError(f"BAATConfig.temperature must be > 0, got {self.temperature}")
         if self.top_k is not None and self.top_k < 1:
@@ -196,17 +170,16 @@ class BAATConfig(PreTrainedConfig):
                 raise ValueError(f"BAATConfig.{name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"BAATConfig.dropout must be in [0, 1), got {self.dropout}")
-        if not 0.0 <= self.ema_decay < 1.0:
-            raise ValueError(f"BAATConfig.ema_decay must be in [0, 1) (0 = off), got {self.ema_decay}")
         if self.n_obs_steps != 1:
             raise ValueError(f"BAATConfig.n_obs_steps must be 1 (single-frame observations), got {self.n_obs_steps}")
         self.check_action_normalization()
 
-    def _require_ordered_labels(self, setting: str, detail: str) -> None:
-        """`setting` reads each factor's labels as ordered values (levels, bins): refuse kinds whose are not."""
-        if self.tokenizer.kind not in ORDERED_LABEL_KINDS:
-            raise ValueError(f"BAATConfig.{setting} needs a tokenizer kind with ordered labels {ORDERED_LABEL_KINDS}, "
-                             f"got tokenizer.kind={self.tokenizer.kind!r} ({detail})")
+    def _check_horizon(self) -> None:
+        if self.n_action_steps < 1 or self.n_action_steps > self.tokenizer.horizon:
+            raise ValueError(
+                f"BAATConfig.n_action_steps must be in [1, tokenizer.horizon={self.tokenizer.horizon}], "
+                f"got {self.n_action_steps}"
+            )
 
     def check_action_normalization(self) -> None:
         """ACTION must be IDENTITY in `normalization_mapping`: the tokenizer alone normalizes actions.
@@ -219,22 +192,27 @@ class BAATConfig(PreTrainedConfig):
                 f"normalization (its own statistics), got {action_mode.value}"
             )
 
-    def _adopt_saved_tokenizer_config(self) -> None:
-        """Take H, action dim, levels... from the named tokenizer now, so that `action_delta_indices`
-        (read by lerobot-train before the policy exists) already has the tokenizer's horizon.
-        An unreadable path is left to the policy, which raises a clear error when it needs the weights
-        (a checkpoint reloaded elsewhere carries its tokenizer and no longer needs the path)."""
-        from lerobot_baat.tokenizer.base import read_tokenizer_config
+    def resolve_tokenizer(self) -> BAATTokenizerConfig:
+        """`tokenizer`, final. Without tokenizer_path it already is. With one, the first call (never the
+        construction) reads the saved tokenizer's config.json and puts it in `tokenizer` (nested fields set
+        explicitly must agree), so that config.json and train_config.json record the tokenizer the policy
+        is built with. A checkpoint's config (`pretrained_path` set: LeRobot's --policy.path and --resume,
+        `BAATPolicy.from_pretrained`) recorded it when it was trained, so tokenizer_path is not read."""
+        if not self._tokenizer_resolved and self.pretrained_path is None:
+            from lerobot_baat.tokenizer.base import read_tokenizer_config
 
-        saved = read_tokenizer_config(self.tokenizer_path)
-        if saved is not None:
-            self.tokenizer = reconcile_tokenizer_config(self.tokenizer, saved, self.tokenizer_path)
+            saved = read_tokenizer_config(self.tokenizer_path, "BAATConfig.tokenizer_path")
+            self.tokenizer = reconcile_tokenizer_config(self.tokenizer, saved, f"tokenizer_path={self.tokenizer_path}")
+        if not self._tokenizer_resolved:
+            self._check_horizon()
+            self._tokenizer_resolved = True
+        return self.tokenizer
 
     # ---- LeRobot contracts ----
     @property
     def chunk_size(self) -> int:
         """H, read by LeRobot's utilities (e.g. sample weighting) by convention."""
-        return self.tokenizer.horizon
+        return self.resolve_tokenizer().horizon
 
     @property
     def observation_delta_indices(self) -> None:
@@ -242,9 +220,15 @@ class BAATConfig(PreTrainedConfig):
 
     @property
     def action_delta_indices(self) -> list[int]:
-        # -1 is the executed history a_{t-1} (padded and flagged at an episode's first frame),
-        # 0..H-1 the chunk to tokenize.
-        return list(range(-1, self.tokenizer.horizon))
+        # -1 is the executed history a_{t-1} (padded and flagged at an episode's first frame), 0..H-1 the
+        # chunk to tokenize, and with the overlap loss in stage 1 also up to S + H - 1: the chunk S steps later.
+        return list(range(-1, self.resolve_tokenizer().horizon + self.next_chunk_shift))
+
+    @property
+    def next_chunk_shift(self) -> int:
+        """S = tokenizer.overlap_shift when stage 1 trains the overlap loss (`tokenizer.overlap_weight` > 0),
+        whose second chunk, S steps later, the action window then carries; else 0."""
+        return self.tokenizer.overlap_shift if self.trains_tokenizer and self.tokenizer.overlap_weight > 0 else 0
 
     @property
     def reward_delta_indices(self) -> None:
@@ -270,6 +254,7 @@ class BAATConfig(PreTrainedConfig):
 
     def validate_features(self) -> None:
         self.check_action_normalization()
+        self.resolve_tokenizer()
         if self.action_feature is None:
             raise ValueError("BAAT needs an 'action' output feature; none was found in output_features")
         if not (self.robot_state_feature or self.env_state_feature or self.image_features):

@@ -129,7 +129,6 @@ class BAATPolicyServer(PolicyServer):
         return chunk
 
 
-@draccus.wrap()
 def serve(cfg: PolicyServerConfig) -> None:
     """LeRobot's `serve` (the same `PolicyServerConfig` flags), serving `BAATPolicyServer`."""
     logging.info(pformat(asdict(cfg)))
@@ -145,7 +144,9 @@ def serve(cfg: PolicyServerConfig) -> None:
 
 def main() -> None:
     admit_baat()
-    serve()
+    # Not `@draccus.wrap()` on `serve`: it takes the config class from the annotation, a string under
+    # `from __future__ import annotations`, and fails before parsing anything.
+    serve(draccus.parse(config_class=PolicyServerConfig))
 
 
 if __name__ == "__main__":

@@ -10,10 +10,11 @@ and the dataset's identity (repo id, frame count and a hash of its action column
 tokenizer or changing the data gives a new key, so a stale table is never used. Tables live in
 `token_cache_dir` (default `$HF_LEROBOT_HOME/baat_token_cache`) as safetensors files.
 
-`TokenLabeler` is the single place labels come from: the policy's `forward` and the
-`baat_action_tokenizer` processor step both call it. A policy registers its labeler under its config's
-`label_key`, which is saved in config.json and in the step's config, so a processor pipeline reloaded
-from a checkpoint finds the labeler of the policy built from the same checkpoint.
+`TokenLabeler` is the single place labels come from: a plain attribute of the policy (`policy.labeler`),
+whose stage-2 `forward` looks up each sample's labels by its `index`. It is not a processor step:
+LeRobot builds the processors from the config alone (`make_pre_post_processors`, and from their saved
+JSON on resume), so a step could reach the policy's tokenizer, trained in the same run, only through
+global state.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ import logging
 import os
 import tempfile
 import time
-import weakref
 from pathlib import Path
 
 import numpy as np
@@ -34,27 +34,17 @@ from tqdm import tqdm
 
 from lerobot_baat.tokenizer.chunks import EpisodeActions, load_episode_actions, padded_chunk_rows
 
-# The batch key under which the processor step puts a chunk's labels (B, L, M) and the policy reads them.
+# The batch key of a chunk's labels (B, L, M) when the caller brings its own (the policy's forward then
+# uses them instead of the token cache's).
 LABELS_KEY = "action.baat_labels"
 
 logger = logging.getLogger(__name__)
-
-_LABELERS: dict[str, weakref.ref] = {}
 
 
 def default_cache_dir() -> Path:
     from lerobot.utils.constants import HF_LEROBOT_HOME
 
     return Path(HF_LEROBOT_HOME) / "baat_token_cache"
-
-
-def register_labeler(key: str, labeler: TokenLabeler) -> None:
-    _LABELERS[key] = weakref.ref(labeler)
-
-
-def get_labeler(key: str) -> TokenLabeler | None:
-    ref = _LABELERS.get(key)
-    return ref() if ref is not None else None
 
 
 def label_dtype(levels: tuple[int, ...]) -> torch.dtype:

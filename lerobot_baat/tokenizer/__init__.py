@@ -2,7 +2,7 @@
 
 Imports point one way: nothing here imports the policy or the benchmark.
 
-- `config`: `BAATTokenizerConfig`, every hyperparameter of every kind, and its fingerprint.
+- `config`: `BAATTokenizerConfig`, every hyperparameter of every kind.
 - `base`: `ActionTokenizer`, what every kind shares (normalization, checks, artifact on disk / hub).
 - `baat_tokenizer`: `BAATTokenizer` (kind "baat") and the objective, eq. (6) = reconstruction + lambda * alignment.
 - `bin_tokenizer`: `BinTokenizer` (kind "bin"), the per-dim uniform bins baseline.

@@ -5,7 +5,7 @@ and the history-conditioned decoder (eqs. 4-5) into the joint objective of eq. (
 normalization it was trained with: every public method takes and returns raw action units, so a saved
 tokenizer can be used on its own or inside the BAAT policy without any other normalization of actions.
 Normalization buffers, checks, encode/decode, fingerprint and the saved artifact are the shared
-`ActionTokenizer`'s (tokenizer_base.py, which documents the layout on disk).
+`ActionTokenizer`'s (base.py, which documents the layout on disk).
 """
 
 from __future__ import annotations
@@ -18,20 +18,13 @@ from torch import Tensor, nn
 from lerobot_baat.tokenizer.alignment import alignment_loss, select_alignment_pairs
 from lerobot_baat.tokenizer.base import ActionTokenizer, normalization_from_actions, read_tokenizer_config
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
-from lerobot_baat.tokenizer.decoder import make_decoder, masked_smooth_l1
+from lerobot_baat.tokenizer.decoder import make_decoder
 from lerobot_baat.tokenizer.encoder import ENCODER_BACKBONES
 from lerobot_baat.tokenizer.fsq import FSQ
 
-__all__ = ["BAATTokenizer", "drop_history", "normalization_from_actions", "perturb_history", "read_tokenizer_config"]
+__all__ = ["BAATTokenizer", "drop_history", "normalization_from_actions", "read_tokenizer_config"]
 
 logger = logging.getLogger(__name__)
-
-
-def perturb_history(history: Tensor, std: float) -> Tensor:
-    """History noise: Gaussian noise of ``std`` (normalized units) on each training history (B, D)."""
-    if std <= 0.0:
-        return history
-    return history + std * torch.randn_like(history)
 
 
 def nested_keep(batch: int, num_slots: int, mode: str, device) -> Tensor:
@@ -45,20 +38,6 @@ def nested_keep(batch: int, num_slots: int, mode: str, device) -> Tensor:
         powers = 2 ** torch.arange(num_slots.bit_length(), device=device)
         return powers[torch.randint(len(powers), (batch,), device=device)]
     raise ValueError(f"nested_keep expects mode in ['none', 'uniform', 'pow2'], got {mode!r}")
-
-
-def displacement_loss(pred: Tensor, target: Tensor, valid: Tensor | None, dims: list[int], beta: float) -> Tensor:
-    """Smooth-L1 between the running sums sum_{k<=h} of predicted and true normalized actions on `dims`.
-
-    pred, target: (B, H, D) normalized; valid: (B, H) bool or None. Padded steps add no error to the sums
-    and are left out of the mean (`masked_smooth_l1`, the mean of eq. 5). On velocity commands the running
-    sum is the displacement the chunk commands so far, so this weighs an error by how long it persists."""
-    err = pred[..., dims] - target[..., dims]  # (B, H, d)
-    mask = None if valid is None else valid.unsqueeze(-1).expand_as(err)
-    if mask is not None:
-        err = torch.where(mask, err, torch.zeros_like(err))
-    drift = torch.cumsum(err, dim=1)  # (B, H, d)
-    return masked_smooth_l1(drift, torch.zeros_like(drift), mask, beta)
 
 
 def drop_history(history_mask: Tensor, p: float) -> Tensor:
@@ -77,7 +56,6 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
 
     card_title = "BAAT action tokenizer"
     supports_prefix = True  # the decoder's sampler inpaints the prefix (ChunkDecoder.sample)
-    ordinal_labels = True  # FSQ levels
 
     def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)
@@ -152,7 +130,8 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             return torch.zeros(batch, self.config.action_dim, device=device), torch.zeros(batch, dtype=torch.bool, device=device)
         return self.normalize(history.float()), torch.ones(batch, dtype=torch.bool, device=device)
 
-    def decode_coords_differentiable(
+    @torch.no_grad()
+    def decode_coords(
         self,
         z_q: Tensor,
         history: Tensor | None = None,
@@ -163,9 +142,7 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         prefix: Tensor | None = None,
         prefix_weights: Tensor | None = None,
     ) -> Tensor:
-        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default, with
-        autograd in `z_q` where the caller has gradients on (the policy's action-space loss; the tokenizer's
-        own weights are frozen in stage 2); `decode_coords` is the same under torch.no_grad().
+        """Coordinates (B, L, M) and raw history (B, D) -> raw chunk (B, H, D), deterministic by default.
         `num_present` (int or (B,)): decode from the first k slots only, the rest absent (a prefix of an
         ordered code; meaningful for a tokenizer trained with nested dropout). None = every slot.
 
@@ -183,13 +160,11 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
         self.eval()
         try:
             codes = self.decoder_codes(z_q.float(), num_present)
-            out = self.decoder.sample_differentiable(codes, hist, mask, num_steps=num_steps, generator=generator,
-                                                     prefix=prefix_norm, prefix_weights=weights)
+            out = self.decoder.sample(codes, hist, mask, num_steps=num_steps, generator=generator,
+                                      prefix=prefix_norm, prefix_weights=weights)
         finally:
             self.train(was_training)
         return self.unnormalize(out)
-
-    decode_coords = torch.no_grad()(decode_coords_differentiable)
 
     def decode_prefix(self, labels: Tensor, num_present: Tensor | int, history: Tensor | None = None) -> Tensor:
         """Labels (B, L, M) -> raw chunk (B, H, D) decoded from the first `num_present` slots only."""
@@ -224,16 +199,24 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             history: (B, D) the action before each chunk; history_mask: (B,) bool, False when absent.
             groups: (B,) pair-exclusion keys (episode or task index); task_index: (B,) for logging the
                 fraction of selected pairs that cross tasks.
-            next_actions / next_valid: the chunk `overlap_shift` steps later, for the overlap loss.
+            next_actions / next_valid: (B, H, D) / (B, H) the chunk `overlap_shift` steps later (padded past the
+                episode's end like LeRobot pads, next_valid False there), for the overlap loss: required when
+                `overlap_weight` > 0.
             pairs: (K, 2) this batch's alignment set from `alignment_pairs(actions, valid, groups)`, when
                 the caller selected it ahead (train.py does, on a worker thread); None selects it here.
         """
         cfg = self.config
         self.check_actions(actions)
+        if cfg.overlap_weight > 0:
+            if next_actions is None:
+                raise ValueError(
+                    f"BAATTokenizerConfig.overlap_weight={cfg.overlap_weight} needs next_actions (the chunk "
+                    f"overlap_shift={cfg.overlap_shift} steps later) in compute_loss, got None"
+                )
+            self.check_actions(next_actions, "next_actions")
         a = self.normalize(actions.float())  # (B, H, D)
         hist = self.normalize(history.float())  # (B, D)
         hmask = drop_history(history_mask.to(torch.bool), cfg.history_dropout)
-        hist = perturb_history(hist, cfg.history_noise)
         z_q, labels = self.quantize(a)  # (B, L, M) each
         keep = nested_keep(a.shape[0], cfg.num_slots, cfg.nested_dropout, a.device) if self.slots_can_be_absent else None
         codes = self.decoder_codes(z_q, keep)  # (B, L, M) or, with nested dropout, (B, L, M + 1)
@@ -253,14 +236,10 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             boundary = self._boundary_loss(pred, a, hist, hmask)
             loss = loss + cfg.boundary_weight * boundary
             stats["boundary_loss"] = boundary.item()
-        if cfg.overlap_weight > 0 and next_actions is not None:
+        if cfg.overlap_weight > 0:
             overlap = self._overlap_loss(pred, a, next_actions, next_valid)
             loss = loss + cfg.overlap_weight * overlap
             stats["overlap_loss"] = overlap.item()
-        if cfg.displacement_weight > 0:
-            displacement = displacement_loss(pred, a, valid, cfg.resolved_displacement_dims(), cfg.smooth_l1_beta)
-            loss = loss + cfg.displacement_weight * displacement
-            stats["displacement_loss"] = displacement.item()
         stats["loss"] = loss.item()
         with torch.no_grad():
             for m, k in enumerate(cfg.fsq_levels):

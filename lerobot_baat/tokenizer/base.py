@@ -5,16 +5,19 @@ A tokenizer maps a raw action chunk (B, H, D) to integer labels (B, L, M), label
 [0, K_m) for the levels K = `config.fsq_levels`, and labels back to a raw chunk. This base owns what does
 not depend on the kind: the per-dim action normalization buffers (`action_loc`, `action_scale`; every
 public method takes and returns raw units), the input checks, `encode` / `decode` around the kind's
-`quantize` / `labels_to_coords` / `decode_coords`, the fingerprint, and the artifact on disk or on the hub.
+`quantize` / `labels_to_coords` / `decode_coords`, the fingerprint, and the artifact on disk or on the hub
+(LeRobot's `HubMixin`: `save_pretrained` / `push_to_hub` around `_save_pretrained`).
 
 Saved layout (`save_pretrained(dir)`): `config.json` (every hyperparameter, `kind` among them),
 `model.safetensors` (weights and normalization buffers), `normalization.json` (the same statistics,
-readable), `metrics.json` (held-out metrics, when computed) and `README.md` (a model card).
-`ActionTokenizer.from_pretrained` loads any kind (a config.json without `kind` is a "baat" tokenizer).
+readable), `metrics.json` (held-out metrics, when computed) and `README.md` (a model card); a kind may add
+its own files (`fast_bpe.json`). `ActionTokenizer.from_pretrained` loads any kind; a config.json whose
+fields are not exactly `BAATTokenizerConfig`'s (written by another version) is refused, naming the fields.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import shutil
@@ -23,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from lerobot.utils.hub import HubMixin
 from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 
@@ -66,16 +70,21 @@ def normalization_from_actions(actions: np.ndarray, mode: str, eps: float) -> tu
     return normalization_from_stats(stats, mode, eps)
 
 
-def read_tokenizer_config(path_or_repo: str) -> BAATTokenizerConfig | None:
-    """The config of a saved tokenizer (local dir or hub id), or None when it cannot be read."""
+def read_tokenizer_config(path_or_repo: str, field: str = "tokenizer_path") -> BAATTokenizerConfig:
+    """The config of a saved tokenizer (local dir or hub id, weights not fetched); a FileNotFoundError naming
+    the `field` that gave the path, the path, and why, when it cannot be read."""
     path = Path(path_or_repo) / CONFIG_NAME
     if not path.is_file():
         try:
             from huggingface_hub import hf_hub_download
 
             path = Path(hf_hub_download(str(path_or_repo), CONFIG_NAME))
-        except Exception:  # offline, unknown repo, malformed id: the caller decides
-            return None
+        except Exception as err:  # offline, unknown repo, malformed id: say which, with the cause
+            raise FileNotFoundError(
+                f"{field}={str(path_or_repo)!r}: no BAAT tokenizer config.json there (expected a directory "
+                "written by lerobot-baat-train-tokenizer, or a hub repo id holding one; with HF_HUB_OFFLINE=1 "
+                f"only repos already in the cache): {type(err).__name__}: {err}"
+            ) from err
     return _parse_config(path)
 
 
@@ -83,7 +92,16 @@ def _parse_config(path: Path) -> BAATTokenizerConfig:
     meta = json.loads(path.read_text())
     if meta.get("type") != ARTIFACT_TYPE:
         raise ValueError(f"{path} is not a BAAT tokenizer config: expected type {ARTIFACT_TYPE!r}, got {meta.get('type')!r}")
-    return BAATTokenizerConfig.from_dict(meta["config"])
+    saved = meta["config"]
+    known = {f.name for f in dataclasses.fields(BAATTokenizerConfig)}
+    unknown, missing = sorted(set(saved) - known), sorted(known - set(saved))
+    if unknown or missing:
+        raise ValueError(
+            f"{path} was written by another version of BAATTokenizerConfig: unknown fields {unknown}, missing "
+            f"fields {missing}. This version loads only its own layout; retrain the tokenizer with it "
+            "(lerobot-baat-train-tokenizer)"
+        )
+    return BAATTokenizerConfig.from_dict(saved)
 
 
 def tokenizer_class(kind: str) -> type[ActionTokenizer]:
@@ -97,7 +115,7 @@ def make_tokenizer(config: BAATTokenizerConfig, action_loc: Tensor | None = None
     return tokenizer_class(config.kind)(config, action_loc, action_scale)
 
 
-class ActionTokenizer(nn.Module):
+class ActionTokenizer(nn.Module, HubMixin):
     """Action chunk (B, H, D) in raw units <-> labels (B, L, M). Subclasses set `kind` and implement
     `quantize`, `coords_from_labels` and `decode_coords`."""
 
@@ -108,10 +126,6 @@ class ActionTokenizer(nn.Module):
     # first steps follow a given prefix, raw units). A kind that leaves it False cannot be steered, and the
     # policy's `supports_rtc()` says so.
     supports_prefix: bool = False
-    # Whether each factor's labels index ordered values (FSQ levels, bin centres), so that a mean of their
-    # coordinates under a label distribution is a coordinate too (`expected_coords`); False for BPE ids.
-    ordinal_labels: bool = False
-
     def __init_subclass__(cls, kind: str | None = None, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
         if kind is not None:
@@ -183,13 +197,6 @@ class ActionTokenizer(nn.Module):
         `supports_prefix` also takes `prefix` (B, H, D) raw and `prefix_weights` (B, H) or (H,) in [0, 1]."""
         raise NotImplementedError
 
-    def decode_coords_differentiable(self, z_q: Tensor, history: Tensor | None = None,
-                                     history_mask: Tensor | None = None) -> Tensor:
-        """`decode_coords` with autograd in `z_q` (BAATConfig.action_loss_weight backpropagates through it);
-        a kind whose decoding is not a differentiable function of its coordinates raises."""
-        raise ValueError(f"tokenizer kind {self.kind!r} does not decode its coordinates differentiably "
-                         "(BAATConfig.action_loss_weight > 0 needs a kind that does: 'baat', 'oat', 'bin')")
-
     def check_prefix(self, prefix: Tensor | None, prefix_weights: Tensor | None, batch: int) -> None:
         """Both or neither; prefix (B, H, D) raw, finite where its weight is > 0; weights (H,) or (B, H)."""
         if prefix is None and prefix_weights is None:
@@ -237,22 +244,6 @@ class ActionTokenizer(nn.Module):
             raise ValueError(f"labels must have shape (B, L, M)=(B, {expected[0]}, {expected[1]}), got {tuple(labels.shape)}")
         return self.coords_from_labels(labels)
 
-    def expected_coords(self, probs: Tensor) -> Tensor:
-        """E_p[r(c)]: per-factor label distributions (B, L, M, K) (K >= every K_m, zero beyond K_m) -> the
-        probability-weighted mean coordinates (B, L, M), instead of the coordinates r(argmax c) of the most
-        likely labels. Only for `ordinal_labels` kinds."""
-        if not self.ordinal_labels:
-            raise ValueError(f"tokenizer kind {self.kind!r}: its labels are not ordered values, so they have no mean "
-                             "coordinate (decoding='expected' needs a kind with ordinal labels: 'baat', 'oat', 'bin')")
-        levels = torch.tensor(self.config.fsq_levels, device=probs.device)  # (M,) K_m
-        _, n_slots, m, k = probs.shape
-        if (n_slots, m) != (self.config.num_slots, len(levels)) or k < int(levels.max()):
-            raise ValueError(f"probs must have shape (B, L={self.config.num_slots}, M={len(levels)}, K>={int(levels.max())}), "
-                             f"got {tuple(probs.shape)}")
-        grid = torch.arange(k, device=probs.device)[:, None, None].minimum(levels - 1)  # (K, 1, M)
-        table = self.coords_from_labels(grid.expand(k, n_slots, m).contiguous())  # (K, L, M): r(label k)
-        return torch.einsum("blmk,klm->blm", probs.float(), table.float())
-
     def decode(self, labels: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
                num_steps: int | None = None, generator: torch.Generator | None = None) -> Tensor:
         """Labels (B, L, M) and the raw action executed before the chunk (B, D), or None when there is
@@ -280,33 +271,37 @@ class ActionTokenizer(nn.Module):
 
     # ------------------------------------------------------------------ identity
     def fingerprint(self) -> str:
-        """sha256 of the fields the kind reads and every tensor of the state dict: the cache key of offline labels."""
+        """sha256 of the config (every field) and every tensor of the state dict: the cache key of offline labels."""
         h = hashlib.sha256()
-        h.update(json.dumps(self.config.identity_dict(), sort_keys=True, default=list).encode())
+        h.update(json.dumps(self.config.to_dict(), sort_keys=True, default=list).encode())
         for name, tensor in sorted(self.state_dict().items()):
             h.update(name.encode())
             h.update(tensor.detach().cpu().contiguous().numpy().tobytes())
         return h.hexdigest()[:16]
 
     # ------------------------------------------------------------------ persistence
-    def save_pretrained(self, save_directory: str | Path, metrics: dict | None = None) -> Path:
-        """Write the artifact atomically: a temp dir next to the target, renamed at the end."""
-        target = Path(save_directory)
-        target.parent.mkdir(parents=True, exist_ok=True)
+    def save_pretrained(self, save_directory: str | Path, *, metrics: dict | None = None, **hub_kwargs) -> str | None:
+        """`HubMixin.save_pretrained` (`push_to_hub=True, repo_id=...` uploads too), recording `metrics` (the
+        held-out metrics: metrics.json and the model card) when given."""
         if metrics is not None:
             self.metrics = dict(metrics)
+        return super().save_pretrained(save_directory, **hub_kwargs)
+
+    def _save_pretrained(self, save_directory: Path) -> None:
+        """Replace `save_directory` by the artifact atomically: written to a temp dir beside it, then renamed,
+        so that a write that fails leaves the previous artifact, and no file of the previous one stays behind."""
+        target = Path(save_directory)
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
         try:
             self._write_files(tmp)
-            if target.exists():
-                shutil.rmtree(target)
+            shutil.rmtree(target, ignore_errors=True)
             tmp.rename(target)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
-        return target
 
     def _write_files(self, directory: Path) -> None:
+        """The artifact's files, into an empty `directory`; a kind with files of its own extends it."""
         cfg = self.config.to_dict()
         (directory / CONFIG_NAME).write_text(
             json.dumps({"type": ARTIFACT_TYPE, "format_version": FORMAT_VERSION, "config": cfg}, indent=2)
@@ -353,13 +348,24 @@ class ActionTokenizer(nn.Module):
 
     @classmethod
     def from_pretrained(
-        cls, pretrained_name_or_path: str | Path, revision: str | None = None, map_location: str = "cpu"
+        cls,
+        pretrained_name_or_path: str | Path,
+        *,
+        force_download: bool = False,
+        token: str | bool | None = None,
+        cache_dir: str | Path | None = None,
+        local_files_only: bool = False,
+        revision: str | None = None,
+        map_location: str = "cpu",
     ) -> ActionTokenizer:
-        """Load from a directory written by `save_pretrained`, or from a hub repo id. On `ActionTokenizer`
-        it returns the artifact's kind; on a kind's class, an artifact of another kind is an error."""
+        """Load from a directory written by `save_pretrained` (no hub call), or from a hub repo id (the hub
+        arguments are those of `HubMixin.from_pretrained` that huggingface_hub's `snapshot_download` takes).
+        On `ActionTokenizer` it returns the artifact's kind; on a kind's class, an artifact of another kind
+        is an error."""
         path = Path(pretrained_name_or_path)
         if not path.is_dir():
-            path = cls._download(str(pretrained_name_or_path), revision)
+            path = _download(str(pretrained_name_or_path), revision=revision, cache_dir=cache_dir,
+                             force_download=force_download, token=token, local_files_only=local_files_only)
         config_file = path / CONFIG_NAME
         weights_file = path / WEIGHTS_NAME
         for f in (config_file, weights_file):
@@ -380,27 +386,15 @@ class ActionTokenizer(nn.Module):
             tokenizer.metrics = json.loads(metrics_file.read_text())
         return tokenizer.eval()
 
-    @staticmethod
-    def _download(repo_id: str, revision: str | None) -> Path:
-        from huggingface_hub import snapshot_download
 
-        try:
-            return Path(snapshot_download(repo_id, revision=revision, allow_patterns=["*.json", "*.safetensors", "*.md"]))
-        except Exception as err:  # offline, unknown repo, malformed id
-            raise FileNotFoundError(
-                f"Cannot read a BAAT tokenizer from {repo_id!r}: it is not a local directory and the hub "
-                f"download failed ({type(err).__name__}: {err})"
-            ) from err
+def _download(repo_id: str, **hub_kwargs) -> Path:
+    """The artifact's files of hub repo `repo_id` in the local cache (`snapshot_download`)."""
+    from huggingface_hub import snapshot_download
 
-    def push_to_hub(self, repo_id: str, private: bool | None = None, token: str | None = None, commit_message: str | None = None) -> str:
-        """Upload the artifact (config, weights, normalization, metrics, model card) to a hub model repo."""
-        from huggingface_hub import HfApi
-
-        api = HfApi(token=token)
-        repo_id = api.create_repo(repo_id=repo_id, private=private, exist_ok=True).repo_id
-        with tempfile.TemporaryDirectory() as tmp:
-            self._write_files(Path(tmp))
-            return api.upload_folder(
-                repo_id=repo_id, folder_path=tmp, repo_type="model",
-                commit_message=commit_message or f"Upload {self.card_title}",
-            )
+    try:
+        return Path(snapshot_download(repo_id, allow_patterns=["*.json", "*.safetensors", "*.md"], **hub_kwargs))
+    except Exception as err:  # offline, unknown repo, malformed id
+        raise FileNotFoundError(
+            f"Cannot read a BAAT tokenizer from {repo_id!r}: it is not a local directory and the hub "
+            f"download failed ({type(err).__name__}: {err})"
+        ) from err

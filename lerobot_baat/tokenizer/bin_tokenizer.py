@@ -28,7 +28,6 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
 
     card_title = "Bin action tokenizer"
     supports_prefix = True  # no decoder to steer: the bin centres are blended with the prefix
-    ordinal_labels = True  # bin centres, increasing in the label
 
     def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)
@@ -54,12 +53,11 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
             )
         return (2 * labels.float() + 1) / k - 1
 
-    def decode_coords_differentiable(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
-                                     num_steps: int | None = None, generator: torch.Generator | None = None,
-                                     prefix: Tensor | None = None, prefix_weights: Tensor | None = None) -> Tensor:
-        """Bin centres (B, H, D) -> raw chunk (B, H, D), linear in `z_q` (autograd where the caller has gradients
-        on: the policy's action-space loss); `decode_coords` is the same under torch.no_grad(). History,
-        num_steps and generator are unused.
+    @torch.no_grad()
+    def decode_coords(self, z_q: Tensor, history: Tensor | None = None, history_mask: Tensor | None = None,
+                      num_steps: int | None = None, generator: torch.Generator | None = None,
+                      prefix: Tensor | None = None, prefix_weights: Tensor | None = None) -> Tensor:
+        """Bin centres (B, H, D) -> raw chunk (B, H, D). History, num_steps and generator are unused.
 
         `prefix` / `prefix_weights` (real-time chunking): nothing is sampled, so the centres are blended
         with the prefix, w * prefix + (1 - w) * centre per step (weight-0 steps are the centres exactly)."""
@@ -67,8 +65,6 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
         self.check_history(history, b)
         self.check_prefix(prefix, prefix_weights, b)
         return self.unnormalize(self.blend_prefix_once(z_q.float(), prefix, prefix_weights))
-
-    decode_coords = torch.no_grad()(decode_coords_differentiable)
 
     def card_lines(self) -> list[str]:
         c = self.config

@@ -25,15 +25,6 @@ MATCHING_NORMALIZATIONS = ("chunk_rms", "none")
 ACTION_NORMALIZATIONS = ("mean_std", "min_max", "q01_q99")
 # Normalizations that map a per-dim range onto [-1, 1]: the bin range of kind "bin".
 RANGE_NORMALIZATIONS = ("q01_q99", "min_max")
-# Fields only kind "bin" reads, and every field it reads. A tokenizer's identity (its fingerprint) covers
-# the fields its kind reads, so a baat tokenizer saved before `kind` existed keeps its fingerprint.
-BIN_ONLY_FIELDS = ("num_bins",)
-BIN_FIELDS = ("kind", "horizon", "action_dim", "num_slots", "fsq_levels", "num_bins", "normalization", "normalization_eps")
-# Fields only kind "fast" reads, and every field it reads (its identity; `fast_max_tokens_quantile` only
-# chooses the cap at fit time, and the fitted cap is `fast_max_tokens`).
-FAST_ONLY_FIELDS = ("fast_scale", "fast_vocab_size", "fast_max_tokens", "fast_max_tokens_quantile")
-FAST_FIELDS = ("kind", "horizon", "action_dim", "num_slots", "fsq_levels", "fast_scale", "fast_vocab_size",
-               "fast_max_tokens", "normalization", "normalization_eps")
 DEFAULT_NUM_SLOTS = 16
 DEFAULT_FSQ_LEVELS = (8, 5, 5, 5)
 DEFAULT_NORMALIZATION = {"baat": "mean_std", "bin": "q01_q99", "fast": "q01_q99", "oat": "min_max"}
@@ -61,11 +52,6 @@ def _check_positive(name: str, value: float, allow_zero: bool = False) -> None:
     if value < 0 or (value == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"BAATTokenizerConfig.{name} must be {bound}, got {value!r}")
-
-
-# Fields added after tokenizers were first saved, with their defaults: a fingerprint hashes them only when
-# they are set away from the default, so every earlier artifact keeps its fingerprint (and its label cache).
-ADDED_LATER = {"history_noise": 0.0, "displacement_weight": 0.0, "displacement_dims": None, **{k: baat for k, (baat, _) in KIND_OPTIONS.items()}}
 
 
 @dataclass
@@ -140,11 +126,6 @@ class BAATTokenizerConfig:
     # Probability that a training chunk's history is dropped (decoded as an episode's first chunk), so
     # the no-history path that every first chunk takes is trained on more than ~1.5 percent of the chunks.
     history_dropout: float = 0.0
-    # Std (normalized action units) of Gaussian noise added to each present training history a_{t-1}.
-    # At run time the history is the previously *decoded* and executed action, off the demonstration's by
-    # the reconstruction error; a decoder trained only on exact histories copies that error into the next
-    # chunk (errors compound over chunks). 0 = exact histories (the paper).
-    history_noise: float = 0.0
 
     # ---- behavioural alignment (Section III-B) ----
     # Pair construction: "soft_dtw" (paper), "l2" (pointwise ablation) or "none" (no alignment).
@@ -188,12 +169,6 @@ class BAATTokenizerConfig:
     overlap_weight: float = 0.0
     # Shift between the two chunks of the overlap loss (the number of executed steps, 16 in the paper).
     overlap_shift: int = 16
-    # Weight of the displacement loss (not in the paper; 0 = off): Smooth-L1 between the running sums over
-    # the chunk of the predicted and the true normalized actions on `displacement_dims`. For velocity / delta
-    # action spaces (MetaWorld), where executing a chunk integrates every step's error into position drift.
-    displacement_weight: float = 0.0
-    # Dims of the displacement loss; None = every dim but the last (the last is usually a gripper).
-    displacement_dims: list[int] | None = None
 
     # ---- kind "bin" only ----
     # Uniform bins per action dim over the normalization range; values outside it fall into the end bins.
@@ -274,8 +249,6 @@ class BAATTokenizerConfig:
         for name in ("code_only_fraction", "history_dropout"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"BAATTokenizerConfig.{name} must be in [0, 1], got {getattr(self, name)}")
-        if not (self.history_noise >= 0.0 and math.isfinite(self.history_noise)):
-            raise ValueError(f"BAATTokenizerConfig.history_noise must be a finite value >= 0, got {self.history_noise}")
         if self.fsq_levels is not None and (len(self.fsq_levels) == 0 or any(k < 2 for k in self.fsq_levels)):
             raise ValueError(f"BAATTokenizerConfig.fsq_levels must be integers >= 2, got {self.fsq_levels}")
         _check_choice("decoder", self.decoder, DECODER_KINDS)
@@ -297,7 +270,7 @@ class BAATTokenizerConfig:
             raise ValueError(
                 f"BAATTokenizerConfig.nested_dropout='pow2' needs num_slots to be a power of two, got {self.num_slots}"
             )
-        for name in ("align_weight", "boundary_weight", "overlap_weight", "displacement_weight"):
+        for name in ("align_weight", "boundary_weight", "overlap_weight"):
             _check_positive(name, getattr(self, name), allow_zero=True)
         for name in ("soft_dtw_gamma", "smooth_l1_beta", "matching_eps", "normalization_eps"):
             _check_positive(name, getattr(self, name))
@@ -309,7 +282,6 @@ class BAATTokenizerConfig:
         if self.action_dim is not None:
             self.resolved_residual_dims()
             self.resolved_matching_dims()
-            self.resolved_displacement_dims()
 
     def _resolve_bin_fields(self) -> None:
         """kind "bin": L = horizon, levels = (num_bins,) * action_dim, a range normalization."""
@@ -416,9 +388,6 @@ class BAATTokenizerConfig:
     def resolved_residual_dims(self) -> list[int]:
         return self._resolve_dims("residual_dims", self.residual_dims)
 
-    def resolved_displacement_dims(self) -> list[int]:
-        return self._resolve_dims("displacement_dims", self.displacement_dims)
-
     def resolved_matching_dims(self) -> list[int]:
         dims = self._resolve_dims("matching_dims", self.matching_dims)
         if not dims:
@@ -427,21 +396,6 @@ class BAATTokenizerConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
-
-    def identity_dict(self) -> dict:
-        """The fields this kind reads (what a fingerprint hashes): "baat" all but `kind` and the bin-only and
-        fast-only fields (as before `kind` existed), "bin" `BIN_FIELDS`, "fast" `FAST_FIELDS`, "oat" the
-        fields of "baat" and `kind` (the ADDED_LATER fields are hashed for "baat" only when set)."""
-        d = self.to_dict()
-        if self.kind == "bin":
-            return {k: d[k] for k in BIN_FIELDS}
-        if self.kind == "fast":
-            return {k: d[k] for k in FAST_FIELDS}
-        later = {k for k, default in ADDED_LATER.items() if d[k] == default}  # hashed only when set
-        dropped = ("kind", *BIN_ONLY_FIELDS, *FAST_ONLY_FIELDS, *later)
-        if self.kind == "oat":
-            dropped = (*BIN_ONLY_FIELDS, *FAST_ONLY_FIELDS)
-        return {k: v for k, v in d.items() if k not in dropped}
 
     @classmethod
     def from_dict(cls, data: dict) -> BAATTokenizerConfig:

@@ -38,9 +38,13 @@ from numbers import Integral, Real
 import torch
 from torch import Tensor
 
+from lerobot_baat.tokenizer.config import PAIR_COSTS
+
 logger = logging.getLogger(__name__)
 
-COSTS = ("soft_dtw", "divergence", "l2")
+# What `select_pairs` ranks by: the Soft-DTW costs, named as `BAATTokenizerConfig.pair_cost` names them, and
+# "l2" (`BAATTokenizerConfig.pairing="l2"`).
+COSTS = (*PAIR_COSTS, "l2")
 
 # Pairs per block of the DP. On CPU a block small enough for the DP's working set (about 10 rows of
 # (H, pairs) values) to stay in cache is faster than one pass over all pairs (measured on a 2-core
@@ -354,17 +358,17 @@ def select_pairs(
     k: int,
     gamma: float,
     groups: Tensor | None = None,
-    cost: str = "soft_dtw",
+    cost: str = "raw",
 ) -> Tensor:
     """Select the k lowest-cost pairs (i < j) of a batch: the set P of BAAT Sec. III-B.
 
     Args:
         x: (B, H, D) finite matching sequences (normalised motion increments).
         k: number of pairs K_pair, >= 1.
-        gamma: Soft-DTW temperature, > 0 (used by "soft_dtw" and "divergence"; not read for "l2").
+        gamma: Soft-DTW temperature, > 0 (used by "raw" and "divergence"; not read for "l2").
         groups: optional (B,) integer tensor; pairs whose two entries share a group (e.g. the same
             episode) are never selected. None: no exclusion.
-        cost: "soft_dtw" (raw Soft-DTW, the paper's choice, default), "divergence" (Soft-DTW
+        cost: "raw" (raw Soft-DTW, the paper's choice, default), "divergence" (Soft-DTW
             divergence) or "l2" (pointwise squared L2, the paper's ablation).
     Returns:
         (n, 2) int64 tensor on x's device, n = min(k, number of valid pairs): each row (i, j) with
@@ -390,7 +394,7 @@ def select_pairs(
         costs = pairwise_l2(xc)  # (B, B)
     else:
         gamma = _check_gamma(gamma)
-        costs = (pairwise_soft_dtw if cost == "soft_dtw" else soft_dtw_divergence)(xc, gamma)  # (B, B)
+        costs = (pairwise_soft_dtw if cost == "raw" else soft_dtw_divergence)(xc, gamma)  # (B, B)
     rows, cols = _pairs_upper(batch, xc.device, diagonal=False)  # (P,), P = B(B-1)/2
     values = costs[rows, cols]  # (P,)
     if groups is not None:

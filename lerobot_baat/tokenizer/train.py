@@ -37,7 +37,7 @@ from pathlib import Path
 import draccus
 import numpy as np
 import torch
-from safetensors.torch import load_file, load_model, save_file, save_model
+from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
 from lerobot_baat.tokenizer.alignment import pair_groups
@@ -49,14 +49,12 @@ from lerobot_baat.tokenizer.chunks import (
     split_episodes,
 )
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig
-from lerobot_baat.tokenizer.ema import make_ema
 from lerobot_baat.tokenizer.metrics import evaluate_tokenizer
 from lerobot_baat.tokenizer.schedule import warmup_cosine
 
 logger = logging.getLogger(__name__)
 
 TRAIN_CONFIG_NAME = "train_config.json"
-RAW_WEIGHTS_NAME = "raw_weights.safetensors"  # training_state/: the weights training resumes, when --ema_decay > 0
 # Fields that may differ between a run and its resumption.
 RESUMABLE_FIELDS = {
     "resume", "output_dir", "steps", "log_freq", "save_freq", "push_to_hub", "hub_repo_id", "device", "prefetch_pairs",
@@ -86,15 +84,15 @@ class TrainTokenizerConfig:
     batch_size: int = 256
     # AdamW peak learning rate, reached after `warmup_steps`, then cosine decay to `min_lr_ratio` of it.
     lr: float = 3e-4
+    # AdamW weight decay.
     weight_decay: float = 1e-4
+    # Linear warm-up steps to the peak learning rate.
     warmup_steps: int = 200
     # Learning rate at the last step as a fraction of the peak (cosine floor), in [0, 1].
     min_lr_ratio: float = 0.1
     # Gradient-norm clip; 0 disables clipping.
     grad_clip_norm: float = 1.0
-    # Exponential moving average of the weights, updated after every step with this decay (0 = off, else
-    # in (0, 1)); the final tokenizer, its held-out metrics and each checkpoint's tokenizer/ are the average.
-    ema_decay: float = 0.0
+    # Seed of the weights, the batches and the held-out episode split.
     seed: int = 1000
     # "cuda", "cpu", "mps"...; None = auto-select.
     device: str | None = None
@@ -104,6 +102,7 @@ class TrainTokenizerConfig:
     prefetch_pairs: bool = True
     # Fraction of episodes held out for metrics.json.
     eval_fraction: float = 0.1
+    # Log the loss terms every `log_freq` steps.
     log_freq: int = 100
     # Checkpoint every `save_freq` steps (and at the end); <= 0 only at the end.
     save_freq: int = 1000
@@ -111,6 +110,7 @@ class TrainTokenizerConfig:
     resume: bool = False
     # Publish the final tokenizer to the hub as `hub_repo_id`.
     push_to_hub: bool = False
+    # Hub model repo (user/name) of the final tokenizer; required by push_to_hub.
     hub_repo_id: str | None = None
 
     def __post_init__(self) -> None:
@@ -127,8 +127,6 @@ class TrainTokenizerConfig:
             raise ValueError(f"--lr must be > 0, got {self.lr}")
         if not 0.0 <= self.min_lr_ratio <= 1.0:
             raise ValueError(f"--min_lr_ratio must be in [0, 1], got {self.min_lr_ratio}")
-        if not 0.0 <= self.ema_decay < 1.0:
-            raise ValueError(f"--ema_decay must be in [0, 1) (0 = off), got {self.ema_decay}")
         if not 0.0 <= self.eval_fraction < 1.0:
             raise ValueError(f"--eval_fraction must be in [0, 1), got {self.eval_fraction}")
         if self.resume and not self.tokenizer.trainable:
@@ -169,11 +167,11 @@ def resolve_device(name: str | None) -> torch.device:
     return auto_select_torch_device()
 
 
-def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, scheduler, sampler_state: torch.Tensor,
-                    ema=None) -> None:
-    """checkpoints/<step>/: tokenizer/ (the weight average when `ema` is given, what a user loads) and
-    training_state/ (optimizer, schedule, RNGs, sampler, step; with `ema`, the raw weights that training resumes).
-    `sampler_state` is the batch generator's state from which the batch of step `step + 1` is drawn."""
+def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, scheduler,
+                    sampler_state: torch.Tensor) -> None:
+    """checkpoints/<step>/: tokenizer/ (what a user loads, and the weights training resumes) and training_state/
+    (optimizer, schedule, RNGs, sampler, step). `sampler_state` is the batch generator's state from which the
+    batch of step `step + 1` is drawn."""
     from lerobot.common.train_utils import get_step_checkpoint_dir, update_last_checkpoint
     from lerobot.optim.optimizers import save_optimizer_state
     from lerobot.optim.schedulers import save_scheduler_state
@@ -184,21 +182,18 @@ def save_checkpoint(out: Path, step: int, total: int, tokenizer, optimizer, sche
     shutil.rmtree(tmp, ignore_errors=True)
     state_dir = tmp / "training_state"
     state_dir.mkdir(parents=True)
-    (tokenizer if ema is None else ema.module).save_pretrained(tmp / "tokenizer")
-    if ema is not None:
-        save_model(tokenizer, str(state_dir / RAW_WEIGHTS_NAME))
+    tokenizer.save_pretrained(tmp / "tokenizer")
     save_optimizer_state(optimizer, state_dir)
     save_scheduler_state(scheduler, state_dir)
     save_rng_state(state_dir)
     save_file({"sampler_generator": sampler_state}, str(state_dir / "sampler_state.safetensors"))
-    step_info = {"step": step} if ema is None else {"step": step, "ema_n_averaged": int(ema.n_averaged)}
-    (state_dir / "training_step.json").write_text(json.dumps(step_info))
+    (state_dir / "training_step.json").write_text(json.dumps({"step": step}))
     shutil.rmtree(ckpt, ignore_errors=True)
     tmp.rename(ckpt)
     update_last_checkpoint(ckpt)
 
 
-def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator, ema=None) -> int:
+def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator) -> int:
     from lerobot.optim.optimizers import load_optimizer_state
     from lerobot.optim.schedulers import load_scheduler_state
     from lerobot.utils.random_utils import load_rng_state
@@ -207,12 +202,7 @@ def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator, ema=N
     saved = ActionTokenizer.from_pretrained(ckpt / "tokenizer", map_location=str(tokenizer.action_loc.device))
     state_dir = ckpt / "training_state"
     step_info = json.loads((state_dir / "training_step.json").read_text())
-    if ema is None:
-        tokenizer.load_state_dict(saved.state_dict())
-    else:
-        load_model(tokenizer, str(state_dir / RAW_WEIGHTS_NAME), device=str(tokenizer.action_loc.device))
-        ema.module.load_state_dict(saved.state_dict())
-        ema.n_averaged.fill_(step_info["ema_n_averaged"])
+    tokenizer.load_state_dict(saved.state_dict())
     load_optimizer_state(optimizer, state_dir)
     load_scheduler_state(scheduler, state_dir)
     load_rng_state(state_dir)
@@ -309,24 +299,22 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
     optimizer = torch.optim.AdamW(tokenizer.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: warmup_cosine(s, 0, cfg.steps, cfg.warmup_steps, cfg.min_lr_ratio))
     generator = torch.Generator().manual_seed(cfg.seed)
-    ema = make_ema(tokenizer, cfg.ema_decay)
     start = 0
     if cfg.resume:
-        start = load_checkpoint(out, tokenizer, optimizer, scheduler, generator, ema)
+        start = load_checkpoint(out, tokenizer, optimizer, scheduler, generator)
         logger.info("Resumed from step %d", start)
 
     tokenizer.train()
     batches = PrefetchedBatches(sampler, cfg.batch_size, generator, device, tokenizer, cfg.tokenizer.pair_exclusion,
                                 enabled=cfg.prefetch_pairs and cfg.tokenizer.alignment_enabled)
     try:
-        _train_steps(cfg, tokenizer, batches, optimizer, scheduler, ema, start, out)
+        _train_steps(cfg, tokenizer, batches, optimizer, scheduler, start, out)
     finally:
         batches.close()
-    final = tokenizer if ema is None else ema.module
-    return finish(cfg, final.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=cfg.steps)
+    return finish(cfg, tokenizer.eval(), data, eval_eps or sampler.episodes, bool(eval_eps), out, train_steps=cfg.steps)
 
 
-def _train_steps(cfg: TrainTokenizerConfig, tokenizer, batches: PrefetchedBatches, optimizer, scheduler, ema, start: int,
+def _train_steps(cfg: TrainTokenizerConfig, tokenizer, batches: PrefetchedBatches, optimizer, scheduler, start: int,
                  out: Path) -> None:
     """Gradient steps start..cfg.steps on `batches`, logging every log_freq and checkpointing every save_freq."""
     bar = tqdm(range(start, cfg.steps), desc="tokenizer", initial=start, total=cfg.steps, dynamic_ncols=True)
@@ -345,14 +333,12 @@ def _train_steps(cfg: TrainTokenizerConfig, tokenizer, batches: PrefetchedBatche
             torch.nn.utils.clip_grad_norm_(tokenizer.parameters(), cfg.grad_clip_norm)
         optimizer.step()
         scheduler.step()
-        if ema is not None:
-            ema.update_parameters(tokenizer)
         done = step + 1
         if done % cfg.log_freq == 0 or done == cfg.steps:
             bar.set_postfix(loss=f"{stats['loss']:.4f}", rec=f"{stats['rec_loss']:.4f}")
             logger.info("step %d %s", done, " ".join(f"{k}={v:.4g}" for k, v in stats.items()))
         if (cfg.save_freq > 0 and done % cfg.save_freq == 0) or done == cfg.steps:
-            save_checkpoint(out, done, cfg.steps, tokenizer, optimizer, scheduler, batches.sampler_state, ema)
+            save_checkpoint(out, done, cfg.steps, tokenizer, optimizer, scheduler, batches.sampler_state)
 
 
 def finish(cfg: TrainTokenizerConfig, tokenizer: ActionTokenizer, data, eval_eps: list[int], held_out: bool, out: Path,

@@ -28,6 +28,7 @@ class MLPBCConfig(PreTrainedConfig):
     hidden_dims: tuple[int, ...] = (256, 256, 256)
     # "relu" or "gelu".
     activation: str = "gelu"
+    # Dropout after each hidden activation; 0 = none.
     dropout: float = 0.0
     # Regression loss on the normalized action: "mse" or "l1".
     loss: str = "mse"
@@ -45,8 +46,11 @@ class MLPBCConfig(PreTrainedConfig):
     # AdamW peak learning rate (tuned on MetaWorld MT50 state for short runs; see
     # scripts/compare_metaworld.py), reached after `scheduler_warmup_steps`, then cosine to 0.
     optimizer_lr: float = 1e-3
+    # AdamW weight decay.
     optimizer_weight_decay: float = 1e-4
+    # Gradient-norm clip of each optimizer step.
     optimizer_grad_clip_norm: float = 1.0
+    # Linear warm-up steps before the cosine annealing.
     scheduler_warmup_steps: int = 100
 
     def __post_init__(self) -> None:

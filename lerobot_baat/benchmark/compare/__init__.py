@@ -15,24 +15,28 @@ named in its ``meta/baat_record_seeds.json`` picks the embodiment (``lerobot_baa
 ``configs/tokenizer_aloha_<preset>.yaml``; a missing file is an error), the preset's steps, batch,
 episodes and data workers (``PRESETS``) and the default learning rates (``DEFAULT_LRS``). For every
 method and training seed the script runs LeRobot's own command-line tools as subprocesses (each with
-``OMP_NUM_THREADS=1``), ``--jobs`` pipelines at a time:
+``OMP_NUM_THREADS=1``), ``--jobs`` pipelines at a time. Each method is one record of ``compare.settings.METHODS``
+(``Method``: its kind of pipeline, tokenizer overrides, policy flags, base method, default or opt-in):
 
 * ``baat``: ``lerobot-baat-train-tokenizer`` (the embodiment's tokenizer preset,
   ``--tokenizer.align_weight=0.1``), then ``lerobot-train --config_path=configs/baat_<metaworld|aloha>_<preset>.yaml
-  --policy.tokenizer_path=...`` (each embodiment its own policy preset; the harness sets steps, batch and
-  lr). ``baat_noalign``: the same with ``--tokenizer.align_weight=0`` (its own tokenizer and its own policy).
+  --policy.tokenizer_path=...``: the policy preset as it is, its schedule (``n_action_steps``) included (the
+  MetaWorld ``cpu`` preset replans every step, the others execute 16 of 20); the harness sets steps, batch and lr.
+  ``baat_noalign``: the same with ``--tokenizer.align_weight=0`` (its own tokenizer and its own policy).
 * ``act``: ``lerobot-train --policy.type=act`` at width 128 (2 encoder layers, 1 decoder layer, a
   2-layer VAE encoder; ~1.1M parameters), chunk 20, 16 executed steps, no camera backbone.
 * ``diffusion``: ``lerobot-train --policy.type=diffusion`` with a 2-level U-Net, ``down_dims=(96, 192)``
   (~2.6M parameters; LeRobot's default is 252M), 2 observation steps, horizon 16, 8 executed steps,
   DDIM with 10 inference steps.
 * ``mlp_bc``: ``lerobot-train --policy.type=mlp_bc`` (3 x 256 GELU MLP, single step; ~0.14M parameters).
-* schedule rows (``EVAL_ROWS``): ``baat``'s / ``act``'s own checkpoint of the same seed evaluated again with other
-  lerobot-eval flags, no training of their own (the schedule is read by ``select_action`` only), run right after
-  their base in its job, and refused without their base in ``--methods``: ``baat_exec8`` / ``act_exec8``
-  (``--policy.n_action_steps=8``: replanning twice as often as the paper's 16 of 20), ``baat_exec1`` (every step:
+* schedule rows, named by what they evaluate: ``baat``'s / ``act``'s own checkpoint of the same seed evaluated
+  again with other lerobot-eval flags, no training of their own (the schedule is read by ``select_action`` only),
+  run right after their base in its job, and refused without their base in ``--methods``: ``baat_exec16`` (the
+  paper's 16 of 20), ``baat_exec8`` / ``act_exec8`` (``--policy.n_action_steps=8``), ``baat_exec1`` (every step:
   each chunk decoded from the action just executed), ``act_te`` (every step with ACT's temporal ensembling,
-  ``--policy.temporal_ensemble_coeff=0.01``) and, opt-in, ``act_exec1`` (every step without it).
+  ``--policy.temporal_ensemble_coeff=0.01``) and, opt-in, ``act_exec1`` (every step without it). A schedule row
+  that would evaluate its base's own schedule (``baat_exec1`` on the MetaWorld ``cpu`` preset, ``baat_exec16`` on
+  the others) is left out of the default ``--methods`` and refused when named.
 * ``baat_bin`` (opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
   tokenizer (``lerobot-baat-train-tokenizer --tokenizer.kind=bin``: 256 uniform bins per dim over the
   dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).
@@ -45,17 +49,8 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   ``configs/tokenizer_oat_<preset>.yaml``, BAAT's tokenizer preset with the attention backbone;
   ``--tokenizer-steps`` and ``--lr-tokenizer`` apply to it as to baat's.
 * ``bin``, ``fast``, ``oat`` in ``--methods`` name ``baat_bin``, ``baat_fast``, ``baat_oat`` (the paper's row names).
-* ``baat_nested`` (opt-in): ``baat`` with ``--tokenizer.nested_dropout=uniform`` (OAT's nested dropout on BAAT's
-  own MLP tokenizer, alignment and history-conditioned diffusion decoder: ordered codes).
-* ``baat_hlgauss`` (opt-in): ``baat`` whose policy trains on HL-Gauss soft targets
-  (``--policy.ordinal_target_std=0.75``); it reuses ``--baat-tokenizer`` when it is given.
-* ``baat_deep`` (opt-in): ``baat`` whose AR transformer has 4 layers (``--policy.n_layers=4``, BAATConfig's own
-  default; the cpu preset has 2); it reuses ``--baat-tokenizer`` when it is given.
-* ``baat_ema`` (opt-in): ``baat`` acting with an exponential moving average of its policy weights
-  (``--policy.ema_decay=0.998``); it reuses ``--baat-tokenizer`` when it is given.
-* ``baat_actloss`` (opt-in): ``baat`` whose policy adds the action-space loss (``--policy.action_loss_weight=1.0``:
-  the L1 of the chunk decoded from the expected coordinates) and decodes those (``--policy.decoding=expected``); it
-  reuses ``--baat-tokenizer`` when it is given.
+* the ablation rows of the paper's Tables V-VIII (opt-in; ``lerobot_baat.benchmark.ablations`` runs them):
+  ``baat`` with one tokenizer field changed each.
 
 BAAT's CPU preset has ~3.6M parameters (2.7M frozen tokenizer + 1.0M policy, 0.4M of it the 2 AR layers). Both baselines would
 leave ``observation.environment_state`` unnormalized (their ``normalization_mapping`` has no ``ENV``
@@ -88,8 +83,8 @@ tokenizer, so ``--resume`` adds it to an older output without repeating the poli
 
 Outputs in ``--out`` (which must not exist): ``comparison.md`` (the table: method, mean success over
 tasks with the binomial SE of all its episodes, per seed, parameters, train and eval wall time, steps, batch,
-LR; then each method paired with ``baat`` and with ``baat_exec1`` on the same episodes, pooled and across training
-seeds; then the tokenizer table: kind, held-out MSE and raw MAE, replay SR, tokens and labels per chunk,
+LR; then each method paired with ``baat`` and with ``baat_exec16`` / ``baat_exec1`` on the same episodes, pooled and
+across training seeds; then the tokenizer table: kind, held-out MSE and raw MAE, replay SR, tokens and labels per chunk,
 malformed decodes; then the costs), ``comparison.json``,
 ``comparison.png`` (bar chart), ``results.md/json/png`` (per-task success by method, via
 ``lerobot_baat.benchmark.report``), ``commands.txt`` (every command run, with its environment),
@@ -117,7 +112,7 @@ from lerobot_baat.benchmark.compare.report import (
     write_markdown,
     write_plot,
 )
-from lerobot_baat.benchmark.compare.running import run_pipelines, start_output
+from lerobot_baat.benchmark.compare.running import exit_status, run_pipelines, start_output
 from lerobot_baat.benchmark.compare.settings import (
     ACT_FLAGS,
     LR_METHODS,
@@ -182,11 +177,7 @@ def main(argv: list[str] | None = None) -> int:
                 }
         write_report(per_task, s.out, f"Per-task success, mean over seeds {s.seeds}", [title])
     print((s.out / "comparison.md").read_text())
-    failed = [p for p in pipelines if p.error]
-    if failed:
-        logger.error("%d run(s) failed: %s", len(failed), [f"{p.method}/seed{p.seed}" for p in failed])
-        return 1
-    return 0
+    return exit_status(pipelines)
 
 
 if __name__ == "__main__":
@@ -195,6 +186,6 @@ if __name__ == "__main__":
 
 __all__ = [  # what scripts/sweep_lr_metaworld.py and the tests use
     "ACT_FLAGS", "LR_METHODS", "PRESETS", "REPO_ROOT", "RUN_ORDER", "Pipeline", "Settings", "build_parser",
-    "build_pipelines", "check_eval_seeds", "fmt_s", "machine_info", "machine_line", "main", "resolve_settings", "run_pipelines",
+    "build_pipelines", "check_eval_seeds", "exit_status", "fmt_s", "machine_info", "machine_line", "main", "resolve_settings", "run_pipelines",
     "start_output", "summarize",
 ]

@@ -10,21 +10,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot_baat.benchmark.compare.settings import (
-    ACT_FLAGS,
-    AR_METHODS,
-    BAAT_TRAIN_FLAGS,
     DEFAULT_WARMUP,
-    DIFFUSION_FLAGS,
-    EVAL_ROWS,
-    MLP_BC_FLAGS,
-    POLICY_OVERRIDES,
+    METHODS,
     REPLAY_TAIL_STEPS,
     RUN_ORDER,
-    SHARES_BAAT_TOKENIZER,
-    TOKENIZER_KIND,
-    TRAINED_KIND,
     Settings,
-    flag_value,
+    is_fitted,
+    policy_flags,
+    recipe,
     tokenizer_overrides,
 )
 
@@ -38,8 +31,9 @@ def cli(name: str) -> str:
     return found
 
 
-def mlp_bc_discovery(prefix: str) -> list[str]:
-    """The plugin flag for `mlp_bc` while `lerobot_baat` itself does not register it.
+def plugin_discovery(method: str, prefix: str) -> list[str]:
+    """The flag that loads a method's policy plugin (Method.plugin) while `lerobot_baat` itself does not register
+    its type.
 
     With `--policy.path`, lerobot-eval forwards every `--policy.*` flag to the saved config, including
     `--policy.discover_packages_path`, so eval loads the plugin through `--env.discover_packages_path`.
@@ -48,17 +42,10 @@ def mlp_bc_discovery(prefix: str) -> list[str]:
 
     import lerobot_baat  # noqa: F401  (what LeRobot's plugin discovery imports)
 
-    if "mlp_bc" in PreTrainedConfig.get_known_choices():
+    m = METHODS[method]
+    if m.plugin is None or m.policy["type"] in PreTrainedConfig.get_known_choices():
         return []
-    return [f"--{prefix}.discover_packages_path=lerobot_baat.baselines.mlp_bc"]
-
-
-def recipe(method: str) -> str:
-    """The method whose learning rate and warm-up a method uses (every BAAT variant: baat's; an EVAL_ROWS row:
-    its base method's)."""
-    if method in EVAL_ROWS:
-        return recipe(EVAL_ROWS[method][0])
-    return "baat" if method in AR_METHODS else method
+    return [f"--{prefix}.discover_packages_path={m.plugin}"]
 
 
 def warmup(method: str, steps: int) -> int:
@@ -85,7 +72,7 @@ class Pipeline:
     error: str | None = None
     label: str = ""  # how logs and commands.txt name this pipeline; default "<method> seed <seed>"
     reused: list[str] = field(default_factory=list)  # stages taken from an earlier invocation (--resume)
-    # An EVAL_ROWS row: the method whose checkpoint (same seed) it evaluates; it runs after that pipeline.
+    # A schedule row: the method whose checkpoint (same seed) it evaluates; it runs after that pipeline.
     base: str | None = None
 
     def __post_init__(self):
@@ -99,13 +86,14 @@ def dataset_flags(s: Settings) -> list[str]:
 def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
     cmd = [cli("lerobot-baat-train-tokenizer")]
     run = dataset_flags(s) + [f"--output_dir={run_dir / 'tokenizer'}", f"--seed={seed}", "--device=cpu"]
-    if method in TOKENIZER_KIND:  # fitted, not trained: the BAAT preset, steps and lr do not apply
-        return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={TOKENIZER_KIND[method]}"],
+    kind = METHODS[method].tokenizer_kind
+    if is_fitted(kind):  # fitted, not trained: the BAAT preset, steps and lr do not apply
+        return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={kind}"],
                      logs / f"{method}_s{seed}_tokenizer.log", (run_dir / "tokenizer",))
-    if method in TRAINED_KIND:  # trained from its kind's preset (which sets the kind): no alignment weight
-        cmd += [f"--config_path={s.kind_tokenizer_configs[TRAINED_KIND[method]]}", *run]
-    else:
+    if kind == "baat":
         cmd += [f"--config_path={s.tokenizer_config}", *run, *tokenizer_overrides(method)]
+    else:  # trained from its kind's preset (which sets the kind): no alignment weight
+        cmd += [f"--config_path={s.kind_tokenizer_configs[kind]}", *run]
     if s.tokenizer_steps is not None:
         cmd += [f"--steps={s.tokenizer_steps}", f"--save_freq={s.tokenizer_steps}"]
     if s.lr_tokenizer is not None:
@@ -131,19 +119,16 @@ def replay_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path,
 
 
 def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
+    """lerobot-train: a "baat" row on the embodiment's BAAT policy preset as it is (its schedule included), on
+    its own tokenizer; a LeRobot policy with its recipe's flags; then the harness's shared budget."""
     cmd = [cli("lerobot-train")]
     lr_key = recipe(method)
-    if method in AR_METHODS:
-        cmd += [f"--config_path={s.baat_config}", *BAAT_TRAIN_FLAGS]
+    if METHODS[method].pipeline == "baat":
+        cmd.append(f"--config_path={s.baat_config}")
         cmd.append(f"--policy.tokenizer_path={tokenizer_dir(s, method, run_dir)}")
         # Its own label cache, so that labelling the dataset with the tokenizer is always in its train time.
         cmd.append(f"--policy.token_cache_dir={run_dir / 'token_cache'}")
-    elif lr_key == "act":
-        cmd += ACT_FLAGS
-    elif method == "diffusion":
-        cmd += DIFFUSION_FLAGS
-    else:
-        cmd += mlp_bc_discovery("policy") + MLP_BC_FLAGS
+    cmd += plugin_discovery(method, "policy") + policy_flags(method)
     cmd += dataset_flags(s) + [
         f"--output_dir={run_dir / 'train'}", f"--job_name={method}_s{seed}", f"--seed={seed}",
         f"--steps={s.steps}", f"--batch_size={s.batch_size}", f"--num_workers={s.num_workers}",
@@ -153,27 +138,22 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     ]
     if lr_key in DEFAULT_WARMUP:
         cmd.append(f"--policy.scheduler_warmup_steps={warmup(lr_key, s.steps)}")
-    for name, value in POLICY_OVERRIDES.get(method, {}).items():
-        cmd = [c for c in cmd if not c.startswith(f"--policy.{name}=")]
-        cmd.append(f"--policy.{name}={flag_value(value)}")
     return Stage("train", cmd, logs / f"{method}_s{seed}_train.log", (run_dir / "train", run_dir / "token_cache"))
 
 
 def checkpoint(s: Settings, method: str, seed: int) -> Path:
-    """The pretrained_model a method evaluates: its own run's last checkpoint, or for an EVAL_ROWS row its base's."""
-    trained = EVAL_ROWS[method][0] if method in EVAL_ROWS else method
+    """The pretrained_model a method evaluates: its own run's last checkpoint, or for a schedule row its base's."""
+    trained = METHODS[method].base or method
     return s.out / "runs" / trained / f"seed{seed}" / "train" / "checkpoints" / "last" / "pretrained_model"
 
 
 def eval_overrides(method: str) -> list[str]:
-    """An EVAL_ROWS row's evaluation flags (`--policy.<field>=<value>`); none for a trained method."""
-    return [f"--policy.{k}={flag_value(v)}" for k, v in EVAL_ROWS.get(method, (None, {}))[1].items()]
+    """A schedule row's evaluation flags (`--policy.<field>=<value>`); none for a trained method."""
+    return policy_flags(method) if METHODS[method].pipeline == "schedule" else []
 
 
 def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
-    cmd = [cli("lerobot-eval")]
-    if method == "mlp_bc":
-        cmd += mlp_bc_discovery("env")
+    cmd = [cli("lerobot-eval")] + plugin_discovery(METHODS[method].base or method, "env")
     cmd += [
         f"--policy.path={checkpoint(s, method, seed)}", "--policy.device=cpu", *eval_overrides(method),
         f"--env.type={s.embodiment.env_type}", f"--env.task={s.tasks}", "--env.render_mode=null",
@@ -197,32 +177,25 @@ def latency_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path
     return Stage("latency", cmd, logs / f"{method}_s{seed}_latency.log", (run_dir / "latency.json",))
 
 
-def shares_baats_replay(s: Settings, method: str) -> bool:
-    """A policy-stage variant of baat (SHARES_BAAT_TOKENIZER) on the very tokenizer baat reuses, in the same
-    invocation as baat: baat's replay stage measures that tokenizer, so the variant takes baat's replay numbers
-    (report.summarize) instead of replaying it again."""
-    return (method in SHARES_BAAT_TOKENIZER and "baat" in s.methods and "baat" in s.tokenizers
-            and s.tokenizers.get(method) == s.tokenizers["baat"])
-
-
 def build_pipelines(s: Settings) -> list[Pipeline]:
     logs = s.out / "logs"
     pipelines = []
     for method in sorted(s.methods, key=RUN_ORDER.index):
+        m = METHODS[method]
         for seed in s.seeds:
             run_dir = s.out / "runs" / method / f"seed{seed}"
-            if method in EVAL_ROWS:  # the base's checkpoint at other evaluation flags: nothing to train
-                pipelines.append(Pipeline(method, seed, run_dir, base=EVAL_ROWS[method][0], stages=[
+            if m.pipeline == "schedule":  # the base's checkpoint at other evaluation flags: nothing to train
+                pipelines.append(Pipeline(method, seed, run_dir, base=m.base, stages=[
                     eval_stage(s, method, seed, run_dir, logs), latency_stage(s, method, seed, run_dir, logs)]))
                 continue
             p = Pipeline(method, seed, run_dir)
-            if method in AR_METHODS and method not in s.tokenizers:
+            if m.pipeline == "baat" and method not in s.tokenizers:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
             p.stages += [train_stage(s, method, seed, run_dir, logs), eval_stage(s, method, seed, run_dir, logs),
                          latency_stage(s, method, seed, run_dir, logs)]
             # Last: it needs only the tokenizer, so an output from before this stage existed resumes by
             # adding it, without repeating the policy's stages.
-            if method in AR_METHODS and s.replay_episodes_per_task > 0 and not shares_baats_replay(s, method):
+            if m.pipeline == "baat" and s.replay_episodes_per_task > 0:
                 p.stages.append(replay_stage(s, method, seed, run_dir, logs, s.replay_episodes_per_task))
             pipelines.append(p)
     return pipelines

@@ -9,15 +9,8 @@ import platform
 from pathlib import Path
 
 from lerobot_baat.benchmark.closed_loop import binomial_se
-from lerobot_baat.benchmark.compare.commands import Pipeline, recipe, shares_baats_replay, warmup
-from lerobot_baat.benchmark.compare.running import REPLAY_FIELDS
-from lerobot_baat.benchmark.compare.settings import (
-    ALIGN_WEIGHT,
-    DEFAULT_WARMUP,
-    EVAL_ROWS,
-    TOKENIZER_KIND,
-    Settings,
-)
+from lerobot_baat.benchmark.compare.commands import Pipeline, warmup
+from lerobot_baat.benchmark.compare.settings import DEFAULT_WARMUP, METHODS, Settings, is_fitted, recipe
 
 logger = logging.getLogger("compare_metaworld")
 
@@ -59,10 +52,6 @@ def machine_line(m: dict) -> str:
 
 
 def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
-    baat_done = {p.seed: p.result for p in pipelines if p.method == "baat" and p.error is None}
-    for p in pipelines:  # variants on baat's reused tokenizer take baat's replay of it (shares_baats_replay)
-        if p.error is None and p.seed in baat_done and shares_baats_replay(s, p.method):
-            p.result.update({k: baat_done[p.seed][k] for k in REPLAY_FIELDS if k in baat_done[p.seed]})
     methods = {}
     for method in s.methods:
         runs = [p for p in pipelines if p.method == method]
@@ -74,12 +63,13 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
             "per_seed": {str(p.seed): p.result for p in ok},
             "failed": {str(p.seed): p.error for p in runs if p.error is not None},
         }
-        if method in ALIGN_WEIGHT:
-            entry["align_weight"] = ALIGN_WEIGHT[method]
-        if method in TOKENIZER_KIND:
-            entry["tokenizer_kind"] = TOKENIZER_KIND[method]
-        if method in EVAL_ROWS:
-            entry["evaluates"] = {"checkpoint_of": EVAL_ROWS[method][0], "policy_flags": EVAL_ROWS[method][1]}
+        m = METHODS[method]
+        if m.align_weight is not None:
+            entry["align_weight"] = m.align_weight
+        if m.pipeline == "baat" and is_fitted(m.tokenizer_kind):
+            entry["tokenizer_kind"] = m.tokenizer_kind
+        if m.pipeline == "schedule":
+            entry["evaluates"] = {"checkpoint_of": m.base, "policy_flags": m.policy}
         if ok:
             means = [p.result["mean_success"] for p in ok]
             entry["mean_success"] = sum(means) / len(means)
@@ -101,9 +91,11 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
     return methods
 
 
-# Each method's paired difference is taken against each of these that ran (itself excepted): the paper's BAAT
-# (16 of 20) and BAAT replanning every step (EVAL_ROWS), its best schedule measured (docs/benchmarks.md).
-PAIRED_REFERENCES = ("baat", "baat_exec1")
+# Each method's paired difference is taken against each of these that ran (itself excepted): BAAT as its preset
+# evaluates it, and BAAT at the two schedules compared (the paper's 16 of 20 and every step, its best measured,
+# docs/benchmarks.md), whichever of them is not the preset's own (that schedule row is left out, the preset's
+# baat row is it).
+PAIRED_REFERENCES = ("baat", "baat_exec16", "baat_exec1")
 
 
 def episode_successes(entry: dict, seed: str) -> dict[str, list[bool]]:
@@ -185,8 +177,8 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     ]
     if meta["reused_tokenizers"]:
         lines.append(f"- reused tokenizers (not trained here, their cost not counted): {meta['reused_tokenizers']}")
-    for method in (m for m in s.methods if m in TOKENIZER_KIND):
-        line = (f"- {method} tokenizer: kind `{TOKENIZER_KIND[method]}`, fitted by lerobot-baat-train-tokenizer "
+    for method in (m for m in s.methods if METHODS[m].pipeline == "baat" and is_fitted(METHODS[m].tokenizer_kind)):
+        line = (f"- {method} tokenizer: kind `{METHODS[method].tokenizer_kind}`, fitted by lerobot-baat-train-tokenizer "
                 "with its defaults (no BAAT preset, no tokenizer steps)")
         rows = [r for r in methods.get(method, {}).get("per_seed", {}).values() if r.get("tokenizer_tokens_p99") is not None]
         if rows:
@@ -216,7 +208,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
         train = fmt_s(e["train_wall_s"])
         if e.get("tokenizer_wall_s"):
             train += f" (tokenizer {fmt_s(e['tokenizer_wall_s'])})"
-        if "evaluates" in e:  # an EVAL_ROWS row: its base's checkpoint, no training of its own
+        if "evaluates" in e:  # a schedule row: its base's checkpoint, no training of its own
             flags = " ".join(f"--policy.{k}={v}" for k, v in e["evaluates"]["policy_flags"].items())
             train = f"- ({e['evaluates']['checkpoint_of']}'s checkpoint, {flags})"
         lines.append(

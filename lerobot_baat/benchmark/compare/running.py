@@ -174,7 +174,7 @@ def run_pipeline(p: Pipeline, s: Settings, env: dict[str, str], commands: Comman
         per_task = load_eval_info(p.run_dir / "eval", s.tasks, s.embodiment)
         info = json.loads(find_eval_info(p.run_dir / "eval").read_text())["overall"]
         rates = [v["success_rate"] for v in per_task.values()]
-        trained = "train" in walls  # an EVAL_ROWS row trains nothing: its training costs are its base's row's
+        trained = "train" in walls  # a schedule row trains nothing: its training costs are its base's row's
         p.result = {
             "mean_success": sum(rates) / len(rates),
             "per_task": per_task,
@@ -250,7 +250,7 @@ def start_output(out: Path, resume: bool = False) -> tuple[dict[str, str], Comma
 
 def groups(runs: list[tuple[Settings, Pipeline]]) -> list[list[tuple[Settings, Pipeline]]]:
     """The runs as jobs: each pipeline that trains, followed by the pipelines that evaluate its checkpoint (an
-    EVAL_ROWS row, ``Pipeline.base``: same settings and seed), which must not start before it has finished."""
+    schedule row, ``Pipeline.base``: same settings and seed), which must not start before it has finished."""
     out, index = [], {}
     for sp in runs:
         s, p = sp
@@ -300,3 +300,12 @@ def run_pipelines(runs: list[tuple[Settings, Pipeline]], jobs: int, env: dict[st
     with logging_redirect_tqdm(), cf.ThreadPoolExecutor(max_workers=jobs) as pool:
         list(pool.map(lambda g: run_group(g, env, commands, bar), jobs_))
     bar.close()
+
+
+def exit_status(pipelines: list[Pipeline]) -> int:
+    """The command's exit status: 1, naming them, when a run failed (its error is in the report), else 0."""
+    failed = [p for p in pipelines if p.error]
+    if failed:
+        logger.error("%d run(s) failed: %s", len(failed), [f"{p.method}/seed{p.seed}" for p in failed])
+        return 1
+    return 0

@@ -4,115 +4,197 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import yaml
 
 from lerobot_baat.benchmark.embodiments import Embodiment, get_embodiment, recorded_embodiment
 
 logger = logging.getLogger("compare_metaworld")
 
 REPO_ROOT = Path(__file__).resolve().parents[3]  # the checkout: configs/ and the working directory of every command
-# BAAT's recipe (its tokenizer preset, then its AR policy) with tokenizer overrides: method -> {field of
-# BAATTokenizerConfig: value}, each given to lerobot-baat-train-tokenizer as `--tokenizer.<field>=<value>` on
-# top of the preset and of `--tokenizer.align_weight=` (DEFAULT_ALIGN_WEIGHT unless overridden). One entry
-# declares a variant: `baat_noalign` is `{"align_weight": 0.0}`. The ablation rows (opt-in, never in the
-# default `--methods`; lerobot_baat.benchmark.ablations builds the paper's Tables V-VIII from them) change one
-# field each from `baat`.
-DEFAULT_ALIGN_WEIGHT = 0.1
-BAAT_VARIANTS: dict[str, dict[str, object]] = {
-    "baat": {}, "baat_noalign": {"align_weight": 0.0},
-    # the fidelity setting of the loss: half the MSE, a weaker policy (docs/benchmarks.md)
-    "baat_beta1": {"smooth_l1_beta": 1.0}, "baat_beta1_noalign": {"smooth_l1_beta": 1.0, "align_weight": 0.0},
-    # OAT's nested dropout on BAAT's own tokenizer (every prefix of slots trained to decode): ordered codes,
-    # BAAT's encoder, alignment and history-conditioned diffusion decoder kept
-    "baat_nested": {"nested_dropout": "uniform"},
-    "baat_hlgauss": {},  # baat's tokenizer; its policy trains on soft targets (POLICY_OVERRIDES)
-    "baat_deep": {},  # baat's tokenizer; its AR policy has 4 layers instead of the cpu preset's 2 (POLICY_OVERRIDES)
-    "baat_ema": {},  # baat's tokenizer; its policy acts with a weight average (POLICY_OVERRIDES)
-    "baat_actloss": {},  # baat's tokenizer; its policy adds the action-space loss (POLICY_OVERRIDES)
-}
-ABLATION_VARIANTS: dict[str, dict[str, object]] = {
-    "baat_align0p03": {"align_weight": 0.03},  # Table V: lambda_align
-    "baat_align0p3": {"align_weight": 0.3},
-    "baat_pair_l2": {"pairing": "l2"},  # Table VI: pointwise L2 pairs instead of Soft-DTW
-    "baat_pair_cross_task": {"pair_exclusion": "task"},  # our row: only cross-task pairs
-    "baat_pair_divergence": {"pair_cost": "divergence"},  # our row: Soft-DTW divergence as the pair cost
-    "baat_dec_flow": {"decoder": "flow"},  # Table VII: decoder
-    "baat_dec_transformer": {"decoder": "transformer"},
-    "baat_nohistory": {"use_history": False},  # Table VIII: decoder without a_{t-1}
-}
-BAAT_VARIANTS.update(ABLATION_VARIANTS)
-# Rows that evaluate another method's checkpoint (same invocation, same training seed) with other evaluation flags
-# and train nothing of their own: how many of a chunk's actions run before replanning, and ACT's temporal ensembling,
-# are read by select_action only (BAATPolicy and ACTPolicy alike), so a training run for them would repeat the base
-# method's. row -> (the method whose checkpoint it evaluates, {policy field: value}), given to lerobot-eval and to the
-# latency stage as `--policy.<field>=<value>`. The base method must be in --methods too. exec8: replanning twice as
-# often as the paper's 16 of 20; exec1: every step; te: every step with ACT's temporal ensembling (coefficient 0.01,
-# the value LeRobot's ACTConfig notes ACT used).
-EVAL_ROWS: dict[str, tuple[str, dict[str, object]]] = {
-    "baat_exec8": ("baat", {"n_action_steps": 8}), "act_exec8": ("act", {"n_action_steps": 8}),
-    "baat_exec1": ("baat", {"n_action_steps": 1}), "act_exec1": ("act", {"n_action_steps": 1}),
-    "act_te": ("act", {"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}),
-}
-METHODS = ("baat", "baat_noalign", "act", "diffusion", "mlp_bc", *EVAL_ROWS, "baat_bin", "baat_fast",
-           "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested", "baat_hlgauss", "baat_deep", "baat_ema", "baat_actloss", *ABLATION_VARIANTS)
-# `--methods` also takes each tokenizer kind's own name for BAAT's AR policy on it (the paper's row names:
-# `--methods bin,fast,oat,baat`); the outputs use the method's name.
-METHOD_ALIASES = {"bin": "baat_bin", "fast": "baat_fast", "oat": "baat_oat"}
-# What `--methods` runs when not given (the other tokenizer kinds, the beta-1 rows and the ablation rows are opt-in).
-OPT_IN_METHODS = ("act_exec1", "baat_bin", "baat_fast", "baat_oat", "baat_beta1", "baat_beta1_noalign", "baat_nested",
-                  "baat_hlgauss", "baat_deep", "baat_ema", "baat_actloss", *ABLATION_VARIANTS)
-DEFAULT_METHODS = tuple(m for m in METHODS if m not in OPT_IN_METHODS)
-# Longest first, so that `--jobs 2` packs the pipelines well (an EVAL_ROWS row runs right after its base method's
-# pipeline, in the same job: running.run_pipelines).
-RUN_ORDER = ("diffusion", "baat_oat", "baat", "baat_noalign", "baat_beta1", "baat_beta1_noalign", "baat_nested",
-             "baat_deep", "baat_hlgauss", "baat_ema", "baat_actloss", *ABLATION_VARIANTS, "baat_bin", "baat_fast", "act",
-             "mlp_bc", *EVAL_ROWS)
-# The lambda_align of every method that trains a BAAT tokenizer.
-ALIGN_WEIGHT = {m: float(o.get("align_weight", DEFAULT_ALIGN_WEIGHT)) for m, o in BAAT_VARIANTS.items()}
+DEFAULT_ALIGN_WEIGHT = 0.1  # the lambda_align of a BAAT tokenizer row that does not set its own
+PIPELINES = ("baat", "lerobot", "schedule")
+
+
+@dataclass(frozen=True)
+class Method:
+    """One method of the comparison, declared once in `METHODS`: the harness's commands, checks, flags and
+    report for it all follow from these fields."""
+
+    name: str
+    # "baat": a tokenizer stage, then BAAT's AR policy on that tokenizer (lerobot-train on the embodiment's BAAT
+    # policy preset, configs/baat_<embodiment>_<preset>.yaml, as it is); "lerobot": a LeRobot policy trained by
+    # lerobot-train with `policy`'s flags; "schedule": `base`'s checkpoint of the same seed evaluated again with
+    # `policy`'s flags (how many of a chunk's actions run before replanning and ACT's temporal ensembling are
+    # read by select_action only, so a training run of its own would repeat the base's).
+    pipeline: str
+    # "baat" rows: the tokenizer's kind. "baat" is trained from the embodiment's BAAT tokenizer preset with
+    # `tokenizer`'s overrides; another trained kind ("oat") from its own preset (Embodiment.tokenizer_config(kind=));
+    # a fitted kind ("bin", "fast") by lerobot-baat-train-tokenizer --tokenizer.kind=<kind>, no preset and no steps.
+    tokenizer_kind: str = "baat"
+    # Tokenizer overrides {field of BAATTokenizerConfig: value}: `--tokenizer.<field>=<value>` on top of the
+    # preset (kind "baat" only).
+    tokenizer: dict[str, object] = field(default_factory=dict)
+    # `--policy.<field>=<value>` flags: lerobot-train's for a trained row (a "baat" row's on top of its preset),
+    # lerobot-eval's and the latency stage's for a "schedule" row.
+    policy: dict[str, object] = field(default_factory=dict)
+    base: str | None = None  # "schedule" rows: the method whose checkpoint it evaluates (in --methods too)
+    plugin: str | None = None  # the package that registers its policy type, for when lerobot_baat does not
+    default: bool = True  # in --methods when the flag is not given (False: opt-in)
+    alias: str | None = None  # another name --methods takes for it
+    ablation: bool = False  # a row of the paper's Tables V-VIII (lerobot_baat.benchmark.ablations): opt-in
+    # Its pipeline's wall time relative to the others': --jobs starts the costliest pipelines first, so that
+    # they pack well (a schedule row runs in its base's job, after it: running.groups).
+    cost: int = 0
+
+    def __post_init__(self):
+        if self.pipeline not in PIPELINES:
+            raise ValueError(f"Method {self.name}.pipeline: expected one of {list(PIPELINES)}, got {self.pipeline!r}")
+        if (self.pipeline == "schedule") != (self.base is not None):
+            raise ValueError(f"Method {self.name}.base: expected a base method exactly for a schedule row, got "
+                             f"{self.base!r} for pipeline {self.pipeline!r}")
+        if self.tokenizer and (self.pipeline, self.tokenizer_kind) != ("baat", "baat"):
+            raise ValueError(f"Method {self.name}.tokenizer: expected no overrides for a row without a BAAT "
+                             f"tokenizer preset, got {self.tokenizer}")
+
+    @property
+    def align_weight(self) -> float | None:
+        """The lambda_align of a row trained from the BAAT tokenizer preset (None for every other row)."""
+        if (self.pipeline, self.tokenizer_kind) != ("baat", "baat"):
+            return None
+        return float(self.tokenizer.get("align_weight", DEFAULT_ALIGN_WEIGHT))
+
+
+def _ablation(name: str, **tokenizer: object) -> Method:
+    return Method(name, "baat", tokenizer=tokenizer, default=False, ablation=True, cost=3)
+
+
+# Every method the harness runs, in the order of its report's tables.
+_REGISTRY = (
+    # The paper's method: the embodiment's tokenizer preset at lambda_align 0.1, then the policy preset.
+    Method("baat", "baat", cost=3),
+    Method("baat_noalign", "baat", tokenizer={"align_weight": 0.0}, cost=3),  # no alignment term
+    # LeRobot's ACT at width 128 (~1.1M parameters), chunk 20 with 16 executed, no camera backbone. Both baselines
+    # would leave observation.environment_state unnormalized (their normalization_mapping has no ENV entry): each
+    # normalizes it as its robot state.
+    Method("act", "lerobot", policy={
+        "type": "act", "dim_model": 128, "n_heads": 4, "dim_feedforward": 512, "n_encoder_layers": 2,
+        "n_decoder_layers": 1, "use_vae": True, "latent_dim": 32, "n_vae_encoder_layers": 2, "chunk_size": 20,
+        "n_action_steps": 16, "dropout": 0.0, "pretrained_backbone_weights": None,
+        "normalization_mapping": {"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"},
+    }, cost=1),
+    # LeRobot's Diffusion Policy with a 2-level U-Net (~2.6M parameters; LeRobot's default is 252M), DDIM 10 steps.
+    Method("diffusion", "lerobot", policy={
+        "type": "diffusion", "n_obs_steps": 2, "horizon": 16, "n_action_steps": 8, "down_dims": [96, 192],
+        "noise_scheduler_type": "DDIM", "num_inference_steps": 10, "pretrained_backbone_weights": None,
+        "normalization_mapping": {"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"},
+    }, cost=5),
+    # The floor: a plain 3 x 256 MLP behaviour cloning, single step.
+    Method("mlp_bc", "lerobot", policy={"type": "mlp_bc"}, plugin="lerobot_baat.baselines.mlp_bc"),
+    # Schedule rows, named by what they evaluate: exec<N> executes N of a chunk's actions before replanning
+    # (16: the paper's schedule; 1: every step, each chunk decoded from the action just executed); te: every step
+    # with ACT's temporal ensembling (coefficient 0.01, the value LeRobot's ACTConfig notes ACT used). One that
+    # would evaluate its base's own schedule (the preset's n_action_steps) is left out of the default --methods
+    # and refused by name (resolve_settings).
+    Method("baat_exec16", "schedule", base="baat", policy={"n_action_steps": 16}),
+    Method("baat_exec8", "schedule", base="baat", policy={"n_action_steps": 8}),
+    Method("baat_exec1", "schedule", base="baat", policy={"n_action_steps": 1}),
+    Method("act_exec8", "schedule", base="act", policy={"n_action_steps": 8}),
+    Method("act_exec1", "schedule", base="act", policy={"n_action_steps": 1}, default=False),
+    Method("act_te", "schedule", base="act", policy={"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}),
+    # BAAT's AR policy on the other tokenizer kinds (opt-in; --methods also takes the kinds' own names, the
+    # paper's row names, and the outputs use the method's name).
+    Method("baat_bin", "baat", tokenizer_kind="bin", default=False, alias="bin", cost=2),
+    Method("baat_fast", "baat", tokenizer_kind="fast", default=False, alias="fast", cost=2),
+    Method("baat_oat", "baat", tokenizer_kind="oat", default=False, alias="oat", cost=4),
+    # The paper's ablations: one tokenizer field changed from baat each; lerobot_baat.benchmark.ablations builds
+    # the tables from them.
+    _ablation("baat_align0p03", align_weight=0.03),  # Table V: lambda_align
+    _ablation("baat_align0p3", align_weight=0.3),
+    _ablation("baat_pair_l2", pairing="l2"),  # Table VI: pointwise L2 pairs instead of Soft-DTW
+    _ablation("baat_pair_cross_task", pair_exclusion="task"),  # our row: only cross-task pairs
+    _ablation("baat_pair_divergence", pair_cost="divergence"),  # our row: Soft-DTW divergence as the pair cost
+    _ablation("baat_dec_flow", decoder="flow"),  # Table VII: decoder
+    _ablation("baat_dec_transformer", decoder="transformer"),
+    _ablation("baat_nohistory", use_history=False),  # Table VIII: decoder without a_{t-1}
+)
+
+
+def _by_name(methods: tuple[Method, ...]) -> dict[str, Method]:
+    """The registry by name, each schedule row's base checked to be a trained method declared before it."""
+    out: dict[str, Method] = {}
+    for m in methods:
+        if m.name in out:
+            raise ValueError(f"Method.name: expected a name of its own, got {m.name!r} declared twice")
+        if m.base is not None and (m.base not in out or out[m.base].pipeline == "schedule"):
+            raise ValueError(f"Method {m.name}.base: expected a trained method declared before it, got {m.base!r}")
+        out[m.name] = m
+    return out
+
+
+METHODS = _by_name(_REGISTRY)
+METHOD_ALIASES = {m.alias: m.name for m in _REGISTRY if m.alias}
+DEFAULT_METHODS = tuple(m.name for m in _REGISTRY if m.default)
+AR_METHODS = tuple(m.name for m in _REGISTRY if m.pipeline == "baat")  # BAAT's AR policy on a tokenizer of its own
+RUN_ORDER = tuple(sorted(METHODS, key=lambda m: -METHODS[m].cost))  # costliest first, then in declaration order
+
+
+def recipe(method: str) -> str:
+    """The method whose learning rate and warm-up a method uses: every "baat" row baat's, a schedule row its
+    base's, a LeRobot policy its own."""
+    m = METHODS[method]
+    if m.pipeline == "schedule":
+        return recipe(m.base)
+    return "baat" if m.pipeline == "baat" else method
+
+
+# The methods with a --lr-<method> flag: those whose recipe is their own (DEFAULT_LRS has each one's default).
+LR_METHODS = tuple(m for m in METHODS if recipe(m) == m)
 
 
 def flag_value(value: object) -> str:
-    """A value as draccus reads it on the command line (booleans lower case, None as null)."""
+    """A value as draccus reads it on the command line (booleans lower case, None as null, a mapping as JSON,
+    a list as [a,b])."""
     if isinstance(value, bool):
         return str(value).lower()
-    return "null" if value is None else str(value)
+    if value is None:
+        return "null"
+    if isinstance(value, dict):
+        return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ",".join(flag_value(v) for v in value) + "]"
+    return str(value)
+
+
+def policy_flags(method: str) -> list[str]:
+    """A method's `--policy.<field>=<value>` flags (Method.policy)."""
+    return [f"--policy.{k}={flag_value(v)}" for k, v in METHODS[method].policy.items()]
 
 
 def tokenizer_overrides(method: str) -> list[str]:
-    """The `--tokenizer.*` flags of a BAAT variant: align_weight first (where the harness always put it), then
-    its other overrides in declaration order."""
-    fields = {"align_weight": ALIGN_WEIGHT[method], **BAAT_VARIANTS[method]}
+    """The `--tokenizer.*` flags of a row trained from the BAAT tokenizer preset: align_weight first (where the
+    harness always put it), then its other overrides in declaration order."""
+    m = METHODS[method]
+    fields = {"align_weight": m.align_weight, **m.tokenizer}
     return [f"--tokenizer.{k}={flag_value(v)}" for k, v in fields.items()]
-# BAAT's AR policy on another tokenizer kind: the tokenizer is fitted by that kind (no preset, no steps).
-TOKENIZER_KIND = {"baat_bin": "bin", "baat_fast": "fast"}
-# BAAT's AR policy on another *trained* tokenizer kind: trained from that kind's preset file
-# (Embodiment.tokenizer_config(kind=...): configs/tokenizer_oat_<preset>.yaml), same steps flags as baat's.
-TRAINED_KIND = {"baat_oat": "oat"}
-# Every method that is BAAT's AR policy on a tokenizer of its own (a tokenizer stage, baat's recipe).
-AR_METHODS = (*ALIGN_WEIGHT, *TOKENIZER_KIND, *TRAINED_KIND)
+
+
+def is_fitted(kind: str) -> bool:
+    """Whether a tokenizer kind is fitted from the actions ("bin", "fast"), not trained by gradient steps."""
+    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+
+    return not BAATTokenizerConfig(kind=kind).trainable
+
+
+ACT_FLAGS = policy_flags("act")
 # Replays also count success within this many more steps of the padded demonstration (replay_sr --tail_steps).
 REPLAY_TAIL_STEPS = 8
-# A recipe's policy stage changed: method -> {field of the policy's config: value}, given to lerobot-train as
-# `--policy.<field>=<value>` in place of the recipe's own value. baat_hlgauss trains on HL-Gauss soft targets of std 0.75 levels
-# (`--policy.ordinal_target_std`; 0.75 bin widths is the std Farebrother et al. 2024 recommend); baat_deep's AR
-# transformer has BAATConfig's own depth, 4 layers, where the cpu preset has 2 (ACT's has 2 encoder + 1 decoder);
-# baat_ema acts with an exponential moving average of its weights at decay 0.998 (`--policy.ema_decay`: a horizon
-# of ~500 steps, the last sixth of the comparison's 3000, where the cosine schedule is at 10-17% of its peak lr;
-# not tuned); baat_actloss adds the action-space loss at weight 1 (`--policy.action_loss_weight`: the L1 of the decoded
-# expected chunk, normalized units, beside a cross-entropy of ~0.6 per label; not tuned) and decodes what it trains
-# (`--policy.decoding=expected`).
-POLICY_OVERRIDES: dict[str, dict[str, object]] = {
-    "baat_hlgauss": {"ordinal_target_std": 0.75}, "baat_deep": {"n_layers": 4}, "baat_ema": {"ema_decay": 0.998},
-    "baat_actloss": {"action_loss_weight": 1.0, "decoding": "expected"},
-}
-# The methods whose policy trains on baat's own tokenizer (its variants of the policy stage: a policy override and
-# no tokenizer override): they reuse --baat-tokenizer when it is given.
-SHARES_BAAT_TOKENIZER = tuple(m for m in POLICY_OVERRIDES if m in BAAT_VARIANTS and not BAAT_VARIANTS[m])
-# The methods with a --lr-<method> flag (every other method uses the lr of its recipe(): baat's or act's).
-LR_METHODS = ("baat", "act", "diffusion", "mlp_bc")
 DEFAULT_LRS = {
     # Tuned by scripts/sweep_lr_metaworld.py on the cpu preset and re-checked at the comparison's 3000 steps on
     # the evaluation seeds, where baat's 1e-2 beat the sweep's 1e-3 pick on both training seeds (docs/benchmarks.md).
@@ -121,26 +203,10 @@ DEFAULT_LRS = {
     # batch 64), mlp_bc 1e-2 the floor's; diffusion takes MetaWorld's tuned value (never run on ALOHA).
     "aloha": {"baat": 1e-3, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
 }
+# Each recipe's scheduler warm-up at most (min(this, steps // 10), so a short budget is not spent warming up);
+# ACT has no scheduler.
 DEFAULT_WARMUP = {"baat": 200, "diffusion": 500, "mlp_bc": 100}
 SUBPROCESS_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1", "TOKENIZERS_PARALLELISM": "false"}
-
-ACT_FLAGS = [
-    "--policy.type=act", "--policy.dim_model=128", "--policy.n_heads=4", "--policy.dim_feedforward=512",
-    "--policy.n_encoder_layers=2", "--policy.n_decoder_layers=1", "--policy.use_vae=true",
-    "--policy.latent_dim=32", "--policy.n_vae_encoder_layers=2", "--policy.chunk_size=20",
-    "--policy.n_action_steps=16", "--policy.dropout=0.0", "--policy.pretrained_backbone_weights=null",
-    '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}',
-]
-# BAAT's trained rows run the paper's schedule, 16 of 20, like ACT_FLAGS' ACT: the MetaWorld CPU preset replans every
-# step (configs/baat_metaworld_cpu.yaml), and replanning every step is the baat_exec1 row (EVAL_ROWS).
-BAAT_TRAIN_FLAGS = ["--policy.n_action_steps=16"]
-DIFFUSION_FLAGS = [
-    "--policy.type=diffusion", "--policy.n_obs_steps=2", "--policy.horizon=16", "--policy.n_action_steps=8",
-    "--policy.down_dims=[96,192]", "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10",
-    "--policy.pretrained_backbone_weights=null",
-    '--policy.normalization_mapping={"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"}',
-]
-MLP_BC_FLAGS = ["--policy.type=mlp_bc"]
 CONFIGS_DIR = REPO_ROOT / "configs"  # every BAAT preset lives here: one source per preset
 LOG_NOISE = ("torchcodec", "libav", "FFmpeg", "load_library", "ctypes", "_dlopen", "direct cause", "Could not load")
 
@@ -192,7 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output folder (must not exist, unless --resume)")
     p.add_argument("--preset", default="cpu",
                    help=f"default steps, batch, episodes: {({e: sorted(v) for e, v in PRESETS.items()})}")
-    p.add_argument("--methods", default=",".join(DEFAULT_METHODS), help=f"comma list among {','.join(METHODS)} (or the kind names {','.join(METHOD_ALIASES)})")
+    p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
+                   help=f"comma list among {','.join(METHODS)} (or the kind names {','.join(METHOD_ALIASES)}); the "
+                        "default leaves out a schedule row that would evaluate its base's own schedule")
     p.add_argument("--seeds", default="1000", help="training seeds, comma list (one full run per seed)")
     p.add_argument("--steps", type=int, help="policy training steps for every method (default: preset)")
     p.add_argument("--batch-size", type=int, help="batch size for every policy (default: preset)")
@@ -208,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--lr-{method.replace('_', '-')}", type=float,
                        help=f"{method} peak learning rate (default: {defaults}; see DEFAULT_LRS)")
     p.add_argument("--lr-tokenizer", type=float, help="BAAT tokenizer learning rate (default: tokenizer yaml)")
-    for method in (m for m in AR_METHODS if m not in ABLATION_VARIANTS):
+    for method in (m for m in AR_METHODS if not METHODS[m].ablation):
         p.add_argument(f"--{method.replace('_', '-')}-tokenizer", type=Path,
                        help=f"reuse this trained tokenizer for {method} (skips its tokenizer training and its cost)")
     p.add_argument("--replay-episodes-per-task", type=int, default=3,
@@ -246,7 +314,7 @@ class Settings:
     tokenizer_config: Path | None  # None when no method trains a BAAT tokenizer
     baat_config: Path | None  # None when no method is BAAT's AR policy
     tokenizers: dict[str, Path] = field(default_factory=dict)  # method -> pre-trained tokenizer to reuse
-    # kind -> its tokenizer preset file, for the TRAINED_KIND methods that train one here
+    # kind -> its tokenizer preset file, for the rows of another trained kind (oat) that train one here
     kind_tokenizer_configs: dict[str, Path] = field(default_factory=dict)
     # recorded demos per task each tokenizer method's replay stage replays (0: no replay stage)
     replay_episodes_per_task: int = 0
@@ -275,6 +343,61 @@ def dataset_embodiment(dataset_root: Path, flag: str | None) -> Embodiment:
     return recorded
 
 
+def parse_methods(text: str) -> list[str]:
+    """`--methods` as method names (aliases resolved), each schedule row's base among them; a ValueError naming
+    the flag otherwise."""
+    methods = [METHOD_ALIASES.get(m.strip(), m.strip()) for m in text.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise ValueError(f"--methods: expected a comma list among {list(METHODS)} (or the kind names "
+                         f"{list(METHOD_ALIASES)}), got {text!r}")
+    if len(set(methods)) != len(methods):
+        raise ValueError(f"--methods: a method is named twice (aliases {METHOD_ALIASES} included), got {text!r}")
+    for m in methods:
+        base = METHODS[m].base
+        if base is not None and base not in methods:
+            raise ValueError(f"--methods: {m} evaluates {base}'s checkpoint (a schedule row), so expected {base} in "
+                             f"--methods too, got {text!r}")
+    return methods
+
+
+def policy_preset(path: Path) -> dict:
+    """The `policy:` section of a BAAT policy preset file (configs/baat_<embodiment>_<preset>.yaml)."""
+    return yaml.safe_load(path.read_text()).get("policy") or {}
+
+
+def evaluated_schedule(method: str, fields: list[str], baat_config: Path | None) -> dict[str, object]:
+    """What a trained method's own evaluation sets each of `fields` of its policy to: its flags (on top of the
+    BAAT policy preset for a "baat" row), else the preset's value, else its policy type's default."""
+    import lerobot.policies  # noqa: F401  (registers LeRobot's policy types)
+    from lerobot.configs import PreTrainedConfig
+
+    m = METHODS[method]
+    declared = {**(policy_preset(baat_config) if m.pipeline == "baat" else {}), **m.policy}
+    config_class = PreTrainedConfig.get_choice_class(declared.get("type", "baat"))
+    defaults = {f.name: f.default for f in dataclasses.fields(config_class)}
+    return {k: declared.get(k, defaults[k]) for k in fields}
+
+
+def without_repeated_schedules(methods: list[str], baat_config: Path | None, text: str) -> list[str]:
+    """`methods` less each schedule row whose flags are its base's own schedule (baat_exec1 where the preset
+    replans every step, baat_exec16 where it executes 16 of 20): it would evaluate the base's very row again.
+    Left out of the default --methods (`text`, the flag's value); named in another --methods, a ValueError."""
+    kept = []
+    for name in methods:
+        m = METHODS[name]
+        if m.pipeline == "schedule" and evaluated_schedule(m.base, list(m.policy), baat_config) == m.policy:
+            flags = " ".join(policy_flags(name))
+            where = f" ({baat_config.name})" if METHODS[m.base].pipeline == "baat" else ""
+            if text != ",".join(DEFAULT_METHODS):
+                raise ValueError(f"--methods: {name} evaluates {flags} on {m.base}'s checkpoint, which is "
+                                 f"{m.base}'s own schedule{where}; expected it left out, got {text!r}")
+            logger.info("%s left out of the default --methods: %s is %s's own schedule%s", name, flags, m.base, where)
+            continue
+        kept.append(name)
+    return kept
+
+
 def resolve_settings(args: argparse.Namespace) -> Settings:
     emb = dataset_embodiment(args.dataset_root, args.embodiment)
     if args.preset not in PRESETS[emb.name]:
@@ -283,17 +406,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     preset = PRESETS[emb.name][args.preset]
     tasks = args.tasks if args.tasks is not None else emb.default_tasks
     task_names = emb.task_list(tasks, "--tasks")
-    methods = [METHOD_ALIASES.get(m.strip(), m.strip()) for m in args.methods.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown or not methods:
-        raise ValueError(f"--methods: expected a comma list among {list(METHODS)} (or the kind names "
-                         f"{list(METHOD_ALIASES)}), got {args.methods!r}")
-    if len(set(methods)) != len(methods):
-        raise ValueError(f"--methods: a method is named twice (aliases {METHOD_ALIASES} included), got {args.methods!r}")
-    for m in methods:
-        if m in EVAL_ROWS and EVAL_ROWS[m][0] not in methods:
-            raise ValueError(f"--methods: {m} evaluates {EVAL_ROWS[m][0]}'s checkpoint (EVAL_ROWS), so expected "
-                             f"{EVAL_ROWS[m][0]} in --methods too, got {args.methods!r}")
+    methods = parse_methods(args.methods)
     seeds = parse_int_list(args.seeds, "seeds")
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds: expected distinct seeds, got {seeds}")
@@ -337,17 +450,16 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
                     f"--{method.replace('_', '-')}-tokenizer: expected a tokenizer folder with config.json, got {str(path)!r}"
                 )
             tokenizers[method] = path.resolve()
-    if "baat" in tokenizers:  # the policy-stage variants of baat: the same tokenizer
-        for method in SHARES_BAAT_TOKENIZER:
-            tokenizers.setdefault(method, tokenizers["baat"])
     # The presets are files only (configs/): a missing one is an error, not a fallback.
-    trains_tokenizer = any(m in ALIGN_WEIGHT and m not in tokenizers for m in methods)
+    own_tokenizer = [METHODS[m] for m in methods if METHODS[m].pipeline == "baat" and m not in tokenizers]
+    trains_tokenizer = any(m.tokenizer_kind == "baat" for m in own_tokenizer)
     tok_cfg = emb.tokenizer_config(CONFIGS_DIR, args.preset) if trains_tokenizer else None
-    kind_cfgs = {TRAINED_KIND[m]: emb.tokenizer_config(CONFIGS_DIR, args.preset, kind=TRAINED_KIND[m])
-                 for m in methods if m in TRAINED_KIND and m not in tokenizers}
+    kind_cfgs = {m.tokenizer_kind: emb.tokenizer_config(CONFIGS_DIR, args.preset, kind=m.tokenizer_kind)
+                 for m in own_tokenizer if m.tokenizer_kind != "baat" and not is_fitted(m.tokenizer_kind)}
     baat_cfg = None
     if any(m in AR_METHODS for m in methods):
         baat_cfg = emb.policy_config(CONFIGS_DIR, args.preset)
+    methods = without_repeated_schedules(methods, baat_cfg, args.methods)
     return Settings(
         dataset_root=args.dataset_root.resolve(), repo_id=args.repo_id, embodiment=emb, tasks=tasks,
         task_names=task_names, out=args.out.resolve(), preset=args.preset,

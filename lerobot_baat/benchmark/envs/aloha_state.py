@@ -396,9 +396,13 @@ class AlohaStateEnvConfig(EnvConfig):
     episode_length: int = ALOHA_EPISODE_LENGTH
     # "rgb_array": render() gives the top camera (evaluation videos; needs MUJOCO_GL=egl headless).
     render_mode: str | None = "rgb_array"
+    # render() frame width (evaluation videos).
     visualization_width: int = 640
+    # render() frame height.
     visualization_height: int = 480
+    # The env's observation and action features; set from the task (its environment_state size).
     features: dict[str, PolicyFeature] = field(default_factory=dict)
+    # The env's keys -> the policy's feature names.
     features_map: dict[str, str] = field(
         default_factory=lambda: {
             ACTION: ACTION,

@@ -495,10 +495,13 @@ class MetaworldStateEnvConfig(EnvConfig):
     camera_name: str = "corner2"
     # Pixel observation size (obs_type="pixels_state"; render() then uses this size too).
     observation_width: int = 480
+    # Pixel observation height (obs_type="pixels_state").
     observation_height: int = 480
     # render() frame size for obs_type="state" (evaluation videos).
     visualization_width: int = 640
+    # render() frame height for obs_type="state".
     visualization_height: int = 480
+    # The env's observation and action features (obs_type="pixels_state" adds "pixels").
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
@@ -506,6 +509,7 @@ class MetaworldStateEnvConfig(EnvConfig):
             "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(ENV_STATE_DIM,)),
         }
     )
+    # The env's keys -> the policy's feature names.
     features_map: dict[str, str] = field(
         default_factory=lambda: {
             ACTION: ACTION,

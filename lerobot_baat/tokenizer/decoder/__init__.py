@@ -34,6 +34,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 
+from lerobot_baat.tokenizer.config import DECODER_KINDS, REC_LOSSES
 from lerobot_baat.tokenizer.decoder.backbones import (
     DECODER_BACKBONES,
     ChunkDecoderBackbone,
@@ -45,7 +46,6 @@ from lerobot_baat.tokenizer.decoder.base import ChunkDecoder
 from lerobot_baat.tokenizer.decoder.diffusion import DiffusionChunkDecoder
 from lerobot_baat.tokenizer.decoder.flow import FlowChunkDecoder
 from lerobot_baat.tokenizer.decoder.functional import (
-    REC_LOSSES,
     REDUCTIONS,
     cosine_alpha_bar,
     masked_reconstruction_loss,
@@ -55,8 +55,6 @@ from lerobot_baat.tokenizer.decoder.functional import (
 from lerobot_baat.tokenizer.decoder.single_pass import TransformerChunkDecoder
 
 logger = logging.getLogger(__name__)
-
-DECODER_KINDS = ("diffusion", "flow", "transformer")
 
 _DECODER_CLASSES: dict[str, type[ChunkDecoder]] = {
     cls.kind: cls for cls in (DiffusionChunkDecoder, FlowChunkDecoder, TransformerChunkDecoder)

@@ -8,9 +8,9 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
+from lerobot_baat.tokenizer.config import REC_LOSSES
 from lerobot_baat.tokenizer.decoder.backbones import DECODER_BACKBONES
 from lerobot_baat.tokenizer.decoder.functional import (
-    REC_LOSSES,
     REDUCTIONS,
     _rand,
     _randn,
@@ -239,7 +239,8 @@ class ChunkDecoder(nn.Module):
 
     # ----- inference -----------------------------------------------------------------------------------
 
-    def sample_differentiable(
+    @torch.no_grad()
+    def sample(
         self,
         z_q: Tensor,
         history: Tensor | None = None,
@@ -249,9 +250,7 @@ class ChunkDecoder(nn.Module):
         prefix: Tensor | None = None,
         prefix_weights: Tensor | None = None,
     ) -> Tensor:
-        """Decode (B, L, M) coordinates to a (B, H, D) normalized chunk, with autograd where the caller has
-        gradients on (the policy's action-space loss backpropagates through the frozen decoder); `sample` is
-        the same under torch.no_grad(), what inference calls.
+        """Decode (B, L, M) coordinates to a (B, H, D) normalized chunk (inference; no autograd).
 
         Deterministic: starts from x = 0 unless a `generator` is given, in which case from Gaussian noise
         drawn with it (same seed, same output). `num_steps` overrides `num_inference_steps`. Runs in the
@@ -273,8 +272,6 @@ class ChunkDecoder(nn.Module):
         if weights is not None:  # rows of weight 0 are never read: zero them (lerp of NaN by 0 is NaN)
             prefix = torch.where(weights[:, :, None] > 0, prefix, torch.zeros_like(prefix)).to(z_q.dtype)
         return self._sample(z_q, history, history_mask, num_steps, generator, prefix, weights)
-
-    sample = torch.no_grad()(sample_differentiable)
 
     def _sample(self, z_q, history, history_mask, num_steps, generator, prefix=None, weights=None) -> Tensor:
         """The sampler; `prefix` (B, H, D) and `weights` (B, H) are both None or both given (validated)."""

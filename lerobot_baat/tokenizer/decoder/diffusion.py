@@ -1,5 +1,14 @@
 """DDPM corruption with the squared-cosine schedule, x0-prediction, deterministic DDIM sampling (the paper's
-decoder)."""
+decoder).
+
+Schedule, timesteps and update are diffusers' `DDIMScheduler(beta_schedule="squaredcos_cap_v2",
+prediction_type="sample", timestep_spacing="trailing", clip_sample=False, set_alpha_to_one=True)`, LeRobot's
+Diffusion Policy's sampler, to 1e-6 (tests/test_decoder.py pins them when diffusers is installed). They are
+written out rather than imported because they are not the same everywhere: with T not a multiple of the step
+count, DDIMScheduler steps to t - T // N, off its own timestep list, where this sampler steps to the next listed
+timestep; its float32 cumulative product differs from the float64 one here (so saved tokenizers would decode
+differently); and diffusers is not a core dependency (importing it adds ~3 s).
+"""
 
 from __future__ import annotations
 

@@ -9,8 +9,9 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 
+from lerobot_baat.tokenizer.config import REC_LOSSES
+
 REDUCTIONS = ("mean", "none")
-REC_LOSSES = ("smooth_l1", "mse")
 
 
 def masked_smooth_l1(
