@@ -16,9 +16,9 @@ log_freq: 200
 eval_fraction: 0.05
 tokenizer:
   backbone: mlp
-  d_model: 256
-  encoder_layers: 2
-  decoder_layers: 2
+  dim_model: 256
+  n_encoder_layers: 2
+  n_decoder_layers: 2
   n_heads: 4
   dropout: 0.0
   num_pairs: 32

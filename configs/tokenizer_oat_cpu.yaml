@@ -1,9 +1,9 @@
-# OAT tokenizer (kind oat, the paper's OAT baseline), CPU preset for MetaWorld-state: OAT's recipe at BAAT's CPU budget. Use with:
+# OAT tokenizer (type oat, the paper's OAT baseline), CPU preset for MetaWorld-state: OAT's recipe at BAAT's CPU budget. Use with:
 #   lerobot-baat-train-tokenizer --config_path=configs/tokenizer_oat_cpu.yaml --dataset.repo_id=ID --dataset.root=DIR --output_dir=DIR
-# kind oat sets OAT's recipe (lerobot_baat/tokenizer/oat_tokenizer.py has each default and its source):
+# type oat sets OAT's recipe (lerobot_baat/tokenizer/oat_tokenizer.py has each default and its source):
 # L=16 register tokens with causal attention among them, FSQ (8,5,5,5), nested dropout k ~ U{1..16}, the
 # single-pass decoder, MSE, min-max normalization, no history, no alignment.
-# Same steps, batch, lr schedule, width (d_model 256, 4 heads), layers (2 + 2) and dropout as
+# Same steps, batch, lr schedule, width (dim_model 256, 4 heads), layers (2 + 2) and dropout as
 # configs/tokenizer_cpu.yaml (BAAT's); the one difference is backbone attention (the transformer encoder
 # whose register tokens OAT's causal mask needs; BAAT's preset uses the MLP backbone), which makes a step
 # several times dearer on a CPU (docs/benchmarks.md has the measured cost).
@@ -16,10 +16,10 @@ save_freq: 2000
 log_freq: 200
 eval_fraction: 0.05
 tokenizer:
-  kind: oat
+  type: oat
   backbone: attention
-  d_model: 256
-  encoder_layers: 2
-  decoder_layers: 2
+  dim_model: 256
+  n_encoder_layers: 2
+  n_decoder_layers: 2
   n_heads: 4
   dropout: 0.0

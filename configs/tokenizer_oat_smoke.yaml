@@ -1,4 +1,4 @@
-# OAT tokenizer (kind oat), smoke preset: proves the plumbing in seconds (not a useful tokenizer). Same
+# OAT tokenizer (type oat), smoke preset: proves the plumbing in seconds (not a useful tokenizer). Same
 # structure as configs/tokenizer_oat_cpu.yaml, the sizes of configs/tokenizer_smoke.yaml.
 steps: 60
 batch_size: 64
@@ -8,10 +8,10 @@ save_freq: 30
 log_freq: 20
 eval_fraction: 0.1
 tokenizer:
-  kind: oat
+  type: oat
   backbone: attention
-  d_model: 64
-  encoder_layers: 1
-  decoder_layers: 1
+  dim_model: 64
+  n_encoder_layers: 1
+  n_decoder_layers: 1
   n_heads: 4
   dropout: 0.0

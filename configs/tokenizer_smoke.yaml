@@ -9,9 +9,9 @@ log_freq: 20
 eval_fraction: 0.1
 tokenizer:
   backbone: mlp
-  d_model: 64
-  encoder_layers: 1
-  decoder_layers: 1
+  dim_model: 64
+  n_encoder_layers: 1
+  n_decoder_layers: 1
   n_heads: 4
   dropout: 0.0
   num_pairs: 16

@@ -26,7 +26,13 @@ from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer.base import ActionTokenizer
 from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import (
+    BAATTokenizerConfig,
+    BinTokenizerConfig,
+    FastTokenizerConfig,
+    OATTokenizerConfig,
+    TokenizerConfig,
+)
 from lerobot_baat.tokenizer.fast_tokenizer import FastTokenizer
 from lerobot_baat.tokenizer.fsq import FSQ
 from lerobot_baat.tokenizer.oat_tokenizer import OATTokenizer
@@ -52,9 +58,13 @@ __all__ = [
     "BAATTokenizerConfig",
     "BAATTwoStageSchedulerConfig",
     "BinTokenizer",
+    "BinTokenizerConfig",
     "FastTokenizer",
+    "FastTokenizerConfig",
     "MLPBCConfig",
     "MetaworldStateEnvConfig",
     "OATTokenizer",
+    "OATTokenizerConfig",
+    "TokenizerConfig",
     "make_baat_pre_post_processors",
 ]

@@ -55,12 +55,12 @@ class Variant:
 VARIANTS: dict[str, Variant] = {
     "default": Variant((), (1, 10), "the preset: MLP backbone, diffusion, code-only share, history dropout, residual off"),
     "paper_cpu": Variant(
-        ("--tokenizer.backbone=attention", "--tokenizer.d_model=128", "--tokenizer.residual_dims=null",
+        ("--tokenizer.backbone=attention", "--tokenizer.dim_model=128", "--tokenizer.residual_dims=null",
          "--tokenizer.code_only_fraction=0", "--tokenizer.history_dropout=0", "--tokenizer.num_inference_steps=10",
          "--lr=0.001", "--min_lr_ratio=0.1"),
         (1, 10), "the earlier preset: 2+2 transformer layers at width 128, residual on, uniform levels",
     ),
-    "attention": Variant(("--tokenizer.backbone=attention", "--tokenizer.d_model=128"), (1,),
+    "attention": Variant(("--tokenizer.backbone=attention", "--tokenizer.dim_model=128"), (1,),
                          "2+2 transformer layers at width 128, the rest as the preset"),
     "flow": Variant(("--tokenizer.decoder=flow",), (1, 10), "flow-matching decoder"),
     "transformer": Variant(("--tokenizer.decoder=transformer",), (1,), "single-pass decoder"),
@@ -168,7 +168,7 @@ def reference_rows(args, preset: Path, tokenizer_dir: Path | None) -> list[dict]
     base = BAATTokenizerConfig()
     h = base.horizon
     train_rows = np.isin(data.episode_index, train_eps)
-    loc, scale = (t.numpy() for t in normalization_from_actions(data.actions[train_rows], "mean_std", 1e-3))
+    loc, scale = (t.numpy() for t in normalization_from_actions(data.actions[train_rows], "MEAN_STD", 1e-3))
 
     def normalize(a):
         return (a - loc) / scale

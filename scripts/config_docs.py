@@ -62,7 +62,9 @@ class Table:
 
 TOKENIZER_FIELDS = "[tokenizer fields](tokenizer.md#tokenizer-fields)"
 TABLES = (
-    Table("tokenizer", "docs/tokenizer.md", "lerobot_baat.tokenizer.config:BAATTokenizerConfig", "--tokenizer."),
+    *(Table(f"tokenizer.{name}", "docs/tokenizer.md", f"lerobot_baat.tokenizer.config:{cls}", "--tokenizer.")
+      for name, cls in (("baat", "BAATTokenizerConfig"), ("oat", "OATTokenizerConfig"), ("bin", "BinTokenizerConfig"),
+                        ("fast", "FastTokenizerConfig"))),
     Table("train_tokenizer", "docs/tokenizer.md", "lerobot_baat.tokenizer.train:TrainTokenizerConfig", "--",
           see=(("tokenizer", "[tokenizer fields](#tokenizer-fields)"),)),
     Table("policy.baat", "docs/policy.md", "lerobot_baat.policy.configuration_baat:BAATConfig", "--policy.",
@@ -109,8 +111,13 @@ def is_lerobot_base(klass: type, root: type) -> bool:
 
 
 def comment_of(klass: type, f: dataclasses.Field) -> str:
-    """The field's documentation: its `help` metadata, else the comment beside it (draccus's reading)."""
-    text = f.metadata.get("help") or get_preferred_help_text(get_attribute_docstring(klass, f.name)) or ""
+    """The field's documentation: its `help` metadata, else the comment beside it (draccus's reading) in the
+    first class of `klass`'s MRO that comments it (a subclass may redeclare a field only to change its default)."""
+    text = f.metadata.get("help") or ""
+    for owner in inspect.getmro(klass):
+        if text or f.name not in owner.__dict__.get("__annotations__", {}):
+            continue
+        text = get_preferred_help_text(get_attribute_docstring(owner, f.name)) or ""
     lines = [line.strip() for line in text.splitlines()]
     return " ".join(line for line in lines if line and not SECTION_HEADER.match(line))
 

@@ -51,16 +51,20 @@ def make_dataset(root, repo_id="local/baat_tiny", num_episodes=6, lengths=(40, 6
     return repo_id, str(root)
 
 
-def tiny_tokenizer_config(**overrides):
-    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+def tiny_tokenizer_config(type: str = "baat", **overrides):
+    """A tiny tokenizer config of `type`: the sizes below that the type has, then `overrides`."""
+    import dataclasses
 
+    from lerobot_baat.tokenizer.config import TokenizerConfig
+
+    klass = TokenizerConfig.get_choice_class(type)
     values = dict(
-        horizon=8, num_slots=4, d_model=32, encoder_layers=1, decoder_layers=1, n_heads=2,
+        horizon=8, num_slots=4, dim_model=32, n_encoder_layers=1, n_decoder_layers=1, n_heads=2,
         dim_feedforward=64, dropout=0.0, num_train_timesteps=20, num_inference_steps=4,
         num_pairs=8, matching_increments=False,
     )
-    values.update(overrides)
-    return BAATTokenizerConfig(**values)
+    fields = {f.name for f in dataclasses.fields(klass)}
+    return klass(**{**{k: v for k, v in values.items() if k in fields}, **overrides})
 
 
 SCRIPTS_DIR = Path(__file__).resolve().parent.parent / "scripts"

@@ -87,8 +87,8 @@ def lerobot_train_on_tokenizer(tokenizer_dir, dataset: tuple[str, object], out, 
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
     assert "ar_loss" in proc.stdout + proc.stderr
     model = Path(out) / "checkpoints" / "000004" / "pretrained_model"
-    assert json.loads((model / "config.json").read_text())["tokenizer"]["kind"] == kind
-    assert json.loads((model / "tokenizer" / "config.json").read_text())["config"]["kind"] == kind
+    assert json.loads((model / "config.json").read_text())["tokenizer"]["type"] == kind
+    assert json.loads((model / "tokenizer" / "config.json").read_text())["config"]["type"] == kind
     return model
 
 

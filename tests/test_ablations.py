@@ -11,7 +11,7 @@ from baat_testing import record_reach_demos
 
 EXPECTED_ROWS = {
     "V": ["baat_noalign", "baat_align0p03", "baat", "baat_align0p3"],
-    "VI": ["baat_noalign", "baat_pair_l2", "baat", "baat_pair_cross_task", "baat_pair_divergence"],
+    "VI": ["baat_noalign", "baat_pair_l2", "baat", "baat_pair_cross_task"],
     "VII": ["baat_dec_transformer", "baat", "baat_dec_flow"],
     "VIII": ["baat_nohistory", "baat"],
 }
@@ -20,7 +20,7 @@ EXPECTED_FLAGS = {
     "baat": set(), "baat_noalign": {"--tokenizer.align_weight=0.0"},
     "baat_align0p03": {"--tokenizer.align_weight=0.03"}, "baat_align0p3": {"--tokenizer.align_weight=0.3"},
     "baat_pair_l2": {"--tokenizer.pairing=l2"}, "baat_pair_cross_task": {"--tokenizer.pair_exclusion=task"},
-    "baat_pair_divergence": {"--tokenizer.pair_cost=divergence"}, "baat_dec_flow": {"--tokenizer.decoder=flow"},
+"baat_dec_flow": {"--tokenizer.decoder=flow"},
     "baat_dec_transformer": {"--tokenizer.decoder=transformer"}, "baat_nohistory": {"--tokenizer.use_history=false"},
 }
 
@@ -60,12 +60,12 @@ def test_dry_run_lists_every_row_once_with_only_its_flag_changed(abl, demos, tmp
     tokenizers = {note.split(" seed ")[0]: c for note, c in cmds if c[0].endswith("lerobot-baat-train-tokenizer")}
     all_rows = {m for rows in EXPECTED_ROWS.values() for m in rows}
     # Every row of the four tables, each trained once (baat is in all four, baat_noalign in V and VI).
-    assert len([c for _, c in cmds if c[0].endswith("lerobot-baat-train-tokenizer")]) == len(all_rows) == 10
+    assert len([c for _, c in cmds if c[0].endswith("lerobot-baat-train-tokenizer")]) == len(all_rows) == 9
     assert set(tokenizers) == all_rows
     for stage in ("lerobot-train", "lerobot-eval"):
-        assert len([c for _, c in cmds if c[0].endswith(stage)]) == 10
+        assert len([c for _, c in cmds if c[0].endswith(stage)]) == 9
     replays = [c for _, c in cmds if "lerobot_baat.benchmark.replay_sr" in c]
-    assert len(replays) == 10 and all("--tail_steps=8" in c for c in replays)  # strict and within 8 more steps
+    assert len(replays) == 9 and all("--tail_steps=8" in c for c in replays)  # strict and within 8 more steps
     ref = generic(tokenizers["baat"], "baat")
     assert "--tokenizer.align_weight=0.1" in ref and "--steps=11" in ref
     for method, cmd in tokenizers.items():
@@ -83,7 +83,7 @@ def test_dry_run_lists_every_row_once_with_only_its_flag_changed(abl, demos, tmp
 
 def test_tables_select_rows_and_shared_rows_are_not_duplicated(abl, demos, tmp_path):
     assert abl.table_methods(["V", "VI"]) == ["baat_noalign", "baat_align0p03", "baat", "baat_align0p3",
-                                              "baat_pair_l2", "baat_pair_cross_task", "baat_pair_divergence"]
+                                              "baat_pair_l2", "baat_pair_cross_task"]
     for key, rows in EXPECTED_ROWS.items():
         assert [r.method for r in abl.TABLES[key].rows] == rows
     assert abl.parse_tables("history,V") == ["V", "VIII"]

@@ -32,7 +32,7 @@ from lerobot_baat.tokenizer.base import ActionTokenizer, make_tokenizer
 from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
 from lerobot_baat.tokenizer.chunks import load_episode_actions, split_episodes
 from lerobot_baat.tokenizer.base import read_tokenizer_config
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig, BinTokenizerConfig
 from lerobot_baat.tokenizer.train import (
     TokenizerDatasetConfig,
     TrainTokenizerConfig,
@@ -45,8 +45,8 @@ LOW = torch.tensor([-2.0, 0.0, 10.0, -0.5])
 HIGH = torch.tensor([3.0, 0.1, 30.0, 0.5])
 
 
-def bin_config(**overrides) -> BAATTokenizerConfig:
-    return BAATTokenizerConfig(**{"kind": "bin", "horizon": H, "action_dim": D, **overrides})
+def bin_config(**overrides) -> BinTokenizerConfig:
+    return BinTokenizerConfig(**{"horizon": H, "action_dim": D, **overrides})
 
 
 def ranged_tokenizer(num_bins=256) -> BinTokenizer:
@@ -92,12 +92,12 @@ def test_out_of_range_values_clip_to_the_end_bins():
     torch.testing.assert_close(recon[1], (HIGH - half_bin).expand(H, D), rtol=0, atol=1e-5)
 
 
-@pytest.mark.parametrize(("mode", "q"), [("q01_q99", (0.01, 0.99)), ("min_max", (0.0, 1.0))])
+@pytest.mark.parametrize(("mode", "q"), [("QUANTILES", (0.01, 0.99)), ("MIN_MAX", (0.0, 1.0))])
 def test_range_is_fitted_on_the_actions(mode, q, tmp_path):
     rng = np.random.default_rng(0)
     actions = (rng.standard_normal((5000, D)) * [1.0, 0.1, 5.0, 2.0] + [0.0, 1.0, -3.0, 7.0]).astype(np.float32)
-    tok = build_tokenizer(BAATTokenizerConfig(kind="bin", horizon=H, normalization=mode), actions)
-    assert isinstance(tok, BinTokenizer) and tok.config.action_dim == D and tok.config.fsq_levels == (256,) * D
+    tok = build_tokenizer(BinTokenizerConfig(horizon=H, normalization=mode), actions)
+    assert isinstance(tok, BinTokenizer) and tok.config.action_dim == D and tok.config.levels == (256,) * D
     lo, hi = np.quantile(actions.astype(np.float64), q, axis=0)
     np.testing.assert_allclose(tok.action_loc.numpy() - tok.action_scale.numpy(), lo, rtol=0, atol=1e-5)
     np.testing.assert_allclose(tok.action_loc.numpy() + tok.action_scale.numpy(), hi, rtol=0, atol=1e-5)
@@ -115,8 +115,8 @@ def test_save_load_preserves_labels_fingerprint_and_records_kind(tmp_path):
     tok.save_pretrained(tmp_path / "t")
     meta = json.loads((tmp_path / "t" / "config.json").read_text())
     assert meta["type"] == "baat_tokenizer"
-    assert meta["config"]["kind"] == "bin" and meta["config"]["num_bins"] == 32
-    assert meta["config"]["num_slots"] == H and meta["config"]["fsq_levels"] == [32] * D
+    assert meta["config"]["type"] == "bin" and meta["config"]["num_bins"] == 32
+    assert set(meta["config"]) == {"type", "horizon", "action_dim", "normalization", "normalization_eps", "num_bins"}
     again = ActionTokenizer.from_pretrained(tmp_path / "t")
     assert isinstance(again, BinTokenizer) and again.metrics == tok.metrics
     a = uniform_chunks(32, low=LOW - 1, high=HIGH + 1, seed=3)
@@ -124,9 +124,9 @@ def test_save_load_preserves_labels_fingerprint_and_records_kind(tmp_path):
     assert torch.equal(again.decode(tok.encode(a)), tok.decode(tok.encode(a)))
     assert again.fingerprint() == tok.fingerprint()
     assert f"fingerprint `{tok.fingerprint()}`" in (tmp_path / "t" / "README.md").read_text()
-    # The kind's own class loads it too; the other kind's refuses, naming both kinds.
+    # The type's own class loads it too; another type's refuses, naming both types.
     assert isinstance(BinTokenizer.from_pretrained(tmp_path / "t"), BinTokenizer)
-    with pytest.raises(ValueError, match="kind 'bin', not one BAATTokenizer loads \\('baat'\\)"):
+    with pytest.raises(ValueError, match="type 'bin', not one BAATTokenizer loads \\('baat'\\)"):
         BAATTokenizer.from_pretrained(tmp_path / "t")
 
 
@@ -136,7 +136,7 @@ def test_fingerprint_covers_the_range_and_the_bins():
     moved.set_normalization(moved.action_loc, moved.action_scale * 1.01)
     assert moved.fingerprint() != tok.fingerprint()
     assert ranged_tokenizer(64).fingerprint() != tok.fingerprint()
-    other_range = make_tokenizer(bin_config(num_bins=32, normalization="min_max"), tok.action_loc, tok.action_scale)
+    other_range = make_tokenizer(bin_config(num_bins=32, normalization="MIN_MAX"), tok.action_loc, tok.action_scale)
     assert other_range.fingerprint() != tok.fingerprint()
 
 
@@ -150,28 +150,32 @@ def test_fingerprint_hashes_the_config_as_it_is_and_the_weights():
 
 
 def test_artifact_of_another_config_layout_is_refused_naming_the_fields(tmp_path):
-    """A config.json written by another version (here: fields since removed, and fields it did not have yet)
-    is refused, naming the file and each unknown and missing field, by the loader and by the config reader."""
+    """A config.json written by another version is refused, naming the file and what differs, by the loader and
+    by the config reader: an older format (no config type, the previous normalization names), or this format
+    with fields since removed or not yet there."""
     tok = BAATTokenizer(tiny_tokenizer_config(action_dim=D))
     tok.save_pretrained(tmp_path / "t")
-    config = tok.config.to_dict()
-    for removed in ("history_noise", "displacement_weight", "displacement_dims"):
-        config[removed] = None
-    for added_since in ("kind", "rec_loss"):
-        del config[added_since]
     path = tmp_path / "t" / "config.json"
-    path.write_text(json.dumps({"type": "baat_tokenizer", "format_version": 1, "config": config}, indent=2))
-    message = re.escape(f"{path} was written by another version of BAATTokenizerConfig: unknown fields "
-                        "['displacement_dims', 'displacement_weight', 'history_noise'], "
-                        "missing fields ['kind', 'rec_loss']")
-    with pytest.raises(ValueError, match=message):
-        ActionTokenizer.from_pretrained(tmp_path / "t")
-    with pytest.raises(ValueError, match=message):
-        read_tokenizer_config(str(tmp_path / "t"))
-    # Missing fields alone are refused too (they are not filled in with today's defaults).
+    old = tok.config.to_dict()
+    del old["type"]
+    path.write_text(json.dumps({"type": "baat_tokenizer", "format_version": 1, "config": old}, indent=2))
+    message = re.escape(f"{path} was written by another version of lerobot-baat: format_version 1 (this version "
+                        "reads 2") + ".*config type None"
+    for read in (ActionTokenizer.from_pretrained, read_tokenizer_config):
+        with pytest.raises(ValueError, match=message):
+            read(str(tmp_path / "t"))
     config = tok.config.to_dict()
+    config["history_noise"] = None
     del config["rec_loss"]
-    path.write_text(json.dumps({"type": "baat_tokenizer", "format_version": 1, "config": config}, indent=2))
+    path.write_text(json.dumps({"type": "baat_tokenizer", "format_version": 2, "config": config}, indent=2))
+    message = re.escape(f"{path} was written by another version of BAATTokenizerConfig: unknown fields "
+                        "['history_noise'], missing fields ['rec_loss']")
+    for read in (ActionTokenizer.from_pretrained, read_tokenizer_config):
+        with pytest.raises(ValueError, match=message):
+            read(str(tmp_path / "t"))
+    # Missing fields alone are refused too (they are not filled in with today's defaults).
+    del config["history_noise"]
+    path.write_text(json.dumps({"type": "baat_tokenizer", "format_version": 2, "config": config}, indent=2))
     with pytest.raises(ValueError, match=re.escape("unknown fields [], missing fields ['rec_loss']")):
         ActionTokenizer.from_pretrained(tmp_path / "t")
 
@@ -180,11 +184,10 @@ def test_artifact_of_another_config_layout_is_refused_naming_the_fields(tmp_path
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"num_bins": 1}, r"num_bins must be an integer >= 2 for kind='bin', got 1"),
-        ({"num_slots": 5}, r"num_slots must equal horizon=8 for kind='bin' .*got 5"),
-        ({"fsq_levels": (8, 5, 5, 5)}, r"fsq_levels is derived for kind='bin' as .* = \(256, 256, 256, 256\) .*got \(8, 5, 5, 5\)"),
-        ({"normalization": "mean_std"}, r"normalization is the bin range .*\['q01_q99', 'min_max'\], got 'mean_std'"),
-        ({"kind": "vq"}, r"kind must be one of \['baat', 'bin', 'fast', 'oat'\], got 'vq'"),
+        ({"num_bins": 1}, r"BinTokenizerConfig.num_bins must be an integer >= 2, got 1"),
+        ({"normalization": "MEAN_STD"}, r"BinTokenizerConfig.normalization must be one of \['QUANTILES', 'MIN_MAX'\], got 'MEAN_STD'"),
+        ({"normalization": "q01_q99"}, r"BinTokenizerConfig.normalization must be one of \['QUANTILES', 'MIN_MAX'\], got 'q01_q99'"),
+        ({"horizon": 1}, r"BinTokenizerConfig.horizon must be an integer >= 2, got 1"),
     ],
 )
 def test_bad_config_is_refused_naming_the_field(overrides, message):
@@ -212,8 +215,8 @@ def test_bad_tensors_are_refused_naming_the_field():
     with pytest.raises(ValueError, match=r"history must have shape \(B=2, D=4\), got \(2, 3\)"):
         tok.decode(labels.clamp(min=0), torch.zeros(2, 3))
     with pytest.raises(ValueError, match="needs config.action_dim"):
-        BinTokenizer(BAATTokenizerConfig(kind="bin", horizon=H))
-    with pytest.raises(ValueError, match="BinTokenizer is kind 'bin', got a config of kind 'baat'"):
+        BinTokenizer(BinTokenizerConfig(horizon=H))
+    with pytest.raises(ValueError, match=r"BinTokenizer takes a BinTokenizerConfig, got a BAATTokenizerConfig \(type 'baat'\)"):
         BinTokenizer(tiny_tokenizer_config(action_dim=D))
 
 
@@ -231,7 +234,7 @@ def fitted(tiny_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("bin") / "fit"
     repo_id, root = tiny_dataset
     cfg = draccus.parse(TrainTokenizerConfig, args=[
-        f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--output_dir={out}", "--tokenizer.kind=bin",
+        f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--output_dir={out}", "--tokenizer.type=bin",
         f"--tokenizer.horizon={H}", "--tokenizer.num_bins=64", "--eval_fraction=0.2", "--device=cpu", "--seed=0",
     ])
     return train_tokenizer(cfg), out
@@ -247,7 +250,7 @@ def test_train_tokenizer_fits_bins_without_steps_and_reports_metrics(tiny_datase
     assert len(metrics["code_usage"]["usage"]) == D and "boundary_jump_p95" in metrics["boundary"]
     saved = ActionTokenizer.from_pretrained(out / "tokenizer")
     assert saved.fingerprint() == tok.fingerprint()
-    assert json.loads((out / "train_config.json").read_text())["tokenizer"]["kind"] == "bin"
+    assert json.loads((out / "train_config.json").read_text())["tokenizer"]["type"] == "bin"
     # The range is the 1st..99th percentiles of the training episodes' actions.
     data = load_episode_actions(*tiny_dataset)
     train_eps, _ = split_episodes(sorted(set(data.episode_index.tolist())), 0.2, 0)
@@ -257,9 +260,9 @@ def test_train_tokenizer_fits_bins_without_steps_and_reports_metrics(tiny_datase
 
 
 def test_train_tokenizer_refuses_to_resume_a_bin_fit(tmp_path):
-    with pytest.raises(ValueError, match="--resume=true: a tokenizer of kind 'bin' is fitted in one pass"):
+    with pytest.raises(ValueError, match="--resume=true: a tokenizer of type 'bin' is fitted in one pass"):
         TrainTokenizerConfig(dataset=TokenizerDatasetConfig(repo_id="x"), output_dir=str(tmp_path),
-                             tokenizer=BAATTokenizerConfig(kind="bin"), resume=True)
+                             tokenizer=BinTokenizerConfig(), resume=True)
 
 
 # ---------------------------------------------------------------- the AR policy on bin tokens
@@ -270,10 +273,10 @@ def test_policy_fits_bins_from_dataset_stats_and_trains_from_the_first_step(tiny
     from lerobot.datasets import LeRobotDatasetMetadata
 
     parsed = draccus.parse(TrainPipelineConfig, args=["--dataset.repo_id=x", "--policy.type=baat",
-                                                      "--policy.tokenizer.kind=bin", "--policy.tokenizer.horizon=24"])
-    assert parsed.policy.tokenizer.kind == "bin" and parsed.policy.tokenizer.num_slots == 24
+                                                      "--policy.tokenizer.type=bin", "--policy.tokenizer.horizon=24"])
+    assert parsed.policy.tokenizer.type == "bin" and parsed.policy.tokenizer.num_slots == 24
     assert not parsed.policy.trains_tokenizer
-    cfg = tiny_policy_config(tokenizer=BAATTokenizerConfig(kind="bin", horizon=H, num_bins=32), tokenizer_steps=0)
+    cfg = tiny_policy_config(tokenizer=BinTokenizerConfig(horizon=H, num_bins=32), tokenizer_steps=0)
     assert not cfg.trains_tokenizer and cfg.get_scheduler_preset().tokenizer_steps == 0
     policy, pre, post, ds = build(tiny_dataset, cfg)
     assert isinstance(policy.tokenizer, BinTokenizer)
@@ -303,7 +306,7 @@ def test_bin_policy_without_statistics_takes_them_from_the_first_batch():
     from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     cfg = tiny_policy_config(
-        tokenizer=BAATTokenizerConfig(kind="bin", horizon=H, num_bins=32, normalization="min_max"), use_task=False,
+        tokenizer=BinTokenizerConfig(horizon=H, num_bins=32, normalization="MIN_MAX"), use_task=False,
         input_features={"observation.state": PolicyFeature(FeatureType.STATE, (4,))},
         output_features={"action": PolicyFeature(FeatureType.ACTION, (D,))},
     )
@@ -343,7 +346,7 @@ def test_compare_harness_baat_bin_row_is_baat_on_a_fitted_bin_tokenizer(tmp_path
     cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
     tok = {m: next(c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer") and f"/runs/{m}/" in " ".join(c))
            for m in ("baat", "baat_bin")}
-    assert "--tokenizer.kind=bin" in tok["baat_bin"] and "--tokenizer.kind=bin" not in tok["baat"]
+    assert "--tokenizer.type=bin" in tok["baat_bin"] and "--tokenizer.type=bin" not in tok["baat"]
     assert not any(a.startswith(("--config_path", "--steps", "--tokenizer.align_weight")) for a in tok["baat_bin"])
     train = {m: next(c for c in cmds if c[0].endswith("lerobot-train") and f"--job_name={m}_s1000" in c)
              for m in ("baat", "baat_bin")}
@@ -358,7 +361,7 @@ def test_help_documents_the_kind_fields(capsys):
         draccus.parse(TrainTokenizerConfig, args=["--help"])
     assert exit_info.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
-    assert "--tokenizer.kind" in text and "--tokenizer.num_bins" in text and '"bin": per-dim uniform' in text
+    assert "--tokenizer.type" in text and "--tokenizer.num_bins" in text and "Which type of TokenizerConfig" in text
 
 
 def test_tokenizer_path_of_a_bin_artifact_decides_the_kind(fitted, tmp_path):
@@ -366,16 +369,16 @@ def test_tokenizer_path_of_a_bin_artifact_decides_the_kind(fitted, tmp_path):
 
     path = str(fitted[1] / "tokenizer")
     cfg = BAATConfig(tokenizer_path=path, n_action_steps=6)  # the nested config is the default baat one
-    assert cfg.tokenizer.kind == "baat"  # construction reads nothing; first use does
+    assert cfg.tokenizer.type == "baat"  # construction reads nothing; first use does
     cfg.resolve_tokenizer()
-    assert cfg.tokenizer.kind == "bin" and cfg.tokenizer.num_bins == 64 and not cfg.trains_tokenizer
-    assert BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin", num_bins=64), tokenizer_path=path,
+    assert cfg.tokenizer.type == "bin" and cfg.tokenizer.num_bins == 64 and not cfg.trains_tokenizer
+    assert BAATConfig(tokenizer=BinTokenizerConfig(num_bins=64), tokenizer_path=path,
                       n_action_steps=6).resolve_tokenizer().horizon == H
     with pytest.raises(ValueError, match="tokenizer.num_bins: given 32, tokenizer has 64"):
-        BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin", num_bins=32), tokenizer_path=path,
+        BAATConfig(tokenizer=BinTokenizerConfig(num_bins=32), tokenizer_path=path,
                    n_action_steps=6).resolve_tokenizer()
     baat_dir = tmp_path / "baat"
     BAATTokenizer(tiny_tokenizer_config(action_dim=D)).save_pretrained(baat_dir)
-    with pytest.raises(ValueError, match="tokenizer.kind: given 'bin', tokenizer has 'baat'"):
-        BAATConfig(tokenizer=BAATTokenizerConfig(kind="bin"), tokenizer_path=str(baat_dir),
+    with pytest.raises(ValueError, match="tokenizer.type: given 'bin', tokenizer has 'baat'"):
+        BAATConfig(tokenizer=BinTokenizerConfig(), tokenizer_path=str(baat_dir),
                    n_action_steps=6).resolve_tokenizer()

@@ -273,10 +273,10 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
         return compare.Pipeline(method, seed, None, result={"mean_success": sum(successes) / 20, "per_task": per_task,
                                                              "train_wall_s": 1.0, "eval_wall_s": 1.0,
                                                              "policy_train_cpu_s": 3.0, **fields})
-    baat_fields = {"tokenizer_kind": "baat", "tokenizer_recon_mse": 0.02, "tokenizer_mae_raw": 0.04,
+    baat_fields = {"tokenizer_type": "baat", "tokenizer_recon_mse": 0.02, "tokenizer_mae_raw": 0.04,
                    "replay_success_rate": 0.4, "replay_success_rate_tail": 0.6, "tokenizer_tokens_per_chunk": 16.0,
                    "tokenizer_labels_per_chunk": 64.0}
-    fast_fields = {"tokenizer_kind": "fast", "tokenizer_recon_mse": 0.001, "tokenizer_mae_raw": 0.002,
+    fast_fields = {"tokenizer_type": "fast", "tokenizer_recon_mse": 0.001, "tokenizer_mae_raw": 0.002,
                    "tokenizer_tokens_per_chunk": 19.0, "tokenizer_labels_per_chunk": 19.0, "tokenizer_malformed_rate": 0.01}
     pipelines = [run("baat", 1, (5, 7), **baat_fields), run("baat", 2, (7, 9), **{**baat_fields, "replay_success_rate": 0.5}),
                  run("baat_fast", 1, (2, 4), **{**fast_fields, "tokenizer_tokens_per_chunk": 21.0}),
@@ -305,7 +305,7 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     assert paired[-2:] == ["| baat_fast | -40.0 ± 7.7 (40 episodes) | 0 / 16 | -4.00 | 1, 2 | -40.0 ± 10.0 (0 of 2 > 0, p 0.16) |",
                            "| act | -10.0 ± 17.2 (20 episodes) | 5 / 7 | -0.58 | 1 | - |"]
     # The whole comparison.md, with a bin row beside the fast one (fixed-length kinds have no p99 or malformed).
-    bin_fields = {**baat_fields, "tokenizer_kind": "bin", "tokenizer_recon_mse": 7.9e-6, "tokenizer_tokens_per_chunk": 20.0,
+    bin_fields = {**baat_fields, "tokenizer_type": "bin", "tokenizer_recon_mse": 7.9e-6, "tokenizer_tokens_per_chunk": 20.0,
                   "tokenizer_labels_per_chunk": 80.0}
     pipelines.append(run("baat_bin", 1, (1, 1), **bin_fields))
     pipelines[2].result["tokenizer_tokens_p99"] = 30.0

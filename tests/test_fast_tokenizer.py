@@ -6,7 +6,7 @@ fewer tokens than H * D; labels are the BPE ids then the end token, and the AR l
 end token only; a label sequence that does not give H * D coefficients is counted and decoded by zero
 padding / truncation of the coefficient stream; constrained AR decoding only emits decodable sequences;
 the artifact records its kind, keeps the BPE as JSON (no pickle) and reloads with the same labels,
-decodes and fingerprint; `lerobot-baat-train-tokenizer --tokenizer.kind=fast` fits it without a
+decodes and fingerprint; `lerobot-baat-train-tokenizer --tokenizer.type=fast` fits it without a
 gradient step and reports tokens per chunk and malformed decodes; the AR policy trains on its labels,
 acts in raw units, and `lerobot-train` saves and reloads it.
 """
@@ -34,15 +34,15 @@ from lerobot_baat.policy.ar_transformer import FactorizedARTransformer
 from lerobot_baat.tokenizer.base import ActionTokenizer
 from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
 from lerobot_baat.tokenizer.chunks import load_episode_actions, split_episodes
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig, BinTokenizerConfig, FastTokenizerConfig
 from lerobot_baat.tokenizer.fast_tokenizer import BPE_NAME, FastTokenizer, feasibility_table
 from lerobot_baat.tokenizer.train import TrainTokenizerConfig, build_tokenizer, train_tokenizer
 
 H, D = 12, 3
 
 
-def fast_config(**overrides) -> BAATTokenizerConfig:
-    return BAATTokenizerConfig(**{"kind": "fast", "horizon": H, "action_dim": D, **overrides})
+def fast_config(**overrides) -> FastTokenizerConfig:
+    return FastTokenizerConfig(**{"horizon": H, "action_dim": D, **overrides})
 
 
 def smooth_chunks(n, seed=0, horizon=H):
@@ -55,7 +55,7 @@ def smooth_chunks(n, seed=0, horizon=H):
 
 def fitted_tokenizer(scale=10.0, vocab=256, n=1500, **overrides) -> FastTokenizer:
     chunks = smooth_chunks(n)
-    cfg = fast_config(fast_scale=scale, fast_vocab_size=vocab, fast_max_tokens_quantile=1.0, **overrides)
+    cfg = fast_config(scale=scale, vocab_size=vocab, max_tokens_quantile=1.0, **overrides)
     return build_tokenizer(cfg, chunks.reshape(-1, D), chunks)
 
 
@@ -68,7 +68,7 @@ def tok10():
 @pytest.mark.parametrize(("scale", "vocab"), [(10.0, 256), (100.0, 1024)])
 def test_round_trip_error_follows_from_the_scale(scale, vocab):
     tok = fitted_tokenizer(scale, vocab)
-    assert tok.config.num_slots == tok.config.fast_max_tokens + 1 and tok.config.fsq_levels == (vocab + 1,)
+    assert tok.config.num_slots == tok.config.max_tokens + 1 and tok.config.levels == (vocab + 1,)
     a = torch.from_numpy(smooth_chunks(300, seed=0))  # chunks of the fit: nothing clipped or truncated
     x = tok.normalize(a).double().numpy()
     ref_coeffs = np.rint(dct(x, axis=1, norm="ortho") * scale)  # FAST's own steps, computed here
@@ -169,7 +169,7 @@ def test_real_time_chunking_blends_the_inverse_dct_chunk_with_the_prefix(tok10):
 
 def test_bad_labels_are_refused_naming_the_range(tok10):
     labels = tok10.encode(torch.from_numpy(smooth_chunks(2)))
-    with pytest.raises(ValueError, match=r"expected values in \[0, fast_vocab_size=256\] \(256 = end token\), got min=0 max=257"):
+    with pytest.raises(ValueError, match=r"expected values in \[0, vocab_size=256\] \(256 = end token\), got min=0 max=257"):
         bad = labels.clone()
         bad[0, 0, 0] = 0
         bad[1, 0, 0] = 257
@@ -188,7 +188,7 @@ def test_loss_trains_up_to_the_first_end_token_only(tok10):
     n = tok10.token_counts(labels)
     mask = tok10.label_mask(labels)
     assert mask.sum(dim=1).tolist() == (n + 1).tolist()  # the tokens and the first END
-    ar = FactorizedARTransformer(tok10.config.fsq_levels, tok10.config.num_slots, 32, 1, 2, 64, 0.0)
+    ar = FactorizedARTransformer(tok10.config.levels, tok10.config.num_slots, 32, 1, 2, 64, 0.0)
     prefix = torch.randn(3, 2, 32)
     loss, _ = ar.loss(ar(prefix, labels), labels, reduction="none", mask=mask)
     # What follows the first END is padding: changing it changes nothing.
@@ -211,7 +211,7 @@ def test_loss_trains_up_to_the_first_end_token_only(tok10):
 def test_constrained_decoding_only_emits_decodable_sequences(tok10):
     tok = tok10
     cfg = tok.config
-    ar = FactorizedARTransformer(cfg.fsq_levels, cfg.num_slots, 32, 1, 2, 64, 0.0).eval()
+    ar = FactorizedARTransformer(cfg.levels, cfg.num_slots, 32, 1, 2, 64, 0.0).eval()
     # A policy that prefers single-coefficient tokens: filling H * D values with them needs more slots than
     # the cap, so only a look-ahead over the remaining slots keeps the sequences decodable.
     with torch.no_grad():
@@ -219,7 +219,7 @@ def test_constrained_decoding_only_emits_decodable_sequences(tok10):
         bias.fill_(-5.0)
         bias[torch.from_numpy(tok._token_len == 1)] = 5.0
         bias[tok.end_id] = 0.0
-    assert H * D > cfg.fast_max_tokens
+    assert H * D > cfg.max_tokens
     prefix = torch.randn(16, 2, 32)
     g = torch.Generator().manual_seed(0)
     for temperature in (0.0, 1.0):
@@ -227,7 +227,7 @@ def test_constrained_decoding_only_emits_decodable_sequences(tok10):
         labels = ar.generate(prefix, temperature=temperature, generator=g, constraint=con)
         _, malformed = tok.values_from_labels(labels)
         assert not malformed.any() and con.done
-        assert (tok.token_counts(labels) <= cfg.fast_max_tokens).all()
+        assert (tok.token_counts(labels) <= cfg.max_tokens).all()
         mask = tok.label_mask(labels)
         assert (labels[..., 0][~mask] == tok.end_id).all()  # END after END
     free = ar.generate(prefix, temperature=1.0, generator=g, constraint=tok.decoding_constraint(16, "cpu", constrained=False))
@@ -242,9 +242,9 @@ def test_save_load_preserves_labels_decodes_fingerprint_and_records_kind(tok10, 
     files = sorted(p.name for p in (tmp_path / "t").iterdir())
     assert files == sorted(["config.json", "model.safetensors", "normalization.json", "metrics.json", "README.md", BPE_NAME])
     meta = json.loads((tmp_path / "t" / "config.json").read_text())
-    assert meta["config"]["kind"] == "fast" and meta["config"]["fast_scale"] == 10.0
-    assert meta["config"]["fast_max_tokens"] == tok10.config.fast_max_tokens
-    assert meta["config"]["num_slots"] == tok10.config.fast_max_tokens + 1 and meta["config"]["fsq_levels"] == [257]
+    assert meta["config"]["type"] == "fast" and meta["config"]["scale"] == 10.0
+    assert meta["config"]["max_tokens"] == tok10.config.max_tokens
+    assert tok10.config.num_slots == tok10.config.max_tokens + 1 and tok10.config.levels == (257,)
     # The BPE is a plain tokenizers JSON, the same bytes as the weights' bpe_json.
     text = (tmp_path / "t" / BPE_NAME).read_text()
     assert bytes(tok10.bpe_json.numpy()).decode() == text
@@ -258,7 +258,7 @@ def test_save_load_preserves_labels_decodes_fingerprint_and_records_kind(tok10, 
     assert again.fingerprint() == tok10.fingerprint()
     assert f"fingerprint `{tok10.fingerprint()}`" in (tmp_path / "t" / "README.md").read_text()
     assert isinstance(FastTokenizer.from_pretrained(tmp_path / "t"), FastTokenizer)
-    with pytest.raises(ValueError, match="kind 'fast', not one BinTokenizer loads \\('bin'\\)"):
+    with pytest.raises(ValueError, match="type 'fast', not one BinTokenizer loads \\('bin'\\)"):
         BinTokenizer.from_pretrained(tmp_path / "t")
 
 
@@ -295,7 +295,7 @@ def test_push_to_hub_uploads_the_saved_artifact(tok10, tmp_path, monkeypatch):
 def test_saving_over_an_artifact_replaces_it_whole(tok10, tmp_path):
     """No file of the previous artifact stays behind (a stale fast_bpe.json beside a bin tokenizer)."""
     tok10.save_pretrained(tmp_path / "t")
-    ranged = build_tokenizer(BAATTokenizerConfig(kind="bin", horizon=H, num_bins=16), smooth_chunks(50).reshape(-1, D))
+    ranged = build_tokenizer(BinTokenizerConfig(horizon=H, num_bins=16), smooth_chunks(50).reshape(-1, D))
     ranged.save_pretrained(tmp_path / "t")
     assert BPE_NAME not in {p.name for p in (tmp_path / "t").iterdir()}
     assert isinstance(ActionTokenizer.from_pretrained(tmp_path / "t"), BinTokenizer)
@@ -333,15 +333,12 @@ def test_fingerprint_covers_the_bpe_and_the_fast_fields(tok10):
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"fast_scale": 0.0}, r"fast_scale must be a finite number > 0 for kind='fast', got 0.0"),
-        ({"fast_scale": float("inf")}, r"fast_scale must be a finite number > 0 for kind='fast', got inf"),
-        ({"fast_vocab_size": 1}, r"fast_vocab_size must be an integer >= 2 for kind='fast', got 1"),
-        ({"fast_max_tokens": 0}, r"fast_max_tokens must be an integer >= 1 or None \(fitted\) for kind='fast', got 0"),
-        ({"fast_max_tokens_quantile": 0.0}, r"fast_max_tokens_quantile must be in \(0, 1\] for kind='fast', got 0.0"),
-        ({"fast_max_tokens_quantile": 1.5}, r"fast_max_tokens_quantile must be in \(0, 1\] for kind='fast', got 1.5"),
-        ({"fast_max_tokens": 9, "num_slots": 9}, r"num_slots is derived for kind='fast' as fast_max_tokens \+ 1 = 10 .*got 9"),
-        ({"fsq_levels": (8, 5)}, r"fsq_levels is derived for kind='fast' as \(fast_vocab_size \+ 1,\) = \(1025,\) .*got \(8, 5\)"),
-        ({"kind": "vq"}, r"kind must be one of \['baat', 'bin', 'fast', 'oat'\], got 'vq'"),
+        ({"scale": 0.0}, r"FastTokenizerConfig.scale must be a finite number in \(0, inf\), got 0.0"),
+        ({"scale": float("inf")}, r"FastTokenizerConfig.scale must be a finite number in \(0, inf\), got inf"),
+        ({"vocab_size": 1}, r"FastTokenizerConfig.vocab_size must be an integer >= 2, got 1"),
+        ({"max_tokens": 0}, r"FastTokenizerConfig.max_tokens must be an integer >= 1, got 0"),
+        ({"max_tokens_quantile": 0.0}, r"FastTokenizerConfig.max_tokens_quantile must be a finite number in \(0, 1\], got 0.0"),
+        ({"max_tokens_quantile": 1.5}, r"FastTokenizerConfig.max_tokens_quantile must be a finite number in \(0, 1\], got 1.5"),
     ],
 )
 def test_bad_config_is_refused_naming_the_field(overrides, message):
@@ -351,29 +348,29 @@ def test_bad_config_is_refused_naming_the_field(overrides, message):
 
 def test_fit_refuses_a_vocabulary_smaller_than_the_coefficient_range():
     chunks = smooth_chunks(200)
-    with pytest.raises(ValueError, match=r"fast_vocab_size must cover every rounded DCT coefficient .*expected >= \d+ .*got 8"):
-        build_tokenizer(fast_config(fast_vocab_size=8), chunks.reshape(-1, D), chunks)
-    with pytest.raises(ValueError, match=r"fast_max_tokens=1 is too small"):
-        build_tokenizer(fast_config(fast_max_tokens=1), chunks.reshape(-1, D), chunks)
+    with pytest.raises(ValueError, match=r"vocab_size must cover every rounded DCT coefficient .*expected >= \d+ .*got 8"):
+        build_tokenizer(fast_config(vocab_size=8), chunks.reshape(-1, D), chunks)
+    with pytest.raises(ValueError, match=r"max_tokens=1 is too small"):
+        build_tokenizer(fast_config(max_tokens=1), chunks.reshape(-1, D), chunks)
 
 
 def test_the_cap_is_the_configured_quantile_of_the_training_token_counts():
     chunks = smooth_chunks(800)
-    full = build_tokenizer(fast_config(fast_vocab_size=256, fast_max_tokens_quantile=1.0), chunks.reshape(-1, D), chunks)
+    full = build_tokenizer(fast_config(vocab_size=256, max_tokens_quantile=1.0), chunks.reshape(-1, D), chunks)
     counts = full.token_counts(full.encode(torch.from_numpy(chunks))).numpy()  # nothing truncated at the max
-    assert full.config.fast_max_tokens == counts.max()
-    tok = build_tokenizer(fast_config(fast_vocab_size=256, fast_max_tokens_quantile=0.9), chunks.reshape(-1, D), chunks)
+    assert full.config.max_tokens == counts.max()
+    tok = build_tokenizer(fast_config(vocab_size=256, max_tokens_quantile=0.9), chunks.reshape(-1, D), chunks)
     assert tok.bpe_json.numpy().tobytes() == full.bpe_json.numpy().tobytes()  # the same BPE, a lower cap
-    assert tok.config.fast_max_tokens == int(np.ceil(np.quantile(counts, 0.9))) < counts.max()
-    assert tok.fit_stats["share_above_cap"] == pytest.approx(float((counts > tok.config.fast_max_tokens).mean()))
+    assert tok.config.max_tokens == int(np.ceil(np.quantile(counts, 0.9))) < counts.max()
+    assert tok.fit_stats["share_above_cap"] == pytest.approx(float((counts > tok.config.max_tokens).mean()))
     assert 0 < tok.fit_stats["share_above_cap"] <= 0.1
     assert tok.fit_stats["tokens_per_chunk"]["max"] == counts.max()
 
 
 def test_an_explicit_cap_truncates_and_is_counted():
     chunks = smooth_chunks(600)
-    tok = build_tokenizer(fast_config(fast_vocab_size=256, fast_max_tokens=6), chunks.reshape(-1, D), chunks)
-    assert tok.config.num_slots == 7 and tok.fit_stats["max_tokens_source"] == "fast_max_tokens"
+    tok = build_tokenizer(fast_config(vocab_size=256, max_tokens=6), chunks.reshape(-1, D), chunks)
+    assert tok.config.num_slots == 7 and tok.fit_stats["max_tokens_source"] == "max_tokens"
     above = tok.fit_stats["share_above_cap"]
     assert 0 < above <= 1 and tok.fit_stats["num_above_cap"] == round(above * 600)
     labels = tok.encode(torch.from_numpy(chunks))
@@ -391,8 +388,8 @@ def fitted(tiny_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("fast") / "fit"
     repo_id, root = tiny_dataset
     cfg = draccus.parse(TrainTokenizerConfig, args=[
-        f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--output_dir={out}", "--tokenizer.kind=fast",
-        f"--tokenizer.horizon={FH}", "--tokenizer.fast_vocab_size=128", "--eval_fraction=0.2", "--device=cpu", "--seed=0",
+        f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--output_dir={out}", "--tokenizer.type=fast",
+        f"--tokenizer.horizon={FH}", "--tokenizer.vocab_size=128", "--eval_fraction=0.2", "--device=cpu", "--seed=0",
     ])
     return train_tokenizer(cfg), out
 
@@ -405,18 +402,18 @@ def test_train_tokenizer_fits_fast_without_steps_and_reports_tokens(tiny_dataset
     assert metrics["train_steps"] == 0 and metrics["evaluated_on"] == "held-out episodes"
     assert 0 < metrics["recon_mse_normalized"] < 0.25 / 10**2
     fast = metrics["fast"]
-    assert 1 <= fast["tokens_per_chunk"]["mean"] <= fast["tokens_per_chunk"]["max"] <= tok.config.fast_max_tokens
+    assert 1 <= fast["tokens_per_chunk"]["mean"] <= fast["tokens_per_chunk"]["max"] <= tok.config.max_tokens
     assert fast["malformed_rate"] == 0.0 and fast["slots"] == tok.config.num_slots
     # The fit: every frame's (padded) chunk of the training episodes, cap at the 99.5th percentile.
     data = load_episode_actions(*tiny_dataset)
     train_eps, _ = split_episodes(sorted(set(data.episode_index.tolist())), 0.2, 0)
     fit = fast["fit"]
     assert fit["num_chunks"] == int(np.isin(data.episode_index, train_eps).sum())
-    assert fit["max_tokens"] == tok.config.fast_max_tokens and fit["tokens_per_chunk"]["p99"] <= fit["max_tokens"]
+    assert fit["max_tokens"] == tok.config.max_tokens and fit["tokens_per_chunk"]["p99"] <= fit["max_tokens"]
     assert fit["share_above_cap"] <= 0.005 + 1e-9
     saved = ActionTokenizer.from_pretrained(out / "tokenizer")
     assert saved.fingerprint() == tok.fingerprint() and saved.metrics["fast"]["fit"] == fit
-    assert json.loads((out / "train_config.json").read_text())["tokenizer"]["kind"] == "fast"
+    assert json.loads((out / "train_config.json").read_text())["tokenizer"]["type"] == "fast"
     lo, hi = np.quantile(data.actions[np.isin(data.episode_index, train_eps)].astype(np.float64), [0.01, 0.99], axis=0)
     np.testing.assert_allclose((tok.action_loc - tok.action_scale).numpy(), lo, rtol=0, atol=1e-5)
     np.testing.assert_allclose((tok.action_loc + tok.action_scale).numpy(), hi, rtol=0, atol=1e-5)
@@ -427,7 +424,7 @@ def test_help_documents_the_fast_fields(capsys):
         draccus.parse(TrainTokenizerConfig, args=["--help"])
     assert exit_info.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
-    for field in ("--tokenizer.fast_scale", "--tokenizer.fast_vocab_size", "--tokenizer.fast_max_tokens"):
+    for field in ("--tokenizer.scale", "--tokenizer.vocab_size", "--tokenizer.max_tokens"):
         assert field in text
 
 
@@ -436,10 +433,10 @@ def test_policy_trains_on_fast_labels_and_acts_in_raw_units(tiny_dataset, fitted
     tok, out = fitted
     path = str(out / "tokenizer")
     cfg = tiny_policy_config(tokenizer=BAATTokenizerConfig(), tokenizer_path=path, tokenizer_steps=0)
-    assert cfg.resolve_tokenizer().kind == "fast" and not cfg.trains_tokenizer and cfg.constrained_decoding
+    assert cfg.resolve_tokenizer().type == "fast" and not cfg.trains_tokenizer and cfg.constrained_decoding
     policy, pre, post, ds = build(tiny_dataset, cfg)
     assert isinstance(policy.tokenizer, FastTokenizer) and policy.tokenizer.fingerprint() == tok.fingerprint()
-    assert policy.model.ar.levels == (129,) and policy.model.ar.num_slots == tok.config.fast_max_tokens + 1
+    assert policy.model.ar.levels == (129,) and policy.model.ar.num_slots == tok.config.max_tokens + 1
     optimizer, scheduler = make_optim(policy, 8)
     it = batches(ds, 16)
     first = None
@@ -485,11 +482,11 @@ def test_fast_policy_without_a_tokenizer_path_is_refused():
     from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     cfg = tiny_policy_config(
-        tokenizer=BAATTokenizerConfig(kind="fast", horizon=FH, fast_max_tokens=10), use_task=False,
+        tokenizer=FastTokenizerConfig(horizon=FH, max_tokens=10), use_task=False,
         input_features={"observation.state": PolicyFeature(FeatureType.STATE, (4,))},
         output_features={"action": PolicyFeature(FeatureType.ACTION, (4,))},
     )
-    with pytest.raises(ValueError, match=r"tokenizer_path is required for tokenizer.kind='fast' .*--tokenizer.kind=fast"):
+    with pytest.raises(ValueError, match=r"tokenizer_path is required for tokenizer.type='fast' .*--tokenizer.type=fast"):
         BAATPolicy(cfg)
 
 
@@ -517,7 +514,7 @@ def test_compare_harness_baat_fast_row_is_baat_on_a_fitted_fast_tokenizer(tmp_pa
                          "--preset", "smoke", "--dry-run", "--methods", "baat,baat_fast", "--tokenizer-steps", "5"]) == 0
     cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
     tok = next(c for c in cmds if c[0].endswith("lerobot-baat-train-tokenizer") and "/runs/baat_fast/" in " ".join(c))
-    assert "--tokenizer.kind=fast" in tok
+    assert "--tokenizer.type=fast" in tok
     assert not any(a.startswith(("--config_path", "--steps", "--tokenizer.align_weight")) for a in tok)
     train = {m: next(c for c in cmds if c[0].endswith("lerobot-train") and f"--job_name={m}_s1000" in c)
              for m in ("baat", "baat_fast")}
@@ -527,6 +524,6 @@ def test_compare_harness_baat_fast_row_is_baat_on_a_fitted_fast_tokenizer(tmp_pa
     # The harness reads a fast tokenizer's tokens per chunk and malformed decodes from its metrics.json.
     fields = compare.running.tokenizer_result_fields({"recon_mse_normalized": 0.01, "fast": {
         "tokens_per_chunk": {"mean": 12.5, "p99": 20.0, "max": 24.0}, "malformed_rate": 0.002, "slots": 25}},
-        {"kind": "fast", "num_slots": 25, "fsq_levels": [1025]})
-    assert fields == {"tokenizer_kind": "fast", "tokenizer_recon_mse": 0.01, "tokenizer_tokens_per_chunk": 12.5,
+        {"type": "fast", "horizon": H, "action_dim": D, "max_tokens": 24, "vocab_size": 1024})
+    assert fields == {"tokenizer_type": "fast", "tokenizer_recon_mse": 0.01, "tokenizer_tokens_per_chunk": 12.5,
                       "tokenizer_labels_per_chunk": 12.5, "tokenizer_tokens_p99": 20.0, "tokenizer_malformed_rate": 0.002}

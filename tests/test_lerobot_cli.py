@@ -19,8 +19,8 @@ import pytest
 BIN = Path(sys.executable).parent
 ENV = {"HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
 TINY = [
-    "--policy.tokenizer.horizon=8", "--policy.tokenizer.num_slots=4", "--policy.tokenizer.d_model=32",
-    "--policy.tokenizer.encoder_layers=1", "--policy.tokenizer.decoder_layers=1", "--policy.tokenizer.n_heads=2",
+    "--policy.tokenizer.horizon=8", "--policy.tokenizer.num_slots=4", "--policy.tokenizer.dim_model=32",
+    "--policy.tokenizer.n_encoder_layers=1", "--policy.tokenizer.n_decoder_layers=1", "--policy.tokenizer.n_heads=2",
     "--policy.tokenizer.dim_feedforward=64", "--policy.tokenizer.num_pairs=8", "--policy.n_action_steps=6",
     "--policy.dim_model=32", "--policy.n_layers=1", "--policy.n_heads=2", "--policy.dim_feedforward=64",
     "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.scheduler_warmup_steps=2",
@@ -115,8 +115,8 @@ def test_pretrained_tokenizer_mode(demos, work):
     tok_out = work / "tok"
     run([str(BIN / "lerobot-baat-train-tokenizer"), f"--dataset.repo_id={repo}", f"--dataset.root={root}",
          f"--output_dir={tok_out}", "--steps=6", "--batch_size=16", "--tokenizer.horizon=8",
-         "--tokenizer.num_slots=4", "--tokenizer.d_model=32", "--tokenizer.encoder_layers=1",
-         "--tokenizer.decoder_layers=1", "--tokenizer.n_heads=2", "--tokenizer.num_pairs=8", "--device=cpu"], work)
+         "--tokenizer.num_slots=4", "--tokenizer.dim_model=32", "--tokenizer.n_encoder_layers=1",
+         "--tokenizer.n_decoder_layers=1", "--tokenizer.n_heads=2", "--tokenizer.num_pairs=8", "--device=cpu"], work)
     metrics = json.loads((tok_out / "tokenizer" / "metrics.json").read_text())
     assert metrics["recon_mse_normalized"] >= 0
     out = work / "with_tok"

@@ -3,10 +3,10 @@
 Exact claims: with causal register attention the encoder output of slot l does not depend on the queries
 of slots > l (and does with BAAT's bidirectional attention); a slot past the decoded prefix k does not
 change the decoded chunk; training samples k over 1..L; the MSE option is the loss that is returned;
-the artifact records `kind: oat` and reloads with the same labels and fingerprint; the fingerprint
+the artifact records `type: oat` and reloads with the same labels and fingerprint; the fingerprint
 hashes every config field (the ordered-tokenization options among them). Measured claim (a tiny tokenizer on smooth
 chunks, 300 steps): with nested dropout the prefix error does not increase with k (5 percent slack) and
-the 1-slot prefix is at least 2x better than without nested dropout. Then `lerobot-baat-train-tokenizer --tokenizer.kind=oat`, the AR
+the 1-slot prefix is at least 2x better than without nested dropout. Then `lerobot-baat-train-tokenizer --tokenizer.type=oat`, the AR
 policy on oat labels (`lerobot-train --policy.tokenizer_path`, select_action) and the harness row.
 """
 
@@ -30,18 +30,18 @@ from policy_testing import (
 import lerobot_baat  # noqa: F401  (registers the tokenizer kinds and the policy)
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer, nested_keep
 from lerobot_baat.tokenizer.base import ActionTokenizer, make_tokenizer
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig, OATTokenizerConfig, TokenizerConfig
 from lerobot_baat.tokenizer.encoder import ChunkEncoder
 from lerobot_baat.tokenizer.oat_tokenizer import OATTokenizer
 from lerobot_baat.tokenizer.train import TrainTokenizerConfig, train_tokenizer
 
 H, D, L = 8, 4, 4
-TINY = dict(horizon=H, num_slots=L, d_model=32, encoder_layers=1, decoder_layers=1, n_heads=2, dim_feedforward=64,
+TINY = dict(horizon=H, num_slots=L, dim_model=32, n_encoder_layers=1, n_decoder_layers=1, n_heads=2, dim_feedforward=64,
             dropout=0.0)
 
 
-def oat_config(**overrides) -> BAATTokenizerConfig:
-    return BAATTokenizerConfig(**{"kind": "oat", "action_dim": D, **TINY, **overrides})
+def oat_config(**overrides) -> OATTokenizerConfig:
+    return OATTokenizerConfig(**{"action_dim": D, **TINY, **overrides})
 
 
 def oat_tokenizer(seed=0, **overrides) -> OATTokenizer:
@@ -55,12 +55,13 @@ def chunks(n, h=H, d=D, seed=0):
 
 
 # ---------------------------------------------------------------- the recipe
-def test_kind_oat_sets_oats_recipe():
+def test_type_oat_sets_oats_recipe():
     c = oat_config()
-    assert (c.register_attention, c.nested_dropout, c.rec_loss, c.normalization) == ("causal", "uniform", "mse", "min_max")
+    assert (c.register_attention, c.nested_dropout, c.rec_loss, c.normalization) == ("causal", "uniform", "mse", "MIN_MAX")
+    assert c.type == "oat" and TokenizerConfig.from_dict({"type": "oat"}) == OATTokenizerConfig()
     assert (c.decoder, c.use_history, c.pairing, c.align_weight) == ("transformer", False, "none", 0.0)
     assert c.fsq_levels == (8, 5, 5, 5) and c.trainable and not c.alignment_enabled
-    assert BAATTokenizerConfig(kind="oat").num_slots == 16 and BAATTokenizerConfig(kind="oat").horizon == 20
+    assert OATTokenizerConfig().num_slots == 16 and OATTokenizerConfig().horizon == 20
     b = BAATTokenizerConfig()
     assert (b.register_attention, b.nested_dropout, b.rec_loss) == ("bidirectional", "none", "smooth_l1")
     assert isinstance(oat_tokenizer(), OATTokenizer)
@@ -69,19 +70,26 @@ def test_kind_oat_sets_oats_recipe():
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"decoder": "flow"}, r"decoder is fixed to 'transformer' for kind='oat' \(OAT's recipe\), got 'flow'"),
-        ({"pairing": "l2"}, r"pairing is fixed to 'none' for kind='oat' .*got 'l2'"),
-        ({"align_weight": 0.3}, r"align_weight is fixed to 0.0 for kind='oat' .*got 0.3"),
         ({"register_attention": "full"}, r"register_attention must be one of \['bidirectional', 'causal'\], got 'full'"),
         ({"nested_dropout": "half"}, r"nested_dropout must be one of \['none', 'uniform', 'pow2'\], got 'half'"),
         ({"rec_loss": "l1"}, r"rec_loss must be one of \['smooth_l1', 'mse'\], got 'l1'"),
-        ({"backbone": "mlp"}, r"register_attention='causal' needs backbone='attention' .*got backbone='mlp'"),
-        ({"nested_dropout": "pow2", "num_slots": 6}, r"nested_dropout='pow2' needs num_slots to be a power of two, got 6"),
+        ({"backbone": "mlp"}, r"OATTokenizerConfig.register_attention must be 'bidirectional' with backbone='mlp'"),
+        ({"nested_dropout": "pow2", "num_slots": 6}, r"num_slots must be a power of two with nested_dropout='pow2', got 6"),
     ],
 )
 def test_bad_config_is_refused_naming_the_field(overrides, message):
     with pytest.raises(ValueError, match=message):
         oat_config(**overrides)
+
+
+@pytest.mark.parametrize("field", ["decoder", "pairing", "align_weight", "use_history", "overlap_weight"])
+def test_what_oats_recipe_fixes_cannot_be_set(field):
+    """OAT has no sampler, no history and no alignment: those are not fields of its config, so setting one is
+    an error naming it, from a preset or config.json (from_dict) and on the command line (draccus)."""
+    with pytest.raises(ValueError, match=rf"OATTokenizerConfig \(type 'oat'\) has no fields \['{field}'\]"):
+        TokenizerConfig.from_dict({"type": "oat", field: 0})
+    with pytest.raises(draccus.utils.DecodingError, match=rf"`{field}` are not valid for OATTokenizerConfig"):
+        draccus.parse(TrainTokenizerConfig, args=["--tokenizer.type=oat", f"--tokenizer.{field}=0"])
 
 
 # ---------------------------------------------------------------- causal register attention
@@ -172,9 +180,9 @@ def prefix_mse(tok, a, ks):
 
 def train_tiny(nested_dropout, steps=300, seed=0):
     torch.manual_seed(seed)
-    cfg = BAATTokenizerConfig(kind="oat", horizon=20, action_dim=2, num_slots=8, d_model=32, encoder_layers=1,
-                              decoder_layers=1, n_heads=2, dim_feedforward=64, dropout=0.0,
-                              nested_dropout=nested_dropout, normalization="mean_std")
+    cfg = OATTokenizerConfig(horizon=20, action_dim=2, num_slots=8, dim_model=32, n_encoder_layers=1,
+                              n_decoder_layers=1, n_heads=2, dim_feedforward=64, dropout=0.0,
+                              nested_dropout=nested_dropout, normalization="MEAN_STD")
     data = smooth_chunks(4096)
     tok = make_tokenizer(cfg, torch.zeros(2), torch.ones(2))
     opt = torch.optim.Adam(tok.parameters(), lr=1e-2)
@@ -230,7 +238,7 @@ def test_save_load_records_kind_and_keeps_labels_and_fingerprint(tmp_path):
     tok.set_normalization(torch.zeros(D), 2 * torch.ones(D))
     tok.save_pretrained(tmp_path / "t")
     meta = json.loads((tmp_path / "t" / "config.json").read_text())
-    assert meta["config"]["kind"] == "oat" and meta["config"]["nested_dropout"] == "uniform"
+    assert meta["config"]["type"] == "oat" and meta["config"]["nested_dropout"] == "uniform"
     again = ActionTokenizer.from_pretrained(tmp_path / "t")
     assert isinstance(again, OATTokenizer) and again.fingerprint() == tok.fingerprint()
     a = chunks(4)
@@ -240,13 +248,13 @@ def test_save_load_records_kind_and_keeps_labels_and_fingerprint(tmp_path):
 
 
 def test_fingerprint_hashes_every_config_field():
-    """The same weights under a config that differs in one field (kind's options included) are another tokenizer."""
+    """The same weights under a config that differs in one field (the ordering options included) are another tokenizer."""
     import copy
     import dataclasses
 
     torch.manual_seed(0)
     baat = BAATTokenizer(BAATTokenizerConfig(action_dim=D, **TINY))
-    for change in ({"rec_loss": "mse"}, {"register_attention": "causal"}, {"smooth_l1_beta": 1.0}, {"num_bins": 8}):
+    for change in ({"rec_loss": "mse"}, {"register_attention": "causal"}, {"smooth_l1_beta": 1.0}, {"align_weight": 0.3}):
         other = copy.deepcopy(baat)
         other.config = dataclasses.replace(baat.config, **change)
         assert other.fingerprint() != baat.fingerprint(), change
@@ -258,9 +266,9 @@ def trained(tiny_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("oat") / "train"
     repo_id, root = tiny_dataset
     cfg = draccus.parse(TrainTokenizerConfig, args=[
-        f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--output_dir={out}", "--tokenizer.kind=oat",
-        f"--tokenizer.horizon={H}", f"--tokenizer.num_slots={L}", "--tokenizer.d_model=32", "--tokenizer.n_heads=2",
-        "--tokenizer.encoder_layers=1", "--tokenizer.decoder_layers=1", "--tokenizer.dim_feedforward=64",
+        f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--output_dir={out}", "--tokenizer.type=oat",
+        f"--tokenizer.horizon={H}", f"--tokenizer.num_slots={L}", "--tokenizer.dim_model=32", "--tokenizer.n_heads=2",
+        "--tokenizer.n_encoder_layers=1", "--tokenizer.n_decoder_layers=1", "--tokenizer.dim_feedforward=64",
         "--steps=8", "--batch_size=16", "--save_freq=8", "--log_freq=4", "--eval_fraction=0.2", "--device=cpu", "--seed=0",
     ])
     return train_tokenizer(cfg), out
@@ -272,12 +280,12 @@ def test_train_tokenizer_trains_kind_oat_and_reports_prefix_errors(trained):
     metrics = json.loads((out / "tokenizer" / "metrics.json").read_text())
     assert metrics["train_steps"] == 8 and set(metrics["prefix_mse_normalized"]) == {"1", "2", "4"}
     assert metrics["prefix_mse_normalized"]["4"] == pytest.approx(metrics["recon_mse_normalized"], rel=1e-6)
-    assert json.loads((out / "tokenizer" / "config.json").read_text())["config"]["kind"] == "oat"
+    assert json.loads((out / "tokenizer" / "config.json").read_text())["config"]["type"] == "oat"
     assert ActionTokenizer.from_pretrained(out / "tokenizer").fingerprint() == tok.fingerprint()
 
 
 def test_policy_trains_an_oat_tokenizer_then_the_ar_and_acts(tiny_dataset):
-    cfg = tiny_policy_config(tokenizer=BAATTokenizerConfig(kind="oat", **TINY), tokenizer_steps=3)
+    cfg = tiny_policy_config(tokenizer=OATTokenizerConfig(**TINY), tokenizer_steps=3)
     assert cfg.trains_tokenizer
     policy, pre, post, ds = build(tiny_dataset, cfg)
     assert isinstance(policy.tokenizer, OATTokenizer) and policy.model.ar.num_slots == L
@@ -316,7 +324,7 @@ def test_compare_harness_baat_oat_row_trains_oat_from_its_preset(tmp_path):
     preset = next(a.split("=", 1)[1] for a in tok["baat_oat"] if a.startswith("--config_path="))
     assert Path(preset).name == "tokenizer_oat_smoke.yaml"
     parsed = draccus.parse(TrainTokenizerConfig, config_path=preset, args=["--dataset.repo_id=x", "--output_dir=x"])
-    assert parsed.tokenizer.kind == "oat"
+    assert parsed.tokenizer.type == "oat"
     assert not any(a.startswith("--tokenizer.align_weight") for a in tok["baat_oat"])
     assert "--steps=5" in tok["baat_oat"]  # the same tokenizer step budget as baat's
     train = {m: next(c for c in cmds if c[0].endswith("lerobot-train") and f"--job_name={m}_s1000" in c)

@@ -176,7 +176,7 @@ def test_bad_prefix_arguments_raise_naming_them(kwargs, match):
 # ---------------------------------------------------------------------------------------------------------
 
 
-def tiny_state_policy(decoder="diffusion", tokenizer_kind="baat", **tok):
+def tiny_state_policy(decoder="diffusion", tokenizer_type="baat", **tok):
     """A state-only `baat` policy with non-trivial action statistics and random weights everywhere."""
     from baat_testing import tiny_tokenizer_config
     from lerobot.configs.types import FeatureType, PolicyFeature
@@ -185,7 +185,8 @@ def tiny_state_policy(decoder="diffusion", tokenizer_kind="baat", **tok):
     from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     torch.manual_seed(0)
-    cfg = tiny_policy_config(tokenizer=tiny_tokenizer_config(decoder=decoder, kind=tokenizer_kind, **tok))
+    tok = ({"decoder": decoder} if tokenizer_type == "baat" else {}) | tok
+    cfg = tiny_policy_config(tokenizer=tiny_tokenizer_config(tokenizer_type, **tok))
     cfg.input_features = {"observation.state": PolicyFeature(FeatureType.STATE, (STATE_DIM,))}
     cfg.output_features = {"action": PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
     g = torch.Generator().manual_seed(1)
@@ -305,7 +306,7 @@ def test_supports_rtc_is_false_for_a_tokenizer_that_cannot_decode_onto_a_prefix(
 
 
 def test_bin_tokenizer_blends_its_bin_centres():
-    policy, _ = tiny_state_policy("diffusion", tokenizer_kind="bin", num_bins=16, num_slots=8)
+    policy, _ = tiny_state_policy(tokenizer_type="bin", num_bins=16)
     p = raw_leftover(4, pad_to=10)
     u = policy.predict_action_chunk(obs(), history=p[:1])
     out = policy.predict_action_chunk(obs(), inference_delay=2, prev_chunk_left_over=p)

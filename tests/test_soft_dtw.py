@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from lerobot_baat.tokenizer import soft_dtw
-from lerobot_baat.tokenizer.soft_dtw import COSTS, pairwise_l2, pairwise_soft_dtw, select_pairs, soft_dtw_divergence
+from lerobot_baat.tokenizer.soft_dtw import COSTS, pairwise_l2, pairwise_soft_dtw, select_pairs
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
@@ -140,25 +140,13 @@ def test_offset_data_keep_accuracy_in_float32():
 
 def test_no_gradient_history():
     x = torch.randn(4, 5, 2, requires_grad=True)
-    for out in (pairwise_soft_dtw(x, 0.1), soft_dtw_divergence(x, 0.1), pairwise_l2(x)):
+    for out in (pairwise_soft_dtw(x, 0.1), pairwise_l2(x)):
         assert not out.requires_grad and out.grad_fn is None
 
 
 # ------------------------------------------------------------------------------------------------
-# Divergence and L2
+# L2
 # ------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("gamma", [0.01, 0.1, 1.0])
-def test_divergence(gamma):
-    x = torch.randn(8, 6, 3)
-    div = soft_dtw_divergence(x, gamma)
-    sdtw = pairwise_soft_dtw(x, gamma)
-    assert torch.allclose(torch.diagonal(div), torch.zeros(8), atol=1e-6)
-    assert (div >= -1e-5).all()
-    expected = sdtw - 0.5 * (torch.diagonal(sdtw)[:, None] + torch.diagonal(sdtw)[None, :])
-    off = ~torch.eye(8, dtype=torch.bool)
-    assert torch.allclose(div[off], expected[off])
-
-
 def test_pairwise_l2_matches_brute_force():
     x = torch.randn(7, 5, 3, dtype=torch.float64)
     ref = ref_matrix(x, lambda a, b: float(((a - b) ** 2).sum()))
@@ -172,20 +160,17 @@ def test_pairwise_l2_matches_brute_force():
 def reference_costs(x: torch.Tensor, cost: str) -> np.ndarray:
     if cost == "l2":
         return ref_matrix(x, lambda a, b: float(((a - b) ** 2).sum()))
-    costs = ref_matrix(x, lambda a, b: ref_soft_dtw(a, b, 0.1))
-    if cost == "divergence":
-        costs = costs - 0.5 * (np.diag(costs)[:, None] + np.diag(costs)[None, :])
-    return costs
+    return ref_matrix(x, lambda a, b: ref_soft_dtw(a, b, 0.1))
 
 
 def amplitude_varied(seed: int = 0) -> torch.Tensor:
-    """(9, 5, 2) sequences at amplitudes e^N(0, 1): the three costs rank their pairs differently on them."""
+    """(9, 5, 2) sequences at amplitudes e^N(0, 1): the costs rank their pairs differently on them."""
     g = torch.Generator().manual_seed(seed)
     amplitude = torch.randn(9, 1, 1, generator=g, dtype=torch.float64).exp()
     return torch.randn(9, 5, 2, generator=g, dtype=torch.float64) * amplitude
 
 
-def test_the_three_costs_select_different_pairs_on_the_test_sequences():
+def test_the_costs_select_different_pairs_on_the_test_sequences():
     """Guard for the test below: a cost computed as another one would select other pairs."""
     x = amplitude_varied()
     assert len({tuple(ref_select(reference_costs(x, cost), 10)) for cost in COSTS}) == len(COSTS)
@@ -205,7 +190,7 @@ def test_select_pairs_order_matches_brute_force(cost):
 
 def test_select_pairs_default_cost_is_raw_soft_dtw():
     x = torch.randn(8, 5, 2, dtype=torch.float64)
-    assert torch.equal(select_pairs(x, 6, 0.1), select_pairs(x, 6, 0.1, cost="raw"))
+    assert torch.equal(select_pairs(x, 6, 0.1), select_pairs(x, 6, 0.1, cost="soft_dtw"))
 
 
 def test_select_pairs_groups_excluded():
@@ -256,8 +241,6 @@ def test_bad_inputs_raise_value_error_naming_the_argument():
     for gamma in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match=r"gamma must be .*> 0, got gamma="):
             pairwise_soft_dtw(x, gamma)
-    with pytest.raises(ValueError, match=r"gamma must be > 0, got gamma=0"):
-        soft_dtw_divergence(x, 0)
     with pytest.raises(ValueError, match=r"gamma must be > 0, got gamma=-0.5"):
         select_pairs(x, 2, -0.5)
     for k in (0, -3, 2.0):
@@ -269,6 +252,6 @@ def test_bad_inputs_raise_value_error_naming_the_argument():
         select_pairs(x, 2, 0.1, groups=torch.zeros(4, 1, dtype=torch.long))
     with pytest.raises(ValueError, match=r"groups must have an integer dtype, got dtype=torch.float32"):
         select_pairs(x, 2, 0.1, groups=torch.zeros(4))
-    expected = r"cost must be one of \('raw', 'divergence', 'l2'\), got cost='dtw'"
+    expected = r"cost must be one of \('soft_dtw', 'l2'\), got cost='dtw'"
     with pytest.raises(ValueError, match=expected):
         select_pairs(x, 2, 0.1, cost="dtw")

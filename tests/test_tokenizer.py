@@ -244,7 +244,7 @@ def test_smooth_synthetic_chunks_reconstruct_within_a_fixed_budget():
 
     torch.manual_seed(0)
     cfg = BAATTokenizerConfig(
-        action_dim=4, d_model=64, encoder_layers=2, decoder_layers=2, n_heads=4, dropout=0.0, backbone="mlp",
+        action_dim=4, dim_model=64, n_encoder_layers=2, n_decoder_layers=2, n_heads=4, dropout=0.0, backbone="mlp",
         residual_dims=[], matching_increments=False, num_pairs=8, code_only_fraction=0.5, num_inference_steps=1,
     )
     tok = BAATTokenizer(cfg)

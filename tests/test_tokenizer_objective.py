@@ -1,7 +1,7 @@
 """Eq. (6) inside the tokenizer, and the ablation options exercised where the tokenizer uses them.
 
 Each test names the claim it guards; each was checked by breaking the code (dropping the alignment, boundary or
-overlap term, detaching it, shifting the overlap, ignoring ``pairing`` / ``pair_cost`` / ``pair_exclusion`` /
+overlap term, detaching it, shifting the overlap, ignoring ``pairing`` / ``pair_exclusion`` /
 ``normalization``) and watching it fail.
 """
 
@@ -12,7 +12,7 @@ from baat_testing import tiny_tokenizer_config
 
 from lerobot_baat.tokenizer.alignment import matching_sequences, pair_groups, select_alignment_pairs
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer, normalization_from_actions
-from lerobot_baat.tokenizer.soft_dtw import pairwise_l2, pairwise_soft_dtw, soft_dtw_divergence
+from lerobot_baat.tokenizer.soft_dtw import pairwise_l2, pairwise_soft_dtw
 
 B, H, D = 12, 8, 3
 
@@ -87,16 +87,14 @@ def matching(actions, cfg):
 
 
 COSTS = {
-    "raw": lambda x, g: pairwise_soft_dtw(x, g),
-    "divergence": lambda x, g: soft_dtw_divergence(x, g),
+    "soft_dtw": lambda x, g: pairwise_soft_dtw(x, g),
     "l2": lambda x, g: pairwise_l2(x),
 }
 
 
 @pytest.mark.parametrize(
     "options,cost",
-    [({"pairing": "soft_dtw", "pair_cost": "raw"}, "raw"), ({"pairing": "soft_dtw", "pair_cost": "divergence"}, "divergence"),
-     ({"pairing": "l2"}, "l2")],
+    [({"pairing": "soft_dtw"}, "soft_dtw"), ({"pairing": "l2"}, "l2")],
 )
 def test_the_pairing_options_pick_their_own_lowest_cost_pairs(options, cost):
     """The tokenizer's pair selection ranks by the configured cost (checked against that cost directly)."""
@@ -106,13 +104,13 @@ def test_the_pairing_options_pick_their_own_lowest_cost_pairs(options, cost):
     assert [tuple(p) for p in select_alignment_pairs(actions, None, None, cfg).tolist()] == expected
 
 
-def test_the_three_costs_disagree_on_this_batch():
-    """Guard for the test above: on its batch the three costs select three different pair lists."""
+def test_the_costs_disagree_on_this_batch():
+    """Guard for the test above: on its batch the two costs select different pair lists."""
     cfg = make_tokenizer(matching_normalization="none", soft_dtw_gamma=1.0).config
     actions, _, _ = batch(seed=3, amplitudes=True)
     tau = matching(actions, cfg)
     selected = {name: tuple(top_pairs(fn(tau, cfg.soft_dtw_gamma), cfg.num_pairs)) for name, fn in COSTS.items()}
-    assert len(set(selected.values())) == 3, selected
+    assert len(set(selected.values())) == 2, selected
 
 
 def test_task_exclusion_never_pairs_chunks_of_one_task():
@@ -134,12 +132,12 @@ def test_task_exclusion_never_pairs_chunks_of_one_task():
 def test_min_max_normalization_maps_each_dim_onto_minus_one_one():
     rng = np.random.default_rng(0)
     actions = rng.normal(size=(500, D)) * [1.0, 5.0, 0.1] + [0.0, 3.0, -2.0]
-    loc, scale = normalization_from_actions(actions, "min_max", eps=1e-6)
-    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=D, normalization="min_max"), loc, scale)
+    loc, scale = normalization_from_actions(actions, "MIN_MAX", eps=1e-6)
+    tok = BAATTokenizer(tiny_tokenizer_config(action_dim=D, normalization="MIN_MAX"), loc, scale)
     z = tok.normalize(torch.tensor(actions, dtype=torch.float32))
     torch.testing.assert_close(z.min(0).values, -torch.ones(D), atol=1e-5, rtol=0)
     torch.testing.assert_close(z.max(0).values, torch.ones(D), atol=1e-5, rtol=0)
-    loc, scale = normalization_from_actions(actions, "mean_std", eps=1e-6)
+    loc, scale = normalization_from_actions(actions, "MEAN_STD", eps=1e-6)
     z = (torch.tensor(actions) - loc.double()) / scale.double()
     torch.testing.assert_close(z.mean(0), torch.zeros(D, dtype=torch.float64), atol=1e-6, rtol=0)
     torch.testing.assert_close(z.std(0, unbiased=False), torch.ones(D, dtype=torch.float64), atol=1e-6, rtol=0)

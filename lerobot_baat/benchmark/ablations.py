@@ -12,8 +12,7 @@ VIII and V):
 * ``V`` (``tab:alignment``): lambda_align 0 (``baat_noalign``), 0.03, 0.1 (``baat``), 0.3
   (``--tokenizer.align_weight``);
 * ``VI`` (``tab:pairs``): pairs none (the lambda 0 row), pointwise L2 (``--tokenizer.pairing=l2``), Soft-DTW
-  (``baat``), and our rows: cross-task pairs only (``--tokenizer.pair_exclusion=task``) and the Soft-DTW
-  divergence as the pair cost (``--tokenizer.pair_cost=divergence``);
+  (``baat``), and our row: cross-task pairs only (``--tokenizer.pair_exclusion=task``);
 * ``VII`` (``tab:decoders``): decoder transformer / diffusion (``baat``) / flow (``--tokenizer.decoder``);
 * ``VIII`` (``tab:history-continuity``): decoder history on (``baat``) / off (``--tokenizer.use_history=false``):
   the tokenizer's *offline* boundary-jump quantiles p50/p95/p99 (eq. 7, raw units, held-out episodes, windows
@@ -93,9 +92,8 @@ TABLES: dict[str, Table] = {
         Row("baat_pair_l2", "pointwise L2", _sr(1.051e-3, 64.6, 73.0)),
         Row("baat", "Soft-DTW (default)", PAPER_BAAT),
         Row("baat_pair_cross_task", "Soft-DTW, cross-task pairs only (ours)"),
-        Row("baat_pair_divergence", "Soft-DTW divergence cost (ours)"),
-    ), note="'none' is the lambda 0 tokenizer (no alignment term), shared with Table V; the two last rows are "
-            "ours (pair_exclusion=task: pairs only across tasks, instead of across episodes; pair_cost=divergence)."),
+    ), note="'none' is the lambda 0 tokenizer (no alignment term), shared with Table V; the last row is "
+            "ours (pair_exclusion=task: pairs only across tasks, instead of across episodes)."),
     "VII": Table("VII", "decoder", "Decoder", "tab:decoders", "LIBERO-All", (
         Row("baat_dec_transformer", "transformer (single pass)", _sr(2.413e-4, 80.6, 69.4)),
         Row("baat", "diffusion (default)", PAPER_BAAT),

@@ -59,7 +59,7 @@ class Embodiment:
     policy_preset: str  # file name in configs/ of the BAAT policy (lerobot-train) preset; {preset} as above
     parse_tasks: Callable[[str, str], list[tuple[str, list[str]]]]  # (spec, field name) -> [(group, [task])]
     # Tokenizer presets of the other trained kinds (kind -> file name pattern, as tokenizer_preset).
-    kind_tokenizer_presets: tuple[tuple[str, str], ...] = ()
+    type_tokenizer_presets: tuple[tuple[str, str], ...] = ()
 
     @property
     def title(self) -> str:
@@ -87,7 +87,7 @@ class Embodiment:
         """The tokenizer preset file of ``kind`` for ``preset``; FileNotFoundError naming it when it is missing."""
         if kind == "baat":
             return self._preset_file(self.tokenizer_preset, "tokenizer", configs_dir, preset)
-        patterns = dict(self.kind_tokenizer_presets)
+        patterns = dict(self.type_tokenizer_presets)
         if kind not in patterns:
             raise FileNotFoundError(f"--preset: no {kind} tokenizer preset for the {self.name} embodiment")
         return self._preset_file(patterns[kind], f"{kind} tokenizer", configs_dir, preset)
@@ -113,7 +113,7 @@ METAWORLD = Embodiment(
     env_module="lerobot_baat.benchmark.envs.metaworld_state", env_class_name="MetaworldStateEnv",
     replay_module="lerobot_baat.benchmark.metaworld_experts", default_tasks="mt50",
     episode_length=500, tokenizer_preset="tokenizer_{preset}.yaml", policy_preset="baat_metaworld_{preset}.yaml",
-    parse_tasks=_metaworld_tasks, kind_tokenizer_presets=(("oat", "tokenizer_oat_{preset}.yaml"),),
+    parse_tasks=_metaworld_tasks, type_tokenizer_presets=(("oat", "tokenizer_oat_{preset}.yaml"),),
 )
 ALOHA = Embodiment(
     name="aloha", label="ALOHA", demos="IK-scripted, replay-verified demos", recorder="lerobot-baat-record-aloha",

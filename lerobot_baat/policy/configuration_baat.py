@@ -10,7 +10,7 @@ Two ways to the frozen tokenizer, both through `lerobot-train`:
   policy), never at construction: building a config reads no file and no hub.
 - none: the first `--policy.tokenizer_steps` steps train the tokenizer (stage 1, eq. 6), then it is
   frozen and the autoregressive policy trains for the remaining steps (stage 2, eq. 8). With
-  `--policy.tokenizer.kind=bin` nothing is trained: the bins are fitted from the dataset's action
+  `--policy.tokenizer.type=bin` nothing is trained: the bins are fitted from the dataset's action
   statistics and every step trains the policy (tokenizer_steps is unused).
 
 Normalization: the tokenizer owns action normalization (it is a self-contained artifact with its own
@@ -28,7 +28,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
 
 from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig, reconcile_tokenizer_config
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig, TokenizerConfig, reconcile_tokenizer_config
 
 DECODING_MODES = ("greedy", "sample")
 RTC_HISTORY_MODES = ("first_leftover", "junction", "none")
@@ -42,7 +42,7 @@ class BAATConfig(PreTrainedConfig):
     # stage 1; with `tokenizer_path` they are replaced by the saved tokenizer's config where it is first
     # needed (`resolve_tokenizer`). With `overlap_weight` > 0 stage 1's action window also holds the chunk
     # `overlap_shift` steps later (`next_chunk_shift`).
-    tokenizer: BAATTokenizerConfig = field(default_factory=BAATTokenizerConfig)
+    tokenizer: TokenizerConfig = field(default_factory=BAATTokenizerConfig)
     # A tokenizer directory or hub id written by `lerobot-baat-train-tokenizer`. None = train it in stage 1.
     tokenizer_path: str | None = None
     # Stage-1 steps (tokenizer training inside lerobot-train) when no tokenizer_path is given. Must be
@@ -192,7 +192,7 @@ class BAATConfig(PreTrainedConfig):
                 f"normalization (its own statistics), got {action_mode.value}"
             )
 
-    def resolve_tokenizer(self) -> BAATTokenizerConfig:
+    def resolve_tokenizer(self) -> TokenizerConfig:
         """`tokenizer`, final. Without tokenizer_path it already is. With one, the first call (never the
         construction) reads the saved tokenizer's config.json and puts it in `tokenizer` (nested fields set
         explicitly must agree), so that config.json and train_config.json record the tokenizer the policy
@@ -228,7 +228,7 @@ class BAATConfig(PreTrainedConfig):
     def next_chunk_shift(self) -> int:
         """S = tokenizer.overlap_shift when stage 1 trains the overlap loss (`tokenizer.overlap_weight` > 0),
         whose second chunk, S steps later, the action window then carries; else 0."""
-        return self.tokenizer.overlap_shift if self.trains_tokenizer and self.tokenizer.overlap_weight > 0 else 0
+        return self.tokenizer.next_chunk_shift if self.trains_tokenizer else 0
 
     @property
     def reward_delta_indices(self) -> None:

@@ -8,7 +8,7 @@ What is where:
   tokenizer's labels (token_cache.py), the action queue, the executed history, temporal ensembling,
   real-time chunking (rtc.py turns LeRobot's arguments into the decoder's prefix) and the batch plumbing.
 - tokenizer_setup.py: the one place the policy's tokenizer is built (`load_tokenizer`): a kind of
-  `tokenizer.kind` (lerobot_baat.tokenizer: "baat" trained in stage 1; "bin" fitted from the dataset's
+  `tokenizer.type` (lerobot_baat.tokenizer: "baat" trained in stage 1; "bin" fitted from the dataset's
   statistics; "fast" and any tokenizer_path loaded from an artifact), and its action statistics.
 
 Stages inside one `lerobot-train` run (design note 3). `train_step` (a buffer saved in model.safetensors)
@@ -92,7 +92,7 @@ class BAATModel(nn.Module):
         )
         image_shapes = {k: tuple(f.shape) for k, f in config.image_features.items()}
         self.ar = FactorizedARTransformer(
-            levels=tokenizer.fsq_levels, num_slots=tokenizer.num_slots, d_model=config.dim_model,
+            levels=tokenizer.levels, num_slots=tokenizer.num_slots, d_model=config.dim_model,
             n_layers=config.n_layers, n_heads=config.n_heads, dim_feedforward=config.dim_feedforward,
             dropout=config.dropout, max_prefix_len=max(64, self.obs_encoder.num_tokens(image_shapes) + 1),
         )

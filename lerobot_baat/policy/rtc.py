@@ -81,7 +81,7 @@ def decoding_arguments(tokenizer, config, history: Tensor | None, prev_chunk_lef
         return {"history": history}
     if not getattr(tokenizer, "supports_prefix", False):
         raise ValueError(
-            f"BAAT tokenizer kind {tokenizer.kind!r} cannot decode onto a prefix, so real-time chunking "
+            f"BAAT tokenizer type {tokenizer.kind!r} cannot decode onto a prefix, so real-time chunking "
             "(inference_delay > 0 with prev_chunk_left_over) is not supported; use --inference.type=sync "
             "or a tokenizer kind with supports_prefix"
         )

@@ -96,7 +96,7 @@ class OfflineTokenCache:
         rows = torch.from_numpy(padded_chunk_rows(data, tokenizer.config.horizon))
         actions = torch.from_numpy(data.actions)
         device = tokenizer.action_loc.device
-        dtype = label_dtype(tokenizer.config.fsq_levels)
+        dtype = label_dtype(tokenizer.config.levels)
         out = []
         t0 = time.perf_counter()
         for s in tqdm(range(0, len(rows), batch_size), desc="offline tokenization", leave=False):

@@ -48,8 +48,8 @@ def load_tokenizer(config: BAATConfig, dataset_stats: dict | None) -> ActionToke
     tokenizer = make_tokenizer(tcfg, *norm)
     if config.pretrained_path is None and not tokenizer.is_fitted:
         raise ValueError(
-            f"BAATConfig.tokenizer_path is required for tokenizer.kind={tcfg.kind!r} (fitted offline on the dataset's "
-            f"chunks: lerobot-baat-train-tokenizer --tokenizer.kind={tcfg.kind}), got None"
+            f"BAATConfig.tokenizer_path is required for tokenizer.type={tcfg.type!r} (fitted offline on the dataset's "
+            f"chunks: lerobot-baat-train-tokenizer --tokenizer.type={tcfg.type}), got None"
         )
     return tokenizer
 

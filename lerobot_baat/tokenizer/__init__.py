@@ -2,7 +2,8 @@
 
 Imports point one way: nothing here imports the policy or the benchmark.
 
-- `config`: `BAATTokenizerConfig`, every hyperparameter of every kind.
+- `config`: `TokenizerConfig`, a choice registry with one config per type (`BAATTokenizerConfig`, `OATTokenizerConfig`,
+  `BinTokenizerConfig`, `FastTokenizerConfig`), each with only its own fields.
 - `base`: `ActionTokenizer`, what every kind shares (normalization, checks, artifact on disk / hub).
 - `baat_tokenizer`: `BAATTokenizer` (kind "baat") and the objective, eq. (6) = reconstruction + lambda * alignment.
 - `bin_tokenizer`: `BinTokenizer` (kind "bin"), the per-dim uniform bins baseline.
@@ -18,8 +19,17 @@ Imports point one way: nothing here imports the policy or the benchmark.
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
 from lerobot_baat.tokenizer.base import ActionTokenizer
 from lerobot_baat.tokenizer.bin_tokenizer import BinTokenizer
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import (
+    BAATTokenizerConfig,
+    BinTokenizerConfig,
+    FastTokenizerConfig,
+    OATTokenizerConfig,
+    TokenizerConfig,
+)
 from lerobot_baat.tokenizer.fsq import FSQ
 from lerobot_baat.tokenizer.oat_tokenizer import OATTokenizer
 
-__all__ = ["FSQ", "ActionTokenizer", "BAATTokenizer", "BAATTokenizerConfig", "BinTokenizer", "OATTokenizer"]
+__all__ = [
+    "FSQ", "ActionTokenizer", "BAATTokenizer", "BAATTokenizerConfig", "BinTokenizer", "BinTokenizerConfig",
+    "FastTokenizerConfig", "OATTokenizer", "OATTokenizerConfig", "TokenizerConfig",
+]

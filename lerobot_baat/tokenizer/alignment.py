@@ -71,9 +71,8 @@ def select_alignment_pairs(
         cfg.matching_normalization,
         cfg.matching_eps,
     )  # (B', T, d)
-    cost = "l2" if cfg.pairing == "l2" else cfg.pair_cost  # pair_cost: the Soft-DTW cost of pairing "soft_dtw"
     sub_groups = groups[keep] if groups is not None else None
-    pairs = select_pairs(tau, k=cfg.num_pairs, gamma=cfg.soft_dtw_gamma, groups=sub_groups, cost=cost)
+    pairs = select_pairs(tau, k=cfg.num_pairs, gamma=cfg.soft_dtw_gamma, groups=sub_groups, cost=cfg.pairing)
     return keep[pairs]  # (K', 2) back to batch indices
 
 

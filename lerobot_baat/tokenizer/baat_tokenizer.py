@@ -47,7 +47,7 @@ def drop_history(history_mask: Tensor, p: float) -> Tensor:
     return history_mask & (torch.rand(history_mask.shape, device=history_mask.device) >= p)
 
 
-class BAATTokenizer(ActionTokenizer, kind="baat"):
+class BAATTokenizer(ActionTokenizer, config_class=BAATTokenizerConfig):
     """Action chunk (B, H, D) in raw units <-> FSQ labels (B, L, M).
 
     With `config.nested_dropout` other than "none" the decoder reads each slot as its coordinates and a
@@ -66,8 +66,8 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             horizon=config.horizon,
             num_slots=config.num_slots,
             code_dim=config.num_factors,
-            d_model=config.d_model,
-            n_layers=config.encoder_layers,
+            d_model=config.dim_model,
+            n_layers=config.n_encoder_layers,
             n_heads=config.n_heads,
             dim_feedforward=config.ffn_dim,
             dropout=config.dropout,
@@ -79,8 +79,8 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             horizon=config.horizon,
             num_slots=config.num_slots,
             code_dim=config.num_factors + int(self.slots_can_be_absent),
-            d_model=config.d_model,
-            n_layers=config.decoder_layers,
+            d_model=config.dim_model,
+            n_layers=config.n_decoder_layers,
             n_heads=config.n_heads,
             dim_feedforward=config.ffn_dim,
             dropout=config.dropout,
@@ -282,6 +282,7 @@ class BAATTokenizer(ActionTokenizer, kind="baat"):
             "",
             *super().card_lines(),
             f"- FSQ levels {list(c.fsq_levels)}; decoder `{c.decoder}` with history={c.use_history}",
-            f"- alignment: pairing `{c.pairing}`, weight {c.align_weight}, K={c.num_pairs}, gamma={c.soft_dtw_gamma}",
-            f"- width {c.d_model}, encoder/decoder layers {c.encoder_layers}/{c.decoder_layers}",
+            (f"- alignment: pairing `{c.pairing}`, weight {c.align_weight}, K={c.num_pairs}, gamma={c.soft_dtw_gamma}"
+             if c.alignment_enabled else "- no behavioural alignment"),
+            f"- width {c.dim_model}, encoder/decoder layers {c.n_encoder_layers}/{c.n_decoder_layers}",
         ]

@@ -8,11 +8,11 @@ public method takes and returns raw units), the input checks, `encode` / `decode
 `quantize` / `labels_to_coords` / `decode_coords`, the fingerprint, and the artifact on disk or on the hub
 (LeRobot's `HubMixin`: `save_pretrained` / `push_to_hub` around `_save_pretrained`).
 
-Saved layout (`save_pretrained(dir)`): `config.json` (every hyperparameter, `kind` among them),
+Saved layout (`save_pretrained(dir)`): `config.json` (the config's `type` and every field),
 `model.safetensors` (weights and normalization buffers), `normalization.json` (the same statistics,
 readable), `metrics.json` (held-out metrics, when computed) and `README.md` (a model card); a kind may add
 its own files (`fast_bpe.json`). `ActionTokenizer.from_pretrained` loads any kind; a config.json whose
-fields are not exactly `BAATTokenizerConfig`'s (written by another version) is refused, naming the fields.
+fields are not exactly its type's (written by another version) is refused, naming the fields.
 """
 
 from __future__ import annotations
@@ -26,11 +26,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from lerobot.configs import NormalizationMode
 from lerobot.utils.hub import HubMixin
 from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import TokenizerConfig
 from lerobot_baat.tokenizer.decoder.functional import blend_prefix
 
 CONFIG_NAME = "config.json"
@@ -39,38 +40,42 @@ NORMALIZATION_NAME = "normalization.json"
 METRICS_NAME = "metrics.json"
 CARD_NAME = "README.md"
 ARTIFACT_TYPE = "baat_tokenizer"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
-# kind -> tokenizer class, filled by `class X(ActionTokenizer, kind=...)` (lerobot_baat imports every kind).
+# config type -> tokenizer class, filled by `class X(ActionTokenizer, config_class=...)` (lerobot_baat imports every kind).
 TOKENIZER_CLASSES: dict[str, type[ActionTokenizer]] = {}
 
 
 # The per-dim statistics each normalization reads, named as LeRobot's dataset stats name them.
-NORMALIZATION_STATS = {"mean_std": ("mean", "std"), "min_max": ("min", "max"), "q01_q99": ("q01", "q99")}
+NORMALIZATION_STATS = {
+    NormalizationMode.MEAN_STD: ("mean", "std"),
+    NormalizationMode.MIN_MAX: ("min", "max"),
+    NormalizationMode.QUANTILES: ("q01", "q99"),
+}
 
 
-def normalization_from_stats(stats: dict, mode: str, eps: float) -> tuple[Tensor, Tensor]:
-    """Per-dim (loc, scale) so that (a - loc) / scale is z-scored ("mean_std") or maps the per-dim
-    [min, max] ("min_max") or [1st, 99th] percentiles ("q01_q99") onto [-1, 1]; scale >= eps.
+def normalization_from_stats(stats: dict, mode: NormalizationMode, eps: float) -> tuple[Tensor, Tensor]:
+    """Per-dim (loc, scale) so that (a - loc) / scale is z-scored (MEAN_STD) or maps the per-dim
+    [min, max] (MIN_MAX) or [1st, 99th] percentiles (QUANTILES) onto [-1, 1]; scale >= eps.
     `stats` maps the names of NORMALIZATION_STATS[mode] to per-dim values (LeRobot's stats of `action`)."""
     a, b = (torch.as_tensor(np.asarray(stats[k]), dtype=torch.float64).reshape(-1) for k in NORMALIZATION_STATS[mode])
-    loc, scale = (a, b) if mode == "mean_std" else ((b + a) / 2, (b - a) / 2)
+    loc, scale = (a, b) if mode == NormalizationMode.MEAN_STD else ((b + a) / 2, (b - a) / 2)
     return loc.float(), scale.clamp_min(eps).float()
 
 
-def normalization_from_actions(actions: np.ndarray, mode: str, eps: float) -> tuple[Tensor, Tensor]:
+def normalization_from_actions(actions: np.ndarray, mode: NormalizationMode, eps: float) -> tuple[Tensor, Tensor]:
     """`normalization_from_stats` of these actions (N, D)."""
     a = np.asarray(actions, dtype=np.float64)
-    if mode == "mean_std":
+    if mode == NormalizationMode.MEAN_STD:
         stats = {"mean": a.mean(axis=0), "std": a.std(axis=0)}
-    elif mode == "min_max":
+    elif mode == NormalizationMode.MIN_MAX:
         stats = {"min": a.min(axis=0), "max": a.max(axis=0)}
     else:
         stats = dict(zip(NORMALIZATION_STATS[mode], np.quantile(a, [0.01, 0.99], axis=0), strict=True))
     return normalization_from_stats(stats, mode, eps)
 
 
-def read_tokenizer_config(path_or_repo: str, field: str = "tokenizer_path") -> BAATTokenizerConfig:
+def read_tokenizer_config(path_or_repo: str, field: str = "tokenizer_path") -> TokenizerConfig:
     """The config of a saved tokenizer (local dir or hub id, weights not fetched); a FileNotFoundError naming
     the `field` that gave the path, the path, and why, when it cannot be read."""
     path = Path(path_or_repo) / CONFIG_NAME
@@ -88,56 +93,71 @@ def read_tokenizer_config(path_or_repo: str, field: str = "tokenizer_path") -> B
     return _parse_config(path)
 
 
-def _parse_config(path: Path) -> BAATTokenizerConfig:
+def _parse_config(path: Path) -> TokenizerConfig:
     meta = json.loads(path.read_text())
     if meta.get("type") != ARTIFACT_TYPE:
         raise ValueError(f"{path} is not a BAAT tokenizer config: expected type {ARTIFACT_TYPE!r}, got {meta.get('type')!r}")
-    saved = meta["config"]
-    known = {f.name for f in dataclasses.fields(BAATTokenizerConfig)}
+    saved = dict(meta["config"])
+    version = meta.get("format_version")
+    name = saved.pop("type", None)
+    if version != FORMAT_VERSION or name not in TokenizerConfig.get_known_choices():
+        raise ValueError(
+            f"{path} was written by another version of lerobot-baat: format_version {version!r} (this version "
+            f"reads {FORMAT_VERSION}: per-type configs with a 'type' field, LeRobot's NormalizationMode names), "
+            f"config type {name!r}. Retrain the tokenizer with this version (lerobot-baat-train-tokenizer)"
+        )
+    klass = TokenizerConfig.get_choice_class(name)
+    known = {f.name for f in dataclasses.fields(klass)}
     unknown, missing = sorted(set(saved) - known), sorted(known - set(saved))
     if unknown or missing:
         raise ValueError(
-            f"{path} was written by another version of BAATTokenizerConfig: unknown fields {unknown}, missing "
+            f"{path} was written by another version of {klass.__name__}: unknown fields {unknown}, missing "
             f"fields {missing}. This version loads only its own layout; retrain the tokenizer with it "
             "(lerobot-baat-train-tokenizer)"
         )
-    return BAATTokenizerConfig.from_dict(saved)
+    return TokenizerConfig.from_dict({"type": name, **saved})
 
 
-def tokenizer_class(kind: str) -> type[ActionTokenizer]:
-    if kind not in TOKENIZER_CLASSES:
-        raise ValueError(f"BAATTokenizerConfig.kind={kind!r} has no tokenizer class; known kinds: {sorted(TOKENIZER_CLASSES)}")
-    return TOKENIZER_CLASSES[kind]
+def tokenizer_class(config: TokenizerConfig) -> type[ActionTokenizer]:
+    if config.type not in TOKENIZER_CLASSES:
+        raise ValueError(f"TokenizerConfig.type={config.type!r} has no tokenizer class; known types: {sorted(TOKENIZER_CLASSES)}")
+    return TOKENIZER_CLASSES[config.type]
 
 
-def make_tokenizer(config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None) -> ActionTokenizer:
-    """A fresh tokenizer of `config.kind` with these normalization statistics."""
-    return tokenizer_class(config.kind)(config, action_loc, action_scale)
+def make_tokenizer(config: TokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None) -> ActionTokenizer:
+    """A fresh tokenizer of `config.type` with these normalization statistics."""
+    return tokenizer_class(config)(config, action_loc, action_scale)
 
 
 class ActionTokenizer(nn.Module, HubMixin):
-    """Action chunk (B, H, D) in raw units <-> labels (B, L, M). Subclasses set `kind` and implement
-    `quantize`, `coords_from_labels` and `decode_coords`."""
+    """Action chunk (B, H, D) in raw units <-> labels (B, L, M). Subclasses name their `config_class` and
+    implement `quantize`, `coords_from_labels` and `decode_coords`."""
 
-    kind: str = ""
+    config_class: type[TokenizerConfig] = TokenizerConfig
     # The model card's title, tag and prose under it.
     card_title: str = ""
     # Whether `decode_coords` takes `prefix` / `prefix_weights` (real-time chunking: the decoded chunk's
     # first steps follow a given prefix, raw units). A kind that leaves it False cannot be steered, and the
     # policy's `supports_rtc()` says so.
     supports_prefix: bool = False
-    def __init_subclass__(cls, kind: str | None = None, **kwargs) -> None:
+    def __init_subclass__(cls, config_class: type[TokenizerConfig] | None = None, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
-        if kind is not None:
-            cls.kind = kind
-            TOKENIZER_CLASSES[kind] = cls
+        if config_class is not None:
+            cls.config_class = config_class
+            TOKENIZER_CLASSES[config_class.get_choice_name(config_class)] = cls
 
-    def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
+    @property
+    def kind(self) -> str:
+        """The tokenizer's type, `config.type` ("baat", "bin", "fast", "oat")."""
+        return self.config.type
+
+    def __init__(self, config: TokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__()
         if config.action_dim is None:
             raise ValueError(f"{type(self).__name__} needs config.action_dim to be set (it comes from the dataset)")
-        if config.kind != self.kind:
-            raise ValueError(f"{type(self).__name__} is kind {self.kind!r}, got a config of kind {config.kind!r}")
+        if type(config) is not self.config_class:
+            raise ValueError(f"{type(self).__name__} takes a {self.config_class.__name__}, got a {type(config).__name__} "
+                             f"(type {config.type!r})")
         self.config = config
         d = config.action_dim
         loc = torch.zeros(d) if action_loc is None else torch.as_tensor(action_loc, dtype=torch.float32)
@@ -309,12 +329,12 @@ class ActionTokenizer(nn.Module, HubMixin):
         state = {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items()}
         save_file(state, str(directory / WEIGHTS_NAME))
         norm = {
-            "mode": self.config.normalization,
+            "mode": self.config.normalization.value,
             "formula": "normalized = (action - loc) / scale",
             "loc": self.action_loc.tolist(),
             "scale": self.action_scale.tolist(),
         }
-        if self.config.normalization != "mean_std":  # a range mapped onto [-1, 1]
+        if self.config.normalization != NormalizationMode.MEAN_STD:  # a range mapped onto [-1, 1]
             norm["low"] = (self.action_loc - self.action_scale).tolist()
             norm["high"] = (self.action_loc + self.action_scale).tolist()
         (directory / NORMALIZATION_NAME).write_text(json.dumps(norm, indent=2))
@@ -372,10 +392,11 @@ class ActionTokenizer(nn.Module, HubMixin):
             if not f.is_file():
                 raise FileNotFoundError(f"Not a BAAT tokenizer directory: {path} has no {f.name}")
         config = _parse_config(config_file)
-        klass = tokenizer_class(config.kind)
+        klass = tokenizer_class(config)
         if not issubclass(klass, cls):
             raise ValueError(
-                f"{path} holds a tokenizer of kind {config.kind!r}, not one {cls.__name__} loads ({cls.kind!r}); "
+                f"{path} holds a tokenizer of type {config.type!r}, not one {cls.__name__} loads "
+                f"({cls.config_class.get_choice_name(cls.config_class)!r}); "
                 "load any kind with lerobot_baat.tokenizer.base.ActionTokenizer.from_pretrained"
             )
         tokenizer = klass(config)

@@ -1,4 +1,4 @@
-"""BinTokenizer: per-dimension uniform binning of every action of the chunk (`kind="bin"`).
+"""BinTokenizer: per-dimension uniform binning of every action of the chunk (`type="bin"`).
 
 The paper's "Bin" baseline, after RT-1 / RT-2 (Brohan et al., arXiv 2212.06817 and 2307.15818): each of
 the D dims of each of the H actions of a chunk is quantized on its own into one of K = `num_bins` uniform
@@ -20,16 +20,16 @@ import torch
 from torch import Tensor
 
 from lerobot_baat.tokenizer.base import ActionTokenizer
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import BinTokenizerConfig
 
 
-class BinTokenizer(ActionTokenizer, kind="bin"):
+class BinTokenizer(ActionTokenizer, config_class=BinTokenizerConfig):
     """Action chunk (B, H, D) in raw units <-> bin labels (B, H, D), labels in [0, num_bins)."""
 
     card_title = "Bin action tokenizer"
     supports_prefix = True  # no decoder to steer: the bin centres are blended with the prefix
 
-    def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
+    def __init__(self, config: BinTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)
         self.num_bins = config.num_bins
 
@@ -75,5 +75,5 @@ class BinTokenizer(ActionTokenizer, kind="bin"):
             "BAAT policy on it with `lerobot-train --policy.type=baat --policy.tokenizer_path=<this repo or dir>`.",
             "",
             *super().card_lines(),
-            f"- {c.num_bins} bins per dim over the `{c.normalization}` range (normalization.json: low, high)",
+            f"- {c.num_bins} bins per dim over the `{c.normalization.value}` range (normalization.json: low, high)",
         ]

@@ -1,23 +1,23 @@
-"""FastTokenizer: FAST action tokens (Pertsch et al. 2025, arXiv 2501.09747) under BAAT's AR policy (`kind="fast"`).
+"""FastTokenizer: FAST action tokens (Pertsch et al. 2025, arXiv 2501.09747) under BAAT's AR policy (`type="fast"`).
 
-Encoding a chunk (B, H, D), normalized per dim onto [-1, 1] by its 1st..99th percentiles (`q01_q99`, the
+Encoding a chunk (B, H, D), normalized per dim onto [-1, 1] by its 1st..99th percentiles (`QUANTILES`, the
 shared normalization buffers; `normalization` may choose another):
 1. an orthonormal DCT-II over the H steps of every dim (`scipy.fft.dct(axis=1, norm="ortho")`);
-2. the coefficients times `fast_scale` (default 10), rounded to integers, clipped to the range seen at fit
+2. the coefficients times `scale` (default 10), rounded to integers, clipped to the range seen at fit
    time, and flattened row-major, frequency-major: the D lowest-frequency coefficients first;
 3. BPE over that stream: each rounded value is one character, and merged tokens are runs of values. The
-   BPE is `tokenizers`' trainer (`fast_vocab_size` tokens, single values included), fitted offline by
-   `lerobot-baat-train-tokenizer --tokenizer.kind=fast` on every training chunk (no gradient step).
+   BPE is `tokenizers`' trainer (`vocab_size` tokens, single values included), fitted offline by
+   `lerobot-baat-train-tokenizer --tokenizer.type=fast` on every training chunk (no gradient step).
 
-Labels for the factorized AR policy: L = `fast_max_tokens` + 1 slots x M = 1 factor of `fast_vocab_size` + 1
-levels. A chunk's labels are its BPE ids, then the end token `END = fast_vocab_size`, then END again up to
+Labels for the factorized AR policy: L = `max_tokens` + 1 slots x M = 1 factor of `vocab_size` + 1
+levels. A chunk's labels are its BPE ids, then the end token `END = vocab_size`, then END again up to
 L ("end then pad", one id for both). Training ignores the slots after the first END (`label_mask`: the
 first END is trained, so the policy learns where to stop; what follows it is not a target). A chunk of
-more than `fast_max_tokens` tokens (the fit counts them: `fit.share_above_cap`) keeps its first
-`fast_max_tokens` tokens: the highest-frequency coefficients are the ones cut.
+more than `max_tokens` tokens (the fit counts them: `fit.share_above_cap`) keeps its first
+`max_tokens` tokens: the highest-frequency coefficients are the ones cut.
 
 Decoding labels: the BPE ids before the first END (all L when there is none) -> the coefficient stream ->
-(H, D) -> divide by `fast_scale` -> inverse DCT -> unnormalize. History is unused (checked, then ignored).
+(H, D) -> divide by `scale` -> inverse DCT -> unnormalize. History is unused (checked, then ignored).
 A sequence that does not give exactly H * D coefficients (too short or too long, or holding an id the BPE
 never learned) is *malformed*: it is counted (`num_malformed` of `num_decoded`; `last_malformed` is the
 (B,) mask of the latest decode) and decoded by the documented fallback: unknown ids are skipped and the
@@ -30,9 +30,9 @@ when the stream is complete, so sampled sequences always decode (`BAATConfig.con
 default True; False = free decoding, with the malformed sequences counted).
 
 Error bound: rounding moves each scaled coefficient by at most 0.5, i.e. each coefficient by at most
-0.5 / fast_scale; the inverse DCT is orthonormal, so a chunk that is neither clipped nor truncated decodes
-with a mean squared error of at most 0.25 / fast_scale^2 in normalized units (2.5e-3 at 10), and about
-1 / (12 fast_scale^2) (8e-4) when the rounding errors are uniform (tests/test_fast_tokenizer.py).
+0.5 / scale; the inverse DCT is orthonormal, so a chunk that is neither clipped nor truncated decodes
+with a mean squared error of at most 0.25 / scale^2 in normalized units (2.5e-3 at 10), and about
+1 / (12 scale^2) (8e-4) when the rounding errors are uniform (tests/test_fast_tokenizer.py).
 
 Artifact: the BPE is a `tokenizers` JSON (`Tokenizer.to_str()`). It is kept as the bytes of the uint8
 buffer `bpe_json` in model.safetensors (so the policy checkpoint, whose weights hold the tokenizer's, and
@@ -63,7 +63,7 @@ import torch
 from torch import Tensor
 
 from lerobot_baat.tokenizer.base import ActionTokenizer
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import FastTokenizerConfig
 
 logger = logging.getLogger(__name__)
 
@@ -161,17 +161,17 @@ class FastDecodingConstraint:
         return bool(self.ended.all())
 
 
-class FastTokenizer(ActionTokenizer, kind="fast"):
-    """Action chunk (B, H, D) in raw units <-> FAST labels (B, fast_max_tokens + 1, 1): BPE ids, then END."""
+class FastTokenizer(ActionTokenizer, config_class=FastTokenizerConfig):
+    """Action chunk (B, H, D) in raw units <-> FAST labels (B, max_tokens + 1, 1): BPE ids, then END."""
 
     card_title = "FAST action tokenizer"
     supports_prefix = True  # the inverse DCT's chunk is blended with the prefix (real-time chunking)
 
-    def __init__(self, config: BAATTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
+    def __init__(self, config: FastTokenizerConfig, action_loc: Tensor | None = None, action_scale: Tensor | None = None):
         super().__init__(config, action_loc, action_scale)
-        self.scale = config.fast_scale
-        self.vocab_size = config.fast_vocab_size
-        self.end_id = config.fast_vocab_size  # also the padding after it
+        self.scale = config.scale
+        self.vocab_size = config.vocab_size
+        self.end_id = config.vocab_size  # also the padding after it
         self.num_values = config.horizon * config.action_dim  # H * D coefficients per chunk
         # The fitted BPE (tokenizers JSON, utf-8) and the rounded coefficient range [min, max] of the fit.
         self.register_buffer("bpe_json", torch.zeros(0, dtype=torch.uint8))
@@ -221,7 +221,7 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
         vocab = bpe.get_vocab()
         if max(vocab.values()) >= self.vocab_size:
             raise ValueError(
-                f"The fitted BPE has ids up to {max(vocab.values())}, beyond fast_vocab_size={self.vocab_size}"
+                f"The fitted BPE has ids up to {max(vocab.values())}, beyond vocab_size={self.vocab_size}"
             )
         lo = self.coeff_min
         values: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * (self.vocab_size + 1)
@@ -234,7 +234,7 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
     def _require_fitted(self) -> None:
         if self._bpe is None:
             raise ValueError(
-                "This FAST tokenizer has no BPE yet: fit it with `lerobot-baat-train-tokenizer --tokenizer.kind=fast` "
+                "This FAST tokenizer has no BPE yet: fit it with `lerobot-baat-train-tokenizer --tokenizer.type=fast` "
                 "(or FastTokenizer.fit) and load the artifact (ActionTokenizer.from_pretrained, --policy.tokenizer_path)"
             )
 
@@ -248,8 +248,8 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
             self._rebuild()
 
     @classmethod
-    def fit(cls, config: BAATTokenizerConfig, chunks: np.ndarray, action_loc: Tensor, action_scale: Tensor) -> FastTokenizer:
-        """Fit the BPE (and, when `fast_max_tokens` is None, the cap) on raw training chunks (N, H, D).
+    def fit(cls, config: FastTokenizerConfig, chunks: np.ndarray, action_loc: Tensor, action_scale: Tensor) -> FastTokenizer:
+        """Fit the BPE (and, when `max_tokens` is None, the cap) on raw training chunks (N, H, D).
 
         The coefficient alphabet is every rounded value between the fit's min and max; `fit_stats` records
         the token counts of the training chunks and the share above the cap."""
@@ -262,32 +262,32 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
         if chunks.ndim != 3 or chunks.shape[1:] != (h, d) or len(chunks) == 0:
             raise ValueError(f"FAST fit chunks must have shape (N>=1, H={h}, D={d}), got {chunks.shape}")
         loc, scale = (torch.as_tensor(x, dtype=torch.float32).numpy() for x in (action_loc, action_scale))
-        coeffs = dct_coefficients((chunks - loc) / scale, config.fast_scale).reshape(len(chunks), -1)  # (N, H*D)
+        coeffs = dct_coefficients((chunks - loc) / scale, config.scale).reshape(len(chunks), -1)  # (N, H*D)
         lo, hi = int(coeffs.min()), int(coeffs.max())
         alphabet = hi - lo + 1
-        if alphabet > min(config.fast_vocab_size, MAX_ALPHABET):
+        if alphabet > min(config.vocab_size, MAX_ALPHABET):
             raise ValueError(
-                f"BAATTokenizerConfig.fast_vocab_size must cover every rounded DCT coefficient of the training chunks: "
-                f"expected >= {alphabet} (values {lo}..{hi} at fast_scale={config.fast_scale}; at most {MAX_ALPHABET}), "
-                f"got {config.fast_vocab_size}; raise fast_vocab_size or lower fast_scale"
+                f"FastTokenizerConfig.vocab_size must cover every rounded DCT coefficient of the training chunks: "
+                f"expected >= {alphabet} (values {lo}..{hi} at scale={config.scale}; at most {MAX_ALPHABET}), "
+                f"got {config.vocab_size}; raise vocab_size or lower scale"
             )
         texts = [values_to_text(row, lo) for row in coeffs]
         bpe = tokenizers.Tokenizer(models.BPE())
         trainer = trainers.BpeTrainer(
-            vocab_size=config.fast_vocab_size, min_frequency=2, special_tokens=[], show_progress=False,
+            vocab_size=config.vocab_size, min_frequency=2, special_tokens=[], show_progress=False,
             initial_alphabet=[chr(CHAR_BASE + i) for i in range(alphabet)],
         )
         bpe.train_from_iterator(texts, trainer=trainer, length=len(texts))
         counts = np.array([len(e.ids) for e in bpe.encode_batch(texts)], dtype=np.int64)
-        cap = config.fast_max_tokens
+        cap = config.max_tokens
         if cap is None:
-            cap = max(1, math.ceil(np.quantile(counts, config.fast_max_tokens_quantile)))
-        fitted = dataclasses.replace(config, fast_max_tokens=cap, num_slots=None, fsq_levels=None)
+            cap = max(1, math.ceil(np.quantile(counts, config.max_tokens_quantile)))
+        fitted = dataclasses.replace(config, max_tokens=cap)
         tok = cls(fitted, action_loc, action_scale)
         tok.set_bpe(bpe.to_str(), lo, hi)
         if not bool(tok._feasibility()[fitted.num_slots, tok.num_values]):
             raise ValueError(
-                f"BAATTokenizerConfig.fast_max_tokens={cap} is too small: no sequence of at most {cap} tokens of this BPE "
+                f"FastTokenizerConfig.max_tokens={cap} is too small: no sequence of at most {cap} tokens of this BPE "
                 f"holds H*D={tok.num_values} coefficients"
             )
         tok.fit_stats = {
@@ -295,8 +295,8 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
             "coeff_min": lo, "coeff_max": hi, "alphabet_size": alphabet,
             "vocab_learned": int(bpe.get_vocab_size()),
             "max_tokens": cap,
-            "max_tokens_source": "fast_max_tokens" if config.fast_max_tokens is not None
-            else f"quantile {config.fast_max_tokens_quantile:g} of the training chunks",
+            "max_tokens_source": "max_tokens" if config.max_tokens is not None
+            else f"quantile {config.max_tokens_quantile:g} of the training chunks",
             "tokens_per_chunk": token_count_summary(counts),
             "share_above_cap": float((counts > cap).mean()),
             "num_above_cap": int((counts > cap).sum()),
@@ -315,7 +315,7 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
         clipped = np.clip(coeffs, self.coeff_min, self.coeff_max)
         self.num_clipped += int((clipped != coeffs).sum())
         encodings = self._bpe.encode_batch([values_to_text(row.reshape(-1), self.coeff_min) for row in clipped])
-        cap = self.config.fast_max_tokens
+        cap = self.config.max_tokens
         labels = torch.full((len(clipped), cap + 1, 1), self.end_id, dtype=torch.long)
         for b, enc in enumerate(encodings):
             ids = enc.ids[:cap]
@@ -331,7 +331,7 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
             raise ValueError(f"FAST labels must be an integer tensor, got dtype {labels.dtype}")
         if labels.numel() and (int(labels.min()) < 0 or int(labels.max()) > self.end_id):
             raise ValueError(
-                f"FAST label out of range: expected values in [0, fast_vocab_size={self.vocab_size}] "
+                f"FAST label out of range: expected values in [0, vocab_size={self.vocab_size}] "
                 f"({self.end_id} = end token), got min={int(labels.min())} max={int(labels.max())}"
             )
 
@@ -421,7 +421,7 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
         return {"fast": {
             "tokens_per_chunk": token_count_summary(counts),
             "slots": self.config.num_slots,
-            "share_at_cap": float((counts >= self.config.fast_max_tokens).mean()) if len(counts) else 0.0,
+            "share_at_cap": float((counts >= self.config.max_tokens).mean()) if len(counts) else 0.0,
             "malformed_decodes": int(malformed.sum()),
             "malformed_rate": float(malformed.mean()) if len(malformed) else 0.0,
             "fit": self.fit_stats or self.metrics.get("fast", {}).get("fit", {}),
@@ -444,9 +444,9 @@ class FastTokenizer(ActionTokenizer, kind="fast"):
             "BAAT policy on it with `lerobot-train --policy.type=baat --policy.tokenizer_path=<this repo or dir>`.",
             "",
             *super().card_lines(),
-            (f"- DCT scale {c.fast_scale:g}, BPE vocabulary {c.fast_vocab_size} (+ the end token {self.end_id}), at most "
-             f"{c.fast_max_tokens} tokens per chunk; the BPE is `{BPE_NAME}` (tokenizers JSON)"),
-            f"- `{c.normalization}` normalization (normalization.json)",
+            (f"- DCT scale {c.scale:g}, BPE vocabulary {c.vocab_size} (+ the end token {self.end_id}), at most "
+             f"{c.max_tokens} tokens per chunk; the BPE is `{BPE_NAME}` (tokenizers JSON)"),
+            f"- `{c.normalization.value}` normalization (normalization.json)",
         ]
         if tpc:
             lines.append(

@@ -113,7 +113,7 @@ def evaluate_tokenizer(
     """All held-out metrics for `metrics.json`."""
     sampler = ChunkSampler(data, tokenizer.config.horizon, episodes=episodes)
     mse, labels = reconstruction_mse(tokenizer, sampler, max_chunks=max_chunks)
-    dims = tokenizer.config.resolved_residual_dims() or list(range(tokenizer.config.action_dim))
+    dims = tokenizer.config.boundary_dims()
     stride = min(stride, tokenizer.config.horizon)
     metrics = {
         "num_eval_episodes": len(sampler.episodes),
@@ -121,7 +121,7 @@ def evaluate_tokenizer(
         "recon_mse_normalized": mse,
         "boundary": boundary_jumps(tokenizer, data, sampler.episodes, stride, dims),
         "boundary_dims": dims,
-        "code_usage": code_usage(labels, tokenizer.config.fsq_levels),
+        "code_usage": code_usage(labels, tokenizer.config.levels),
     }
     if getattr(tokenizer, "slots_can_be_absent", False):
         num_slots = tokenizer.config.num_slots

@@ -1,10 +1,10 @@
-"""OATTokenizer (`kind="oat"`): OAT's recipe (Ordered Action Tokenization, Liu, Han, Gao, Zhao, Chen and Du
+"""OATTokenizer (`type="oat"`): OAT's recipe (Ordered Action Tokenization, Liu, Han, Gao, Zhao, Chen and Du
 2026, arXiv 2602.04215) on BAAT's machinery, the paper's OAT baseline.
 
 It is `BAATTokenizer` with another configuration, nothing of its own but the kind: the same attention
 encoder with L slot ("register") tokens, FSQ, the single-pass (`transformer`) decoder, the same training
-loop (`lerobot-baat-train-tokenizer --tokenizer.kind=oat`) and artifact. What `kind="oat"` sets
-(`BAATTokenizerConfig.__post_init__`; every value can be read back from config.json):
+loop (`lerobot-baat-train-tokenizer --tokenizer.type=oat`) and artifact. What `type="oat"` sets
+(`OATTokenizerConfig`'s defaults and fixed values; every field can be read back from config.json):
 
 | field | oat | source |
 |---|---|---|
@@ -15,7 +15,7 @@ loop (`lerobot-baat-train-tokenizer --tokenizer.kind=oat`) and artifact. What `k
 | `use_history` | False (fixed) | OAT's decoder reads the tokens only |
 | `pairing`, `align_weight` | "none", 0 (fixed) | OAT has no alignment |
 | `rec_loss` | "mse" | OAT (`F.mse_loss(recons, nsamples)`) |
-| `normalization` | "min_max" | OAT's public normalizer (`LinearNormalizer`, mode `limits`: per-dim min..max to [-1, 1]) |
+| `normalization` | "MIN_MAX" | OAT's public normalizer (`LinearNormalizer`, mode `limits`: per-dim min..max to [-1, 1]) |
 | `num_slots` | 16 = BAAT's L | the same sequence for the same AR policy; OAT's public config has 8 registers for H = 32 (`--tokenizer.num_slots=8` gives it) |
 | `horizon` | 20 | the issue (BAAT's H); OAT's public config has 32 |
 | width, layers, dropout, steps, lr, batch | BAAT's (the preset's) | the issue: "at the same width and step budget as BAAT". OAT's public config: width 256, head dim 64, encoder 2 / decoder 4 layers, dropout 0.1, lr 5e-5, batch 256, EMA; configs/tokenizer_oat_cpu.yaml is BAAT's CPU preset with the attention backbone OAT's registers need |
@@ -31,9 +31,10 @@ play the mask token's part (one learned vector per slot position, with the slot 
 from __future__ import annotations
 
 from lerobot_baat.tokenizer.baat_tokenizer import BAATTokenizer
+from lerobot_baat.tokenizer.config import OATTokenizerConfig
 
 
-class OATTokenizer(BAATTokenizer, kind="oat"):
+class OATTokenizer(BAATTokenizer, config_class=OATTokenizerConfig):
     """BAAT's tokenizer under OAT's recipe (config kind "oat"): ordered slots, every prefix decodable."""
 
     card_title = "OAT action tokenizer"

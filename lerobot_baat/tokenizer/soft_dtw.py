@@ -38,13 +38,11 @@ from numbers import Integral, Real
 import torch
 from torch import Tensor
 
-from lerobot_baat.tokenizer.config import PAIR_COSTS
-
 logger = logging.getLogger(__name__)
 
-# What `select_pairs` ranks by: the Soft-DTW costs, named as `BAATTokenizerConfig.pair_cost` names them, and
-# "l2" (`BAATTokenizerConfig.pairing="l2"`).
-COSTS = (*PAIR_COSTS, "l2")
+# What `select_pairs` ranks by, named as `BAATTokenizerConfig.pairing` names it: raw Soft-DTW (the paper) or
+# pointwise "l2" (its ablation).
+COSTS = ("soft_dtw", "l2")
 
 # Pairs per block of the DP. On CPU a block small enough for the DP's working set (about 10 rows of
 # (H, pairs) values) to stay in cache is faster than one pass over all pairs (measured on a 2-core
@@ -302,28 +300,6 @@ def pairwise_soft_dtw(x: Tensor, gamma: float) -> Tensor:
 
 
 @torch.no_grad()
-def soft_dtw_divergence(x: Tensor, gamma: float) -> Tensor:
-    """Soft-DTW divergence between every pair of sequences of a batch.
-
-    D(x_i, x_j) = sdtw(x_i, x_j) - (sdtw(x_i, x_i) + sdtw(x_j, x_j)) / 2 (Blondel, Mensch & Vert,
-    "Differentiable Divergences Between Time Series", AISTATS 2021). Unlike raw Soft-DTW it is 0 on
-    the diagonal and >= 0 (up to rounding), so pairs with different self-similarity compare fairly.
-    Reuses :func:`pairwise_soft_dtw`; same dtype rules, no gradient.
-
-    Args:
-        x: (B, H, D) finite sequences.
-        gamma: soft-min temperature, > 0.
-    Returns:
-        (B, B) symmetric divergence matrix.
-    """
-    sdtw = pairwise_soft_dtw(x, gamma)  # (B, B)
-    self_term = torch.diagonal(sdtw)  # (B,)
-    out = sdtw - 0.5 * (self_term[:, None] + self_term[None, :])  # (B, B)
-    out.fill_diagonal_(0.0)  # exactly 0 by definition
-    return out
-
-
-@torch.no_grad()
 def pairwise_l2(x: Tensor) -> Tensor:
     """Pointwise squared L2 between sequences: sum_h sum_d (x_i[h, d] - x_j[h, d])^2.
 
@@ -358,18 +334,18 @@ def select_pairs(
     k: int,
     gamma: float,
     groups: Tensor | None = None,
-    cost: str = "raw",
+    cost: str = "soft_dtw",
 ) -> Tensor:
     """Select the k lowest-cost pairs (i < j) of a batch: the set P of BAAT Sec. III-B.
 
     Args:
         x: (B, H, D) finite matching sequences (normalised motion increments).
         k: number of pairs K_pair, >= 1.
-        gamma: Soft-DTW temperature, > 0 (used by "raw" and "divergence"; not read for "l2").
+        gamma: Soft-DTW temperature, > 0 (not read for "l2").
         groups: optional (B,) integer tensor; pairs whose two entries share a group (e.g. the same
             episode) are never selected. None: no exclusion.
-        cost: "raw" (raw Soft-DTW, the paper's choice, default), "divergence" (Soft-DTW
-            divergence) or "l2" (pointwise squared L2, the paper's ablation).
+        cost: "soft_dtw" (raw Soft-DTW, the paper's choice, default) or "l2" (pointwise squared L2,
+            the paper's ablation).
     Returns:
         (n, 2) int64 tensor on x's device, n = min(k, number of valid pairs): each row (i, j) with
         i < j, rows sorted by increasing cost (ties in the returned set ordered by (i, j)). If fewer
@@ -394,7 +370,7 @@ def select_pairs(
         costs = pairwise_l2(xc)  # (B, B)
     else:
         gamma = _check_gamma(gamma)
-        costs = (pairwise_soft_dtw if cost == "raw" else soft_dtw_divergence)(xc, gamma)  # (B, B)
+        costs = pairwise_soft_dtw(xc, gamma)  # (B, B)
     rows, cols = _pairs_upper(batch, xc.device, diagonal=False)  # (P,), P = B(B-1)/2
     values = costs[rows, cols]  # (P,)
     if groups is not None:

@@ -2,14 +2,14 @@
 
     lerobot-baat-train-tokenizer --dataset.repo_id=ID [--dataset.root=DIR] --output_dir=DIR \
         [--config_path=configs/tokenizer_cpu.yaml] [--tokenizer.align_weight=0.1] [--steps=N] [--resume=true]
-    lerobot-baat-train-tokenizer --tokenizer.kind=bin [--tokenizer.num_bins=256] ...
-    lerobot-baat-train-tokenizer --tokenizer.kind=fast [--tokenizer.fast_scale=10] [--tokenizer.fast_vocab_size=1024] ...
-    lerobot-baat-train-tokenizer --tokenizer.kind=oat [--config_path=configs/tokenizer_oat_cpu.yaml] ...
+    lerobot-baat-train-tokenizer --tokenizer.type=bin [--tokenizer.num_bins=256] ...
+    lerobot-baat-train-tokenizer --tokenizer.type=fast [--tokenizer.scale=10] [--tokenizer.vocab_size=1024] ...
+    lerobot-baat-train-tokenizer --tokenizer.type=oat [--config_path=configs/tokenizer_oat_cpu.yaml] ...
 
-`--tokenizer.kind=oat` trains like baat (OAT's recipe: oat_tokenizer.py); its metrics.json also has
+`--tokenizer.type=oat` trains like baat (OAT's recipe: oat_tokenizer.py); its metrics.json also has
 "prefix_mse_normalized", the held-out MSE decoded from the first k slots only.
 
-`--tokenizer.kind=bin` and `--tokenizer.kind=fast` take no gradient step: bin fits the bin range on the
+`--tokenizer.type=bin` and `--tokenizer.type=fast` take no gradient step: bin fits the bin range on the
 training episodes' actions, fast its normalization on them and its BPE (and token cap) on the chunk of
 every training frame (padded past an episode's end as LeRobot pads, as the policy's labels are), then
 both write `tokenizer/` with the same held-out metrics (no checkpoints; --steps, --resume and the
@@ -48,7 +48,7 @@ from lerobot_baat.tokenizer.chunks import (
     padded_chunk_rows,
     split_episodes,
 )
-from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+from lerobot_baat.tokenizer.config import BAATTokenizerConfig, TokenizerConfig
 from lerobot_baat.tokenizer.metrics import evaluate_tokenizer
 from lerobot_baat.tokenizer.schedule import warmup_cosine
 
@@ -77,7 +77,7 @@ class TrainTokenizerConfig:
     # Where checkpoints and the final tokenizer go. Required.
     output_dir: str | None = None
     # Tokenizer hyperparameters (paper sizes by default; configs/tokenizer_cpu.yaml for a CPU).
-    tokenizer: BAATTokenizerConfig = field(default_factory=BAATTokenizerConfig)
+    tokenizer: TokenizerConfig = field(default_factory=BAATTokenizerConfig)
     # Optimizer steps.
     steps: int = 5000
     # Chunks per mini-batch; Soft-DTW pairs are selected among them.
@@ -130,13 +130,16 @@ class TrainTokenizerConfig:
         if not 0.0 <= self.eval_fraction < 1.0:
             raise ValueError(f"--eval_fraction must be in [0, 1), got {self.eval_fraction}")
         if self.resume and not self.tokenizer.trainable:
-            raise ValueError(f"--resume=true: a tokenizer of kind {self.tokenizer.kind!r} is fitted in one pass, not resumed")
+            raise ValueError(f"--resume=true: a tokenizer of type {self.tokenizer.type!r} is fitted in one pass, not resumed")
         if self.push_to_hub and not self.hub_repo_id:
             raise ValueError("--push_to_hub=true needs --hub_repo_id=<user/name>")
 
     def comparable(self) -> dict:
-        d = dataclasses.asdict(self)
-        return {k: v for k, v in d.items() if k not in RESUMABLE_FIELDS}
+        """The run's configuration (the tokenizer's with its `type`), JSON-ready, less what a resumption may change."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in RESUMABLE_FIELDS}
+        d["dataset"] = dataclasses.asdict(self.dataset)
+        d["tokenizer"] = self.tokenizer.to_dict()
+        return d
 
 
 def check_output_dir(cfg: TrainTokenizerConfig) -> Path:
@@ -210,8 +213,8 @@ def load_checkpoint(out: Path, tokenizer, optimizer, scheduler, generator) -> in
     return step_info["step"]
 
 
-def build_tokenizer(cfg: BAATTokenizerConfig, actions, chunks=None) -> ActionTokenizer:
-    """A fresh tokenizer of `cfg.kind` for data of this action dim, normalized with these actions'
+def build_tokenizer(cfg: TokenizerConfig, actions, chunks=None) -> ActionTokenizer:
+    """A fresh tokenizer of `cfg.type` for data of this action dim, normalized with these actions'
     statistics (for kind "bin", that is the whole fit: the bin range). Kind "fast" is also fitted on
     `chunks` (N, H, D), the raw training chunks (its BPE and token cap)."""
     d = actions.shape[1]
@@ -219,11 +222,11 @@ def build_tokenizer(cfg: BAATTokenizerConfig, actions, chunks=None) -> ActionTok
         raise ValueError(f"tokenizer.action_dim={cfg.action_dim} does not match the dataset's action dim {d}")
     cfg = dataclasses.replace(cfg, action_dim=d)
     loc, scale = normalization_from_actions(actions, cfg.normalization, cfg.normalization_eps)
-    if cfg.kind == "fast":
+    if cfg.type == "fast":
         from lerobot_baat.tokenizer.fast_tokenizer import FastTokenizer
 
         if chunks is None:
-            raise ValueError("tokenizer.kind='fast' is fitted on the training chunks: pass chunks (N, H, D)")
+            raise ValueError("tokenizer.type='fast' is fitted on the training chunks: pass chunks (N, H, D)")
         return FastTokenizer.fit(cfg, chunks, loc, scale)
     return make_tokenizer(cfg, loc, scale)
 
@@ -282,10 +285,10 @@ def train_tokenizer(cfg: TrainTokenizerConfig) -> ActionTokenizer:
     data = load_episode_actions(cfg.dataset.repo_id, cfg.dataset.root, cfg.dataset.episodes)
     all_eps = sorted(set(data.episode_index.tolist()))
     train_eps, eval_eps = split_episodes(all_eps, cfg.eval_fraction, cfg.seed)
-    shift = cfg.tokenizer.overlap_shift if cfg.tokenizer.overlap_weight > 0 else 0
+    shift = cfg.tokenizer.next_chunk_shift
     sampler = ChunkSampler(data, cfg.tokenizer.horizon, episodes=train_eps, shift=shift)
     train_rows = torch.isin(torch.from_numpy(data.episode_index), torch.tensor(sampler.episodes))
-    chunks = training_chunks(data, train_eps, cfg.tokenizer.horizon) if cfg.tokenizer.kind == "fast" else None
+    chunks = training_chunks(data, train_eps, cfg.tokenizer.horizon) if cfg.tokenizer.type == "fast" else None
     tokenizer = build_tokenizer(cfg.tokenizer, data.actions[train_rows.numpy()], chunks).to(device)
     logger.info(
         "Tokenizer: %d params; %d train chunks from %d episodes, %d held-out episodes; device %s",

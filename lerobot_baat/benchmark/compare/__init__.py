@@ -38,13 +38,13 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   that would evaluate its base's own schedule (``baat_exec1`` on the MetaWorld ``cpu`` preset, ``baat_exec16`` on
   the others) is left out of the default ``--methods`` and refused when named.
 * ``baat_bin`` (opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
-  tokenizer (``lerobot-baat-train-tokenizer --tokenizer.kind=bin``: 256 uniform bins per dim over the
+  tokenizer (``lerobot-baat-train-tokenizer --tokenizer.type=bin``: 256 uniform bins per dim over the
   dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).
-* ``baat_fast`` (opt-in): the same on the FAST tokenizer (``--tokenizer.kind=fast``: a per-dim DCT
+* ``baat_fast`` (opt-in): the same on the FAST tokenizer (``--tokenizer.type=fast``: a per-dim DCT
   over the chunk, scale 10 and round, BPE with 1024 tokens over the coefficient stream, fitted without a
   gradient step; variable length, decoded under the constraint that the sequence decodes). Its held-out
   tokens per chunk and malformed decodes (metrics.json "fast") are reported beside the tokenizer's MSE.
-* ``baat_oat`` (opt-in): the same on an OAT tokenizer, trained (``--tokenizer.kind=oat``: causal
+* ``baat_oat`` (opt-in): the same on an OAT tokenizer, trained (``--tokenizer.type=oat``: causal
   register tokens, nested dropout, single-pass decoder, MSE; no history, no alignment) from
   ``configs/tokenizer_oat_<preset>.yaml``, BAAT's tokenizer preset with the attention backbone;
   ``--tokenizer-steps`` and ``--lr-tokenizer`` apply to it as to baat's.
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             "embodiment": s.embodiment.name, "preset": s.preset, "repo_id": s.repo_id, "dataset_root": str(s.dataset_root), "tasks": s.tasks,
             "task_names": s.task_names, "seeds": s.seeds, "steps": s.steps, "batch_size": s.batch_size,
             "tokenizer_steps": s.tokenizer_steps, "tokenizer_config": str(s.tokenizer_config) if s.tokenizer_config else None,
-            "kind_tokenizer_configs": {k: str(v) for k, v in s.kind_tokenizer_configs.items()},
+            "type_tokenizer_configs": {k: str(v) for k, v in s.type_tokenizer_configs.items()},
             "baat_config": str(s.baat_config) if s.baat_config else None,
             "reused_tokenizers": {m: str(t) for m, t in s.tokenizers.items()}, "eval_episodes": s.eval_episodes,
             "eval_batch_size": s.eval_batch_size, "eval_seed": s.eval_seed, "eval_seeds": s.eval_seeds,

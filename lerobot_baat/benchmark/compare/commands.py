@@ -86,14 +86,14 @@ def dataset_flags(s: Settings) -> list[str]:
 def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
     cmd = [cli("lerobot-baat-train-tokenizer")]
     run = dataset_flags(s) + [f"--output_dir={run_dir / 'tokenizer'}", f"--seed={seed}", "--device=cpu"]
-    kind = METHODS[method].tokenizer_kind
+    kind = METHODS[method].tokenizer_type
     if is_fitted(kind):  # fitted, not trained: the BAAT preset, steps and lr do not apply
-        return Stage("tokenizer", cmd + run + [f"--tokenizer.kind={kind}"],
+        return Stage("tokenizer", cmd + run + [f"--tokenizer.type={kind}"],
                      logs / f"{method}_s{seed}_tokenizer.log", (run_dir / "tokenizer",))
     if kind == "baat":
         cmd += [f"--config_path={s.tokenizer_config}", *run, *tokenizer_overrides(method)]
     else:  # trained from its kind's preset (which sets the kind): no alignment weight
-        cmd += [f"--config_path={s.kind_tokenizer_configs[kind]}", *run]
+        cmd += [f"--config_path={s.type_tokenizer_configs[kind]}", *run]
     if s.tokenizer_steps is not None:
         cmd += [f"--steps={s.tokenizer_steps}", f"--save_freq={s.tokenizer_steps}"]
     if s.lr_tokenizer is not None:

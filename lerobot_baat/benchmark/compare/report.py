@@ -66,8 +66,8 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
         m = METHODS[method]
         if m.align_weight is not None:
             entry["align_weight"] = m.align_weight
-        if m.pipeline == "baat" and is_fitted(m.tokenizer_kind):
-            entry["tokenizer_kind"] = m.tokenizer_kind
+        if m.pipeline == "baat" and is_fitted(m.tokenizer_type):
+            entry["tokenizer_type"] = m.tokenizer_type
         if m.pipeline == "schedule":
             entry["evaluates"] = {"checkpoint_of": m.base, "policy_flags": m.policy}
         if ok:
@@ -177,8 +177,8 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
     ]
     if meta["reused_tokenizers"]:
         lines.append(f"- reused tokenizers (not trained here, their cost not counted): {meta['reused_tokenizers']}")
-    for method in (m for m in s.methods if METHODS[m].pipeline == "baat" and is_fitted(METHODS[m].tokenizer_kind)):
-        line = (f"- {method} tokenizer: kind `{METHODS[method].tokenizer_kind}`, fitted by lerobot-baat-train-tokenizer "
+    for method in (m for m in s.methods if METHODS[m].pipeline == "baat" and is_fitted(METHODS[m].tokenizer_type)):
+        line = (f"- {method} tokenizer: kind `{METHODS[method].tokenizer_type}`, fitted by lerobot-baat-train-tokenizer "
                 "with its defaults (no BAAT preset, no tokenizer steps)")
         rows = [r for r in methods.get(method, {}).get("per_seed", {}).values() if r.get("tokenizer_tokens_p99") is not None]
         if rows:
@@ -186,7 +186,7 @@ def write_markdown(s: Settings, doc: dict, path: Path) -> None:
                 f"{r['tokenizer_tokens_per_chunk']:.1f} tokens per chunk (p99 {r['tokenizer_tokens_p99']:g}), "
                 f"{100 * r['tokenizer_malformed_rate']:.2f} percent malformed decodes" for r in rows)
         lines.append(line)
-    for kind, config_path in meta.get("kind_tokenizer_configs", {}).items():
+    for kind, config_path in meta.get("type_tokenizer_configs", {}).items():
         lines.append(f"- {kind} tokenizer: {config_path}" + (f", {s.tokenizer_steps} steps" if s.tokenizer_steps else "")
                      + (f", lr {s.lr_tokenizer:g}" if s.lr_tokenizer else ""))
     if meta["tokenizer_config"]:
@@ -288,7 +288,7 @@ def tokenizer_table(methods: dict) -> list[str]:
          "| malformed (%) |"),
         "|---|---|---:|---:|---:|---:|---:|---:|"]
     for method, e in rows:
-        kinds = {r.get("tokenizer_kind", "baat") for r in e["per_seed"].values()}
+        kinds = {r.get("tokenizer_type", "baat") for r in e["per_seed"].values()}
         replay = "-" if e.get("replay_success_rate") is None else (
             f"{100 * e['replay_success_rate']:.1f} / "
             + ("-" if e.get("replay_success_rate_tail") is None else f"{100 * e['replay_success_rate_tail']:.1f}"))

@@ -219,12 +219,15 @@ def tokenizer_result_fields(metrics: dict, config: dict) -> dict:
     comparable across kinds), its tokens per chunk (AR steps: the slots, or for FAST the mean BPE tokens,
     with their p99 and the share of malformed decodes, metrics.json "fast") and labels per chunk (steps x
     factors predicted in parallel)."""
-    out = {"tokenizer_kind": config.get("kind", "baat"), "tokenizer_recon_mse": metrics.get("recon_mse_normalized")}
+    from lerobot_baat.tokenizer.config import TokenizerConfig
+
+    tcfg = TokenizerConfig.from_dict(config)
+    out = {"tokenizer_type": tcfg.type, "tokenizer_recon_mse": metrics.get("recon_mse_normalized")}
     boundary = metrics.get("boundary") or {}
     if boundary.get("mae_per_dim"):
         out["tokenizer_mae_raw"] = sum(boundary["mae_per_dim"]) / len(boundary["mae_per_dim"])
-    out["tokenizer_tokens_per_chunk"] = float(config["num_slots"])
-    out["tokenizer_labels_per_chunk"] = float(config["num_slots"] * len(config["fsq_levels"]))
+    out["tokenizer_tokens_per_chunk"] = float(tcfg.num_slots)
+    out["tokenizer_labels_per_chunk"] = float(tcfg.num_slots * tcfg.num_factors)
     # Offline boundary jumps (eq. 7, raw units, held-out episodes, ground-truth history) and the arm MAE.
     for key in ("boundary_jump_p50", "boundary_jump_p95", "boundary_jump_p99", "boundary_jump_gt_p95",
                 "mae_residual_dims", "num_boundaries"):

@@ -36,8 +36,8 @@ class Method:
     pipeline: str
     # "baat" rows: the tokenizer's kind. "baat" is trained from the embodiment's BAAT tokenizer preset with
     # `tokenizer`'s overrides; another trained kind ("oat") from its own preset (Embodiment.tokenizer_config(kind=));
-    # a fitted kind ("bin", "fast") by lerobot-baat-train-tokenizer --tokenizer.kind=<kind>, no preset and no steps.
-    tokenizer_kind: str = "baat"
+    # a fitted kind ("bin", "fast") by lerobot-baat-train-tokenizer --tokenizer.type=<kind>, no preset and no steps.
+    tokenizer_type: str = "baat"
     # Tokenizer overrides {field of BAATTokenizerConfig: value}: `--tokenizer.<field>=<value>` on top of the
     # preset (kind "baat" only).
     tokenizer: dict[str, object] = field(default_factory=dict)
@@ -59,14 +59,14 @@ class Method:
         if (self.pipeline == "schedule") != (self.base is not None):
             raise ValueError(f"Method {self.name}.base: expected a base method exactly for a schedule row, got "
                              f"{self.base!r} for pipeline {self.pipeline!r}")
-        if self.tokenizer and (self.pipeline, self.tokenizer_kind) != ("baat", "baat"):
+        if self.tokenizer and (self.pipeline, self.tokenizer_type) != ("baat", "baat"):
             raise ValueError(f"Method {self.name}.tokenizer: expected no overrides for a row without a BAAT "
                              f"tokenizer preset, got {self.tokenizer}")
 
     @property
     def align_weight(self) -> float | None:
         """The lambda_align of a row trained from the BAAT tokenizer preset (None for every other row)."""
-        if (self.pipeline, self.tokenizer_kind) != ("baat", "baat"):
+        if (self.pipeline, self.tokenizer_type) != ("baat", "baat"):
             return None
         return float(self.tokenizer.get("align_weight", DEFAULT_ALIGN_WEIGHT))
 
@@ -110,16 +110,15 @@ _REGISTRY = (
     Method("act_te", "schedule", base="act", policy={"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}),
     # BAAT's AR policy on the other tokenizer kinds (opt-in; --methods also takes the kinds' own names, the
     # paper's row names, and the outputs use the method's name).
-    Method("baat_bin", "baat", tokenizer_kind="bin", default=False, alias="bin", cost=2),
-    Method("baat_fast", "baat", tokenizer_kind="fast", default=False, alias="fast", cost=2),
-    Method("baat_oat", "baat", tokenizer_kind="oat", default=False, alias="oat", cost=4),
+    Method("baat_bin", "baat", tokenizer_type="bin", default=False, alias="bin", cost=2),
+    Method("baat_fast", "baat", tokenizer_type="fast", default=False, alias="fast", cost=2),
+    Method("baat_oat", "baat", tokenizer_type="oat", default=False, alias="oat", cost=4),
     # The paper's ablations: one tokenizer field changed from baat each; lerobot_baat.benchmark.ablations builds
     # the tables from them.
     _ablation("baat_align0p03", align_weight=0.03),  # Table V: lambda_align
     _ablation("baat_align0p3", align_weight=0.3),
     _ablation("baat_pair_l2", pairing="l2"),  # Table VI: pointwise L2 pairs instead of Soft-DTW
     _ablation("baat_pair_cross_task", pair_exclusion="task"),  # our row: only cross-task pairs
-    _ablation("baat_pair_divergence", pair_cost="divergence"),  # our row: Soft-DTW divergence as the pair cost
     _ablation("baat_dec_flow", decoder="flow"),  # Table VII: decoder
     _ablation("baat_dec_transformer", decoder="transformer"),
     _ablation("baat_nohistory", use_history=False),  # Table VIII: decoder without a_{t-1}
@@ -185,11 +184,11 @@ def tokenizer_overrides(method: str) -> list[str]:
     return [f"--tokenizer.{k}={flag_value(v)}" for k, v in fields.items()]
 
 
-def is_fitted(kind: str) -> bool:
-    """Whether a tokenizer kind is fitted from the actions ("bin", "fast"), not trained by gradient steps."""
-    from lerobot_baat.tokenizer.config import BAATTokenizerConfig
+def is_fitted(tokenizer_type: str) -> bool:
+    """Whether a tokenizer type is fitted from the actions ("bin", "fast"), not trained by gradient steps."""
+    from lerobot_baat.tokenizer.config import TokenizerConfig
 
-    return not BAATTokenizerConfig(kind=kind).trainable
+    return not TokenizerConfig.get_choice_class(tokenizer_type).trainable
 
 
 ACT_FLAGS = policy_flags("act")
@@ -315,7 +314,7 @@ class Settings:
     baat_config: Path | None  # None when no method is BAAT's AR policy
     tokenizers: dict[str, Path] = field(default_factory=dict)  # method -> pre-trained tokenizer to reuse
     # kind -> its tokenizer preset file, for the rows of another trained kind (oat) that train one here
-    kind_tokenizer_configs: dict[str, Path] = field(default_factory=dict)
+    type_tokenizer_configs: dict[str, Path] = field(default_factory=dict)
     # recorded demos per task each tokenizer method's replay stage replays (0: no replay stage)
     replay_episodes_per_task: int = 0
     dry_run: bool = False
@@ -452,10 +451,10 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
             tokenizers[method] = path.resolve()
     # The presets are files only (configs/): a missing one is an error, not a fallback.
     own_tokenizer = [METHODS[m] for m in methods if METHODS[m].pipeline == "baat" and m not in tokenizers]
-    trains_tokenizer = any(m.tokenizer_kind == "baat" for m in own_tokenizer)
+    trains_tokenizer = any(m.tokenizer_type == "baat" for m in own_tokenizer)
     tok_cfg = emb.tokenizer_config(CONFIGS_DIR, args.preset) if trains_tokenizer else None
-    kind_cfgs = {m.tokenizer_kind: emb.tokenizer_config(CONFIGS_DIR, args.preset, kind=m.tokenizer_kind)
-                 for m in own_tokenizer if m.tokenizer_kind != "baat" and not is_fitted(m.tokenizer_kind)}
+    kind_cfgs = {m.tokenizer_type: emb.tokenizer_config(CONFIGS_DIR, args.preset, kind=m.tokenizer_type)
+                 for m in own_tokenizer if m.tokenizer_type != "baat" and not is_fitted(m.tokenizer_type)}
     baat_cfg = None
     if any(m in AR_METHODS for m in methods):
         baat_cfg = emb.policy_config(CONFIGS_DIR, args.preset)
@@ -467,7 +466,7 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         eval_episodes=episodes, eval_batch_size=eval_batch, eval_seed=args.eval_seed,
         episode_length=episode_length, num_workers=num_workers, jobs=args.jobs, lrs=lrs,
         lr_tokenizer=args.lr_tokenizer, tokenizer_config=tok_cfg, baat_config=baat_cfg, tokenizers=tokenizers,
-        kind_tokenizer_configs=kind_cfgs, replay_episodes_per_task=args.replay_episodes_per_task,
+        type_tokenizer_configs=kind_cfgs, replay_episodes_per_task=args.replay_episodes_per_task,
         dry_run=args.dry_run, resume=args.resume,
     )
 
