@@ -15,7 +15,6 @@ policy:
   type: baat
   device: cpu
   push_to_hub: false
-  n_action_steps: 16
   dim_model: 128
   n_layers: 2
   n_heads: 4

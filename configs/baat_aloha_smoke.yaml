@@ -9,7 +9,6 @@ policy:
   type: baat
   device: cpu
   push_to_hub: false
-  n_action_steps: 16
   dim_model: 64
   n_layers: 1
   n_heads: 4

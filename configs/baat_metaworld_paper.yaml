@@ -7,5 +7,3 @@ save_freq: 20000
 policy:
   type: baat
   push_to_hub: false
-  n_action_steps: 16
-  optimizer_lr: 0.0003

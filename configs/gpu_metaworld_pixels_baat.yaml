@@ -13,8 +13,6 @@ env_eval_freq: 20000
 policy:
   type: baat
   push_to_hub: false
-  tokenizer_steps: 20000
-  n_action_steps: 16
   pretrained_backbone_weights: ResNet18_Weights.IMAGENET1K_V1
   tokenizer:
     matching_increments: false

@@ -15,8 +15,6 @@ eval:
 policy:
   type: baat
   push_to_hub: false
-  tokenizer_steps: 20000
-  n_action_steps: 16
   use_task: false
   pretrained_backbone_weights: ResNet18_Weights.IMAGENET1K_V1
   tokenizer:

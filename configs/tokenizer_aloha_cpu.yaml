@@ -2,7 +2,7 @@
 #   lerobot-baat-train-tokenizer --config_path=configs/tokenizer_aloha_cpu.yaml --dataset.repo_id=ID --dataset.root=DIR --output_dir=DIR
 # The MetaWorld CPU preset's model (configs/tokenizer_cpu.yaml: MLP backbone at width 256, code-only share 0.5,
 # 1-step deterministic decoding, residual anchor off, history dropout 0.1), with two ALOHA choices:
-# - matching_increments: true: joint targets are positions, so the matching space is their increments;
+# - matching on increments (the default, not overridden): joint targets are positions;
 # - 3000 steps (~8 min on a loaded 2-core machine).
 # Why the MLP / 1-step / no-residual model here too: with attention layers, 10-step decoding and a residual
 # anchor, decoding errors compounded through the executed history in replay (CHANGELOG.md).
@@ -22,7 +22,6 @@ tokenizer:
   n_heads: 4
   dropout: 0.0
   num_pairs: 32
-  matching_increments: true
   residual_dims: []
   code_only_fraction: 0.5
   history_dropout: 0.1

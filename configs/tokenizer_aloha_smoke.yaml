@@ -1,6 +1,6 @@
 # BAAT tokenizer for ALOHA transfer-cube, smoke preset: proves the plumbing in seconds (not a useful tokenizer).
-# configs/tokenizer_smoke.yaml's sizes with configs/tokenizer_aloha_cpu.yaml's ALOHA choice: matching_increments
-# true (joint targets are positions, so the matching space is their increments). Used by
+# configs/tokenizer_smoke.yaml's sizes with configs/tokenizer_aloha_cpu.yaml's ALOHA choice: matching on increments
+# (the default; joint targets are positions, so the matching space is their increments). Used by
 # scripts/quickstart.sh --embodiment aloha --preset smoke and scripts/compare_metaworld.py --preset smoke.
 steps: 60
 batch_size: 64
@@ -8,7 +8,6 @@ lr: 0.002
 warmup_steps: 10
 save_freq: 30
 log_freq: 20
-eval_fraction: 0.1
 tokenizer:
   backbone: mlp
   dim_model: 64
@@ -17,7 +16,6 @@ tokenizer:
   n_heads: 4
   dropout: 0.0
   num_pairs: 16
-  matching_increments: true
   residual_dims: []
   code_only_fraction: 0.5
   history_dropout: 0.1

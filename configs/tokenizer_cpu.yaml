@@ -10,8 +10,6 @@
 # - residual_dims []: MetaWorld's actions are velocity commands, not position targets; anchoring them on
 #   a_{t-1} raised the MSE and copies a replayed chunk's error into the next one.
 # - history_dropout 0.1 trains the no-history path every episode's first chunk takes (no MSE cost).
-# - smooth_l1_beta 0.1, not 1.0: 1.0 halves the held-out MSE but lowers BAAT's closed-loop success on those
-#   tokens; the policy, not the MSE, picks. --tokenizer.smooth_l1_beta=1.0 is the fidelity setting.
 # - steps 6000: twice the steps lowered the MSE and left the policy's success level.
 # MetaWorld actions are velocity commands, so the matching space is the actions themselves.
 steps: 6000
@@ -35,4 +33,3 @@ tokenizer:
   code_only_fraction: 0.5
   history_dropout: 0.1
   num_inference_steps: 1
-  smooth_l1_beta: 0.1

@@ -4,7 +4,7 @@
 # L=16 register tokens with causal attention among them, FSQ (8,5,5,5), nested dropout k ~ U{1..16}, the
 # single-pass decoder, MSE, min-max normalization, no history, no alignment.
 # Same steps, batch, lr schedule, width (dim_model 256, 4 heads), layers (2 + 2) and dropout as
-# configs/tokenizer_cpu.yaml (BAAT's); the one difference is backbone attention (the transformer encoder
+# configs/tokenizer_cpu.yaml (BAAT's); the one difference is the default attention backbone (the transformer encoder
 # whose register tokens OAT's causal mask needs; BAAT's preset uses the MLP backbone), which makes a step
 # several times dearer on a CPU (docs/benchmarks.md has the measured cost).
 steps: 6000
@@ -17,7 +17,6 @@ log_freq: 200
 eval_fraction: 0.05
 tokenizer:
   type: oat
-  backbone: attention
   dim_model: 256
   n_encoder_layers: 2
   n_decoder_layers: 2

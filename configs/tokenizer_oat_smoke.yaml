@@ -6,10 +6,8 @@ lr: 0.002
 warmup_steps: 10
 save_freq: 30
 log_freq: 20
-eval_fraction: 0.1
 tokenizer:
   type: oat
-  backbone: attention
   dim_model: 64
   n_encoder_layers: 1
   n_decoder_layers: 1

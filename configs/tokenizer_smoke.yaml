@@ -6,7 +6,6 @@ lr: 0.002
 warmup_steps: 10
 save_freq: 30
 log_freq: 20
-eval_fraction: 0.1
 tokenizer:
   backbone: mlp
   dim_model: 64
