@@ -38,8 +38,8 @@ RTC_HISTORY_MODES = ("first_leftover", "junction", "none")
 @dataclass
 class BAATConfig(PreTrainedConfig):
     # ---- tokenizer (Sections III-A to III-C) ----
-    # Nested tokenizer hyperparameters (`--policy.tokenizer.*`), used when the tokenizer is trained in
-    # stage 1; with `tokenizer_path` they are replaced by the saved tokenizer's config where it is first
+    # Nested tokenizer hyperparameters (`--policy.tokenizer.type=baat|oat|bin|fast`, then that type's
+    # `--policy.tokenizer.*`), used when the tokenizer is trained in stage 1; with `tokenizer_path` they are replaced by the saved tokenizer's config where it is first
     # needed (`resolve_tokenizer`). With `overlap_weight` > 0 stage 1's action window also holds the chunk
     # `overlap_shift` steps later (`next_chunk_shift`).
     tokenizer: TokenizerConfig = field(default_factory=BAATTokenizerConfig)
