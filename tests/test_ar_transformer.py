@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+
 import pytest
 import torch
 
@@ -160,6 +162,37 @@ def test_generate_cache_equivalence_float32_trained_model_and_empty_prefix():
         torch.testing.assert_close(model.generate(one), greedy_uncached(model, one), rtol=0, atol=0)
     empty = prefix[:, :0]
     torch.testing.assert_close(model.generate(empty), greedy_uncached(model, empty), rtol=0, atol=0)
+
+
+def test_generate_reused_cache_across_sizes_threads_and_train_mode():
+    # A single environment's cache is reused across calls of one size on one thread: calls of other prefix
+    # lengths and batch sizes in between, and other threads generating at the same time, leave it exact.
+    onednn = torch.backends.mkldnn.enabled
+    model = make_model(seed=3)
+    prefixes = [random_prefix(1, p=p, seed=s) for s, p in ((4, 3), (5, 2), (6, 3), (7, 0))] + [random_prefix(3)]
+    expected = [greedy_uncached(model, pr) for pr in prefixes]
+    for _ in range(2):
+        for pr, want in zip(prefixes, expected, strict=True):
+            torch.testing.assert_close(model.generate(pr), want, rtol=0, atol=0)
+
+    def worker(k: int) -> None:
+        for _ in range(20):
+            for pr, want in zip(prefixes[k::2], expected[k::2], strict=True):
+                results.append(torch.equal(model.generate(pr), want))
+
+    results: list[bool] = []
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(results) == 100 and all(results)
+    # oneDNN, off inside generation on the CPU (several threads at once here), is back as it was.
+    assert torch.backends.mkldnn.enabled == onednn
+    # Training mode (dropout active) runs the blocks' own forward at each step, through the same cache;
+    # with zero dropout that is the same decoding.
+    model.train()
+    torch.testing.assert_close(model.generate(prefixes[0]), expected[0], rtol=0, atol=0)
 
 
 def test_sampling_range_top_k_and_determinism():

@@ -14,13 +14,15 @@ eq. (8): one Linear `head` of sum(K_m) outputs, factor m's K_m logits at rows of
 Training uses the factorized NLL averaged over the L * M factor labels, or over the slots a `mask` keeps
 (variable-length labels such as FAST's, whose slots after the end token are padding).
 
-Generation (`generate`) runs the same blocks and attention code as training, with a key/value cache
-preallocated for all P + L tokens: the first pass processes the prefix and BOS, then one slot token per
-step (whose mask row is all True, so it runs without a mask). A step is L sequential passes of a few dozen
-tiny ops, so its cost is per-op overhead, not arithmetic: the blocks call their layers functionally (a
-module call costs as much as the op), dropout is skipped outside training, the heads are applied as one
-matmul padded to (M, K_max) built once per call (`_padded_head`), and nothing in the loop syncs with the
-host. An optional `constraint` (a tokenizer's `decoding_constraint`, e.g. `FastDecodingConstraint`)
+Generation (`generate`) preallocates a key/value cache for all P + L tokens (`KVCache`). A first pass runs
+the prefix alone through the blocks (it never sees a slot token, so it needs no mask), then each step runs
+one slot token, BOS first, which sees every key so far (no mask either). Generation is L sequential steps
+of a few dozen tiny ops, so its cost is per-op overhead and weight reads, not arithmetic. In eval mode a step
+is `_step`: the blocks written out on the cache's views, built once (`KVCache.step_views`), a single
+environment's token a vector whose products are matrix-vector ones; the heads are applied as one matmul
+padded to (M, K_max) built once per call (`_padded_head`), oneDNN is off on the CPU (`without_onednn`), and
+nothing in the loop syncs with the host. In training mode (dropout active) a step runs the blocks' own
+forward. An optional `constraint` (a tokenizer's `decoding_constraint`, e.g. `FastDecodingConstraint`)
 restricts the labels each slot may take (`allowed(slot)` -> M (B, K_m) bool masks or None), is told the
 labels picked (`update(labels)`), and ends generation early once `done`, filling the remaining slots with
 its `pad_label`.
@@ -28,30 +30,75 @@ its `pad_label`.
 
 from __future__ import annotations
 
+import threading
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from lerobot_baat.tokenizer.decoder.functional import without_onednn
+
+_REUSED_CACHES = threading.local()  # `KVCache.for_generation`'s caches, per thread
+
 
 class KVCache:
-    """Per-layer key/value buffers (B, h, max_len, dh) of one `generate` call, allocated up front (no
-    concatenation per step); `length` counts the tokens already written by every layer."""
+    """The queries, keys and values of one `generate` call, allocated up front for all max_len tokens.
 
-    def __init__(self, n_layers: int, batch: int, n_heads: int, max_len: int, head_dim: int, like: Tensor):
+    Layer i keeps one (max_len, B, 3 * d) buffer, token t in row t, laid out as the qkv projection emits it:
+    a generation step writes its projection straight into its row, and attention reads (B, h, S, dh) views
+    of the buffer, so that nothing is concatenated or copied per step. `length` counts the tokens already
+    written by every layer. `step_views` holds the views of each position from `first_step` on, where
+    tokens come one at a time, built once: building them at every step costs about as much as the step's
+    matrix products. A single environment's cache is reused across calls (`for_generation`), which spares
+    building them per call too."""
+
+    def __init__(self, n_layers: int, batch: int, n_heads: int, max_len: int, d_model: int, like: Tensor,
+                 first_step: int = 0):
         self.max_len = max_len
         self.length = 0
-        self._k = [like.new_empty(batch, n_heads, max_len, head_dim) for _ in range(n_layers)]
-        self._v = [like.new_empty(batch, n_heads, max_len, head_dim) for _ in range(n_layers)]
+        buffers = [like.new_empty(max_len, batch, 3 * d_model) for _ in range(n_layers)]
+        self._buffers = buffers
+        # Per layer (q, k, v), each (B, h, max_len, dh).
+        self.qkv = [
+            buf.view(max_len, batch, 3, n_heads, d_model // n_heads).permute(2, 1, 3, 0, 4).unbind(0)
+            for buf in buffers
+        ]
+        # Per layer and position t >= first_step (None before): (row t, (3 * d,) for a single environment,
+        # else (B, 3 * d); the query at t (B, h, 1, dh); the keys and the values up to t (B, h, t + 1, dh)).
+        self.step_views = []
+        for buf, (q, k, v) in zip(buffers, self.qkv, strict=True):
+            rows = buf[:, 0] if batch == 1 else buf
+            views = [(rows[t], q.narrow(2, t, 1), k.narrow(2, 0, t + 1), v.narrow(2, 0, t + 1))
+                     for t in range(first_step, max_len)]
+            self.step_views.append([None] * first_step + views)
 
-    def update(self, layer: int, k: Tensor, v: Tensor) -> tuple[Tensor, Tensor]:
-        """Write k, v (B, h, T, dh) of `layer` at position `length`; return all keys/values so far,
-        (B, h, length + T, dh) views of the buffers."""
-        end = self.length + k.shape[2]
+    @classmethod
+    def for_generation(cls, n_layers: int, batch: int, n_heads: int, max_len: int, d_model: int, like: Tensor,
+                       first_step: int) -> KVCache:
+        """An empty cache for one `generate` call. A single environment's (the latency-bound case, a
+        decision per control step) is the same object at every call of this size on this thread, which
+        runs one `generate` at a time; larger batches get a fresh one (larger buffers, heavier steps)."""
+        if batch != 1:
+            return cls(n_layers, batch, n_heads, max_len, d_model, like, first_step)
+        pool = _REUSED_CACHES.__dict__.setdefault("pool", {})
+        key = (n_layers, n_heads, max_len, d_model, like.dtype, like.device, first_step)
+        cache = pool.get(key)
+        if cache is None:
+            if len(pool) >= 8:  # sizes rarely vary within a run: keep a few
+                pool.clear()
+            cache = pool[key] = cls(n_layers, batch, n_heads, max_len, d_model, like, first_step)
+        cache.length = 0
+        return cache
+
+    def update(self, layer: int, qkv: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Write the projections qkv (B, T, 3 * d) of `layer` at position `length`; return this call's
+        queries (B, h, T, dh) and all keys and values so far (B, h, length + T, dh)."""
+        end = self.length + qkv.shape[1]
         if end > self.max_len:
             raise ValueError(f"KVCache overflow: expected at most max_len={self.max_len} tokens, got {end}")
-        self._k[layer][:, :, self.length : end] = k
-        self._v[layer][:, :, self.length : end] = v
-        return self._k[layer][:, :, :end], self._v[layer][:, :, :end]
+        self._buffers[layer][self.length : end] = qkv.transpose(0, 1)
+        q, k, v = self.qkv[layer]
+        return q[:, :, self.length : end], k[:, :, :end], v[:, :, :end]
 
     def advance(self, t: int) -> None:
         """Mark t more tokens as processed (call once after all layers have been updated)."""
@@ -68,6 +115,14 @@ def _linear(x: Tensor, weight: Tensor, bias: Tensor) -> Tensor:
     if x.numel() == x.shape[-1]:
         return torch.addmv(bias, weight, x.reshape(-1)).view(*x.shape[:-1], -1)
     return F.linear(x, weight, bias)
+
+
+def _step_linear(x: Tensor, weight: Tensor, bias: Tensor, out: Tensor | None = None) -> Tensor:
+    """F.linear of a generation step's (B, d) rows, or addmv of one environment's (d,) vector (`_linear`),
+    into `out` when given."""
+    if x.dim() == 1:
+        return torch.addmv(bias, weight, x, out=out)
+    return torch.addmm(bias, x, weight.t(), out=out)
 
 
 class SelfAttention(nn.Module):
@@ -92,10 +147,12 @@ class SelfAttention(nn.Module):
             (B, T, d)
         """
         b, t, d = x.shape
-        qkv = _linear(x, self.qkv.weight, self.qkv.bias).view(b, t, 3, self.n_heads, self.head_dim)
-        q, k, v = qkv.permute(2, 0, 3, 1, 4).unbind(0)  # (B, h, T, dh) each
-        if cache is not None:
-            k, v = cache.update(layer, k, v)  # (B, h, S, dh)
+        qkv = _linear(x, self.qkv.weight, self.qkv.bias)  # (B, T, 3 * d)
+        if cache is None:
+            q, k, v = qkv.view(b, t, 3, self.n_heads, self.head_dim).permute(2, 0, 3, 1, 4).unbind(0)
+            # q, k, v: (B, h, T, dh)
+        else:
+            q, k, v = cache.update(layer, qkv)  # (B, h, T, dh), (B, h, S, dh), (B, h, S, dh)
         y = F.scaled_dot_product_attention(
             q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
         )  # (B, h, T, dh)
@@ -389,7 +446,7 @@ class FactorizedARTransformer(nn.Module):
     ) -> Tensor:
         """Autoregressively generate all L slots with a KV cache.
 
-        The first pass processes the prefix and BOS; each later step processes one slot token (the
+        The first pass processes the prefix; each step then processes one slot token (BOS, then the
         embedding of the labels just chosen). Call in eval mode for deterministic greedy output
         (dropout is otherwise active, as in any forward pass).
 
@@ -408,35 +465,102 @@ class FactorizedARTransformer(nn.Module):
         if top_k is not None and top_k < 1:
             raise ValueError(f"top_k must be None or >= 1, got top_k={top_k}")
         # Inference mode spares the loop's small ops autograd's bookkeeping; the clone returns an ordinary tensor.
-        with torch.inference_mode():
+        # oneDNN's GELU is the slow kernel of a step (without_onednn).
+        with torch.inference_mode(), without_onednn(prefix.device):
             labels = self._generate(prefix, temperature, top_k, generator, constraint)
         return labels.clone()
+
+    def _step_weights(self) -> list[tuple]:
+        """Each block's parameters in the order `_step` reads them, looked up once per `generate` call."""
+        return [
+            (blk.ln1.weight, blk.ln1.bias, blk.ln1.eps, blk.attn.qkv.weight, blk.attn.qkv.bias,
+             blk.attn.proj.weight, blk.attn.proj.bias, blk.ln2.weight, blk.ln2.bias, blk.ln2.eps,
+             blk.ff_in.weight, blk.ff_in.bias, blk.ff_out.weight, blk.ff_out.bias)
+            for blk in self.blocks
+        ]
+
+    @staticmethod
+    def _step(x: Tensor, weights: list[tuple], cache: KVCache) -> Tensor:
+        """One slot token through the blocks in eval mode, at position cache.length: x (B, d), or (d,) for a
+        single environment -> the last block's output, same shape.
+
+        `TransformerBlock.forward` written out on the cache's views: per block it is a dozen ops, each of
+        which costs about as much as the dispatch around it, so none is spent on views, masks or copies
+        (the qkv product lands in the cache row, attention reads the cache in place). Same numbers as the
+        blocks' forward, to float rounding."""
+        pos = cache.length
+        *lead, d = x.shape  # ints: a view or norm shape given as a torch.Size costs as much as the op
+        shape = (d,)
+        for layer, (ln1_w, ln1_b, ln1_eps, qkv_w, qkv_b, proj_w, proj_b, ln2_w, ln2_b, ln2_eps, in_w, in_b,
+                    out_w, out_b) in enumerate(weights):
+            row, q, k, v = cache.step_views[layer][pos]
+            _step_linear(torch.layer_norm(x, shape, ln1_w, ln1_b, ln1_eps), qkv_w, qkv_b, out=row)
+            y = F.scaled_dot_product_attention(q, k, v)  # every key so far, its own included: no mask
+            # (B, h, 1, dh) -> (B, d): the heads in order
+            x = x + _step_linear(y.view(*lead, d), proj_w, proj_b)
+            f = _step_linear(torch.layer_norm(x, shape, ln2_w, ln2_b, ln2_eps), in_w, in_b)
+            x = x + _step_linear(F.gelu(f), out_w, out_b)
+        cache.advance(1)
+        return x
+
+    def _prefill(self, prefix: Tensor, cache: KVCache) -> None:
+        """Write the keys and values of the P prefix tokens (B, P, d) into the cache.
+
+        The prefix never sees a slot token, so it runs alone and without a mask; the last block's outputs at
+        prefix positions are never read, so that block only projects its keys and values."""
+        x = prefix + self.prefix_pos[: prefix.shape[1]]
+        if self.training:
+            x = self.emb_drop(x)
+        last = len(self.blocks) - 1
+        for i, block in enumerate(self.blocks):
+            if i < last:
+                x = block.forward(x, None, cache, i)
+            else:
+                qkv = block.attn.qkv
+                cache.update(i, _linear(_layer_norm(x, block.ln1), qkv.weight, qkv.bias))
+        cache.advance(prefix.shape[1])
 
     def _generate(self, prefix: Tensor, temperature: float, top_k: int | None, generator: torch.Generator | None,
                   constraint) -> Tensor:
         b, p, d = prefix.shape
-        cache = KVCache(self.n_layers, b, self.n_heads, p + self.num_slots, d // self.n_heads, prefix)
+        n_slots, n_factors = self.num_slots, self.num_factors
+        cache = KVCache.for_generation(self.n_layers, b, self.n_heads, p + n_slots, d, prefix, first_step=p)
+        if p:
+            self._prefill(prefix, cache)
         slot_pos = self.slot_pos.to(prefix.dtype).unbind(0)  # L x (d,)
-        bos = (self.bos.to(prefix.dtype) + slot_pos[0]).expand(b, 1, d)  # (B, 1, d)
-        x = torch.cat([prefix + self.prefix_pos[:p], bos], dim=1)  # (B, P + 1, d)
-        h = self._run(x, start=0, prefix_len=p, cache=cache)[:, -1:]  # (B, 1, d)
+        # Slot tokens are (B, d) rows, or the (d,) vector of a single environment, whose products are then
+        # matrix-vector ones (`_step_linear`). The first is BOS.
+        x = self.bos.to(prefix.dtype) + slot_pos[0]
+        x = x if b == 1 else x.expand(b, d)
+        lead = x.shape[:-1]  # () or (B,)
         weight, bias = self._padded_head()  # (M * K_max, d), (M * K_max,)
-        chosen_slots = []
-        for slot in range(self.num_slots):
-            logits = _linear(h, weight, bias).view(b, 1, self.num_factors, -1)  # (B, 1, M, K_max)
+        table, offsets = self.label_embedding.weight, self._label_offsets
+        ln_f = (self.ln_f.normalized_shape, self.ln_f.weight, self.ln_f.bias, self.ln_f.eps)
+        weights = self._step_weights()
+        greedy = temperature == 0.0 and constraint is None
+        chosen_slots = []  # slot l: (B, M) or (M,)
+        for slot in range(n_slots):
+            # x: the token at position P + slot
+            if self.training:  # dropout active: the blocks' own forward
+                h = self._run(x.reshape(b, 1, d), start=cache.length, prefix_len=p, cache=cache).view(x.shape)
+            else:
+                h = torch.layer_norm(self._step(x, weights, cache), *ln_f)
+            logits = _step_linear(h, weight, bias).view(*lead, n_factors, -1)  # (B, M, K_max) or (M, K_max)
             logits = logits if logits.dtype == torch.float32 else logits.float()
-            allowed = constraint.allowed(slot) if constraint is not None else None
-            chosen = self._pick(logits[:, 0], temperature, top_k, generator, allowed)[:, None]  # (B, 1, M)
+            if greedy:
+                chosen = logits.argmax(-1)
+            else:
+                allowed = constraint.allowed(slot) if constraint is not None else None
+                picked = self._pick(logits.view(b, n_factors, -1), temperature, top_k, generator, allowed)
+                chosen = picked.view(logits.shape[:-1])  # picked: (B, M)
+                if constraint is not None:
+                    constraint.update(picked)
+                    if constraint.done:  # every row has ended: the rest is padding
+                        pad = torch.full_like(chosen, constraint.pad_label)
+                        chosen_slots += [chosen] + [pad] * (n_slots - slot - 1)
+                        break
             chosen_slots.append(chosen)
-            if constraint is not None:
-                constraint.update(chosen[:, 0])
-                if constraint.done:  # every row has ended: the rest is padding
-                    pad = chosen.new_full((b, self.num_slots - slot - 1, self.num_factors), constraint.pad_label)
-                    chosen_slots.append(pad)
-                    break
-            if slot + 1 < self.num_slots:
-                emb = self._embed_labels(chosen)  # (B, 1, d)
+            if slot + 1 < n_slots:
+                emb = torch.embedding(table, chosen + offsets).sum(-2)  # (B, d) or (d,)
                 x = (emb if emb.dtype == prefix.dtype else emb.to(prefix.dtype)) + slot_pos[slot + 1]
-                # x: (B, 1, d), the token at position P + slot + 1
-                h = self._run(x, start=p + slot + 1, prefix_len=p, cache=cache)  # (B, 1, d)
-        return torch.cat(chosen_slots, dim=1)  # (B, L, M)
+        return torch.stack(chosen_slots, dim=-2).view(b, n_slots, n_factors)  # (B, L, M)

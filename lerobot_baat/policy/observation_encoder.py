@@ -23,11 +23,13 @@ import logging
 import math
 
 import torch
+import torch.nn.functional as F  # noqa: N812
 import torchvision
 from torch import Tensor, nn
 from torchvision.ops.misc import FrozenBatchNorm2d
 
 from lerobot_baat.policy.text_encoding import HashedTextEncoder
+from lerobot_baat.tokenizer.decoder.functional import without_onednn
 
 logger = logging.getLogger(__name__)
 
@@ -54,6 +56,12 @@ def sinusoid_2d(h: int, w: int, dim: int, device: torch.device, dtype: torch.dty
 
 def _mlp(in_dim: int, d_model: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_dim, d_model), nn.GELU(), nn.Linear(d_model, d_model))
+
+
+def _apply_mlp(mlp: nn.Sequential, x: Tensor) -> Tensor:
+    """An `_mlp` through its layers' functions: at batch 1 a module call costs about as much as its op."""
+    first, _, second = mlp
+    return F.linear(F.gelu(F.linear(x, first.weight, first.bias)), second.weight, second.bias)
 
 
 def _resnet_feature_hw(h: int, w: int) -> tuple[int, int]:
@@ -225,10 +233,13 @@ class ObservationEncoder(nn.Module):
         tokens: list[Tensor] = []
         if self.state_mlp is not None:
             self._check_vector("state", state, self.state_dim, batch)
-            tokens.append(self.state_mlp(state)[:, None])  # (B, 1, d)
         if self.env_state_mlp is not None:
             self._check_vector("env_state", env_state, self.env_state_dim, batch)
-            tokens.append(self.env_state_mlp(env_state)[:, None])  # (B, 1, d)
+        with without_onednn(next(self.parameters()).device):  # its GELU, slow on a few rows (without_onednn)
+            if self.state_mlp is not None:
+                tokens.append(_apply_mlp(self.state_mlp, state)[:, None])  # (B, 1, d)
+            if self.env_state_mlp is not None:
+                tokens.append(_apply_mlp(self.env_state_mlp, env_state)[:, None])  # (B, 1, d)
         if self.camera_keys:
             if images is None:
                 raise ValueError(f"images is required (camera_keys={self.camera_keys}) but got None")
@@ -240,7 +251,8 @@ class ObservationEncoder(nn.Module):
                 raise ValueError(f"task must be a list of B={batch} strings, got {task!r:.200}")
             tokens.append(self.task_encoder(list(task))[:, None])  # (B, 1, d)
         dtype = tokens[0].dtype
-        return self.dropout(torch.cat([t.to(dtype) for t in tokens], dim=1))  # (B, P, d)
+        out = torch.cat([t if t.dtype == dtype else t.to(dtype) for t in tokens], dim=1)  # (B, P, d)
+        return self.dropout(out) if self.training else out
 
 
 def _group_norm(num_channels: int) -> nn.GroupNorm:

@@ -157,13 +157,15 @@ class BAATTokenizer(ActionTokenizer, config_class=BAATTokenizerConfig):
         prefix_norm = self.normalize_prefix(prefix, prefix_weights)
         weights = None if prefix_weights is None else prefix_weights.to(z_q.device).float()
         was_training = self.training
-        self.eval()
+        if was_training:  # switching modes walks every module: a real cost at every control step
+            self.eval()
         try:
             codes = self.decoder_codes(z_q.float(), num_present)
             out = self.decoder.sample(codes, hist, mask, num_steps=num_steps, generator=generator,
                                       prefix=prefix_norm, prefix_weights=weights)
         finally:
-            self.train(was_training)
+            if was_training:
+                self.train(True)
         return self.unnormalize(out)
 
     def decode_prefix(self, labels: Tensor, num_present: Tensor | int, history: Tensor | None = None) -> Tensor:

@@ -5,6 +5,7 @@ or a residual FiLM MLP over the flattened chunk (`MLPDecoderBackbone`), both con
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
 
 from lerobot_baat.tokenizer.decoder.functional import sinusoidal_embedding
@@ -57,15 +58,34 @@ class GlobalConditioning(nn.Module):
         )
         self.no_history = nn.Parameter(torch.randn(d_model) * 0.02)
 
-    def global_condition(self, level: Tensor | None, history: Tensor, history_mask: Tensor, batch: int) -> Tensor:
-        """-> c (B, d) from the noise level (B,) (or None), history (B, D) and its presence mask (B,)."""
+    def global_condition(
+        self, level: Tensor | None, history: Tensor | None, history_mask: Tensor | None, batch: int
+    ) -> Tensor:
+        """-> c (B, d) from the noise level (B,) (or None), history (B, D) and its presence mask (B,) (None:
+        absent everywhere)."""
         c = self.no_history.expand(batch, -1)  # (B, d)
-        if self.history_mlp is not None:
-            c = torch.where(history_mask[:, None], self.history_mlp(history), c)
+        if self.history_mlp is not None and history is not None:
+            c = torch.where(history_mask[:, None], _silu_mlp(self.history_mlp, history), c)
         if self.time_mlp is not None:
             # x1000 so that the geometric frequencies resolve levels 1/T apart (DDPM's integer-step scale).
-            c = c + self.time_mlp(sinusoidal_embedding(level * 1000.0, c.shape[-1]))
+            c = c + _silu_mlp(self.time_mlp, sinusoidal_embedding(level * 1000.0, c.shape[-1]))
         return c
+
+
+def _silu_mlp(mlp: nn.Sequential, x: Tensor) -> Tensor:
+    """`mlp` (Linear, SiLU, Linear) applied through its layers' functions: at sampling time a module call
+    costs about as much as the single-row product inside it."""
+    first, _, second = mlp
+    return F.linear(F.silu(F.linear(x, first.weight, first.bias)), second.weight, second.bias)
+
+
+def _feed_forward(mlp: nn.Sequential, x: Tensor) -> Tensor:
+    """`feed_forward`'s (Linear, GELU, Dropout, Linear) through its layers' functions (see `_silu_mlp`)."""
+    first, _, dropout, second = mlp
+    h = F.gelu(F.linear(x, first.weight, first.bias))
+    if dropout.training and dropout.p > 0:
+        h = dropout(h)
+    return F.linear(h, second.weight, second.bias)
 
 
 class ChunkDecoderBackbone(GlobalConditioning):
@@ -175,15 +195,22 @@ class MLPDecoderBackbone(GlobalConditioning):
         nn.init.zeros_(self.head.bias)
 
     def forward(self, x_t, level, z_q, history, history_mask):
-        """Arguments and return as `ChunkDecoderBackbone.forward`: r (B, H, D)."""
-        x = self.cond_proj(z_q.flatten(1))  # (B, d)
+        """Arguments and return as `ChunkDecoderBackbone.forward`: r (B, H, D).
+
+        The layers run through their functions on their parameters: one chunk is a few dozen single-row ops,
+        and a module call costs about as much as the op inside it."""
+        x = F.linear(z_q.flatten(1), self.cond_proj.weight, self.cond_proj.bias)  # (B, d)
         if self.action_in is not None:
-            x = x + self.action_in(x_t.flatten(1))
+            x = x + F.linear(x_t.flatten(1), self.action_in.weight, self.action_in.bias)
         c = self.global_condition(level, history, history_mask, z_q.shape[0])  # (B, d)
         for norm, film, mlp in zip(self.norms, self.films, self.mlps, strict=True):
-            scale, shift = film(c).chunk(2, dim=-1)  # 2 x (B, d)
-            x = x + mlp(norm(x) * (1 + scale) + shift)
-        return self.head(self.norm_out(x)).view(-1, self.horizon, self.action_dim)  # (B, H, D)
+            scale, shift = F.linear(c, film.weight, film.bias).chunk(2, dim=-1)  # 2 x (B, d)
+            h = F.layer_norm(x, norm.normalized_shape, None, None, norm.eps) * (1 + scale) + shift
+            x = x + _feed_forward(mlp, h)
+        norm_out = self.norm_out
+        x = F.layer_norm(x, norm_out.normalized_shape, norm_out.weight, norm_out.bias, norm_out.eps)
+        r = F.linear(x, self.head.weight, self.head.bias)  # (B, H * D)
+        return r.view(-1, self.horizon, self.action_dim)  # (B, H, D)
 
 
 DECODER_BACKBONES = {"attention": ChunkDecoderBackbone, "mlp": MLPDecoderBackbone}

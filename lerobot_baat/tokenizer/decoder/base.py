@@ -16,6 +16,7 @@ from lerobot_baat.tokenizer.decoder.functional import (
     _randn,
     _shape,
     masked_reconstruction_loss,
+    without_onednn,
 )
 
 
@@ -143,18 +144,18 @@ class ChunkDecoder(nn.Module):
         history, history_mask = self._resolve_history(history, history_mask, z_q)
         level = self._noise_level(t) if self.timestep_conditioned else None
         r = self.backbone(x_t if self.noisy_input else None, level, z_q, history, history_mask)  # (B, H, D)
-        if not self.use_history:
+        if history is None or not self.residual_dims:  # the anchor is zero
             return r
         return r + self.residual_mask * history[:, None, :]  # anchor broadcast over H
 
     def _resolve_history(
         self, history: Tensor | None, history_mask: Tensor | None, z_q: Tensor
-    ) -> tuple[Tensor, Tensor]:
-        """-> (history (B, D) with zeros where absent, history_mask (B,) bool); all absent if unused."""
+    ) -> tuple[Tensor | None, Tensor | None]:
+        """-> (history (B, D) with zeros where absent, history_mask (B,) bool), or (None, None) when it is
+        absent everywhere or unused (the backbone then conditions on its "no history" embedding alone)."""
         b = z_q.shape[0]
         if not self.use_history or history is None:
-            zeros = z_q.new_zeros(b, self.action_dim)
-            return zeros, torch.zeros(b, dtype=torch.bool, device=z_q.device)
+            return None, None
         if history_mask is None:
             history_mask = torch.ones(b, dtype=torch.bool, device=z_q.device)
         history = torch.where(history_mask[:, None], history, torch.zeros_like(history))
@@ -269,9 +270,14 @@ class ChunkDecoder(nn.Module):
         weights = self._validate_prefix(z_q, prefix, prefix_weights)
         num_steps = self.num_inference_steps if num_steps is None else num_steps
         self._check_num_steps(num_steps)
+        if history_mask is not None and not bool(history_mask.any()):
+            # No row has a history (an episode's first chunk): skip the history network, whose output would
+            # be discarded. Validation above synchronizes already, so the check costs no extra wait.
+            history, history_mask = None, None
         if weights is not None:  # rows of weight 0 are never read: zero them (lerp of NaN by 0 is NaN)
             prefix = torch.where(weights[:, :, None] > 0, prefix, torch.zeros_like(prefix)).to(z_q.dtype)
-        return self._sample(z_q, history, history_mask, num_steps, generator, prefix, weights)
+        with without_onednn(z_q.device):
+            return self._sample(z_q, history, history_mask, num_steps, generator, prefix, weights)
 
     def _sample(self, z_q, history, history_mask, num_steps, generator, prefix=None, weights=None) -> Tensor:
         """The sampler; `prefix` (B, H, D) and `weights` (B, H) are both None or both given (validated)."""
@@ -351,8 +357,9 @@ class ChunkDecoder(nn.Module):
                     f"ChunkDecoder expects history of shape (B={b}, D={self.action_dim}), "
                     f"got {_shape(history)}"
                 )
-            present = history if history_mask is None else history[history_mask]
-            if not history.is_floating_point() or not torch.isfinite(present).all():
+            finite = torch.isfinite(history).all(-1)  # (B,)
+            present_finite = finite if history_mask is None else finite | ~history_mask
+            if not history.is_floating_point() or not present_finite.all():
                 raise ValueError(
                     f"ChunkDecoder expects history to be finite floats where present, "
                     f"got dtype {history.dtype} with NaN/inf"

@@ -3,7 +3,9 @@ random draws from an optional generator (drawn on the generator's device, then m
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
 
 import torch
 import torch.nn.functional as F  # noqa: N812
@@ -92,6 +94,36 @@ def blend_prefix(estimate: Tensor, prefix: Tensor | None, weights: Tensor | None
     if prefix is None:
         return estimate
     return torch.lerp(estimate, prefix.to(estimate.dtype), weights.to(estimate.dtype)[:, :, None])
+
+
+_ONEDNN_LOCK = threading.Lock()
+_onednn_off = {"users": 0, "was_enabled": True}  # `without_onednn`'s blocks running now, in any thread
+
+
+@contextlib.contextmanager
+def without_onednn(device: torch.device):
+    """On the CPU, run the block without oneDNN (restored when the last such block exits); elsewhere a no-op.
+
+    oneDNN's GELU costs several times PyTorch's own kernel on a single row (measured on a 2-core CPU: about
+    25 us against 3 us in an AR decoding step), and inference at batch 1 is made of single rows: the policy's
+    AR decoding runs two GELUs per slot, the decoder's sampler one per MLP per step. Float32 matrix products
+    go to BLAS either way, so GELU is the only kernel this changes there (by float rounding). The flag is
+    process-wide: another thread's convolutions take PyTorch's own kernels while it is off."""
+    if device.type != "cpu":
+        yield
+        return
+    with _ONEDNN_LOCK:
+        if _onednn_off["users"] == 0:
+            _onednn_off["was_enabled"] = torch.backends.mkldnn.enabled
+            torch.backends.mkldnn.enabled = False
+        _onednn_off["users"] += 1
+    try:
+        yield
+    finally:
+        with _ONEDNN_LOCK:
+            _onednn_off["users"] -= 1
+            if _onednn_off["users"] == 0:
+                torch.backends.mkldnn.enabled = _onednn_off["was_enabled"]
 
 
 def _device_of(generator: torch.Generator | None, like: Tensor) -> torch.device:
