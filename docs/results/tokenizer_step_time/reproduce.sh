@@ -6,5 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../../.."
 bash scripts/setup_venv.sh bench
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-.venv/bin/python scripts/benchmark_tokenizer.py --threads 1 --repeats 5 --skip-paper \
-  --out outputs/tokenizer_step_time/benchmark_tokenizer.md
+for run in 1 2; do  # two runs: the spread between them is the noise
+  .venv/bin/python scripts/benchmark_tokenizer.py --threads 1 --repeats 5 --skip-paper \
+    --out "outputs/tokenizer_step_time/run$run.md"
+done
