@@ -5,8 +5,7 @@
 # evaluation seeds 2000-2019 (outputs/aloha_transfer_cube/eval2000/<method>_seed<S>/results.md).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-bash scripts/setup_venv.sh bench
-export PATH="$PWD/.venv/bin:$PATH" OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+source scripts/reproduce_env.sh
 OUT=outputs/aloha_transfer_cube
 if [[ ! -f "$OUT/data/meta/info.json" ]]; then
   lerobot-baat-record-aloha --tasks=transfer_cube --episodes_per_task=30 --root="$OUT/data" \

@@ -5,13 +5,9 @@
 # demos per task) for training seeds 1000 and 1001. Writes ablations.md/.json/.png; --resume continues a run.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-bash scripts/setup_venv.sh bench
-export PATH="$PWD/.venv/bin:$PATH" OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+source scripts/reproduce_env.sh
 OUT=outputs/metaworld_ablations
-if [[ ! -f "$OUT/data/meta/info.json" ]]; then
-  lerobot-baat-record-metaworld --tasks=mt50 --episodes_per_task=10 --root="$OUT/data" \
-    --repo_id=local/metaworld_cpu --episode_length=500
-fi
+record_mt50_demos "$OUT/data"
 python scripts/ablations_metaworld.py --dataset-root "$OUT/data" --repo-id local/metaworld_cpu --tasks mt50 \
   --preset cpu --tables V,VI,VII,VIII --seeds 1000,1001 --steps 3000 --batch-size 64 --eval-episodes 10 \
   --eval-seed 1000 --replay-episodes-per-task 3 --jobs 2 --out "$OUT/ablations" --resume

@@ -4,13 +4,9 @@
 # episodes (seeds 1000-1009).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-bash scripts/setup_venv.sh bench
-export PATH="$PWD/.venv/bin:$PATH" OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+source scripts/reproduce_env.sh
 OUT=outputs/metaworld_mlp_bc
-if [[ ! -f "$OUT/data/meta/info.json" ]]; then
-  lerobot-baat-record-metaworld --tasks=mt50 --episodes_per_task=10 --root="$OUT/data" \
-    --repo_id=local/metaworld_cpu --episode_length=500
-fi
+record_mt50_demos "$OUT/data"
 python scripts/compare_metaworld.py --dataset-root "$OUT/data" --repo-id local/metaworld_cpu --tasks mt50 \
   --preset cpu --methods mlp_bc --seeds 1000 --steps 3000 --batch-size 64 --eval-episodes 10 --eval-seed 1000 \
   --jobs 1 --out "$OUT/compare" --resume

@@ -6,13 +6,9 @@
 # the pooled and across-seeds paired differences; --resume continues a run that was cut off.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-bash scripts/setup_venv.sh bench
-export PATH="$PWD/.venv/bin:$PATH" OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+source scripts/reproduce_env.sh
 OUT=outputs/metaworld_seeds
-if [[ ! -f "$OUT/data/meta/info.json" ]]; then
-  lerobot-baat-record-metaworld --tasks=mt50 --episodes_per_task=10 --root="$OUT/data" \
-    --repo_id=local/metaworld_cpu --episode_length=500
-fi
+record_mt50_demos "$OUT/data"
 python scripts/compare_metaworld.py --dataset-root "$OUT/data" --repo-id local/metaworld_cpu --tasks mt50 \
   --preset cpu --methods baat,baat_exec16,act,act_exec1,act_te,act_exec8 \
   --seeds 1000,1001,1002,1003,1004,1005,1006,1007,1008 --steps 3000 --batch-size 64 --eval-episodes 10 \

@@ -4,13 +4,9 @@
 # the figure's three query tasks). Writes outputs/retrieval/figure/retrieval.md/.json/.png.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-bash scripts/setup_venv.sh bench
-export PATH="$PWD/.venv/bin:$PATH" OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+source scripts/reproduce_env.sh
 OUT=outputs/retrieval
-if [[ ! -f "$OUT/data/meta/info.json" ]]; then
-  lerobot-baat-record-metaworld --tasks=mt50 --episodes_per_task=10 --root="$OUT/data" \
-    --repo_id=local/metaworld_cpu --episode_length=500
-fi
+record_mt50_demos "$OUT/data"
 if [[ ! -f "$OUT/tokenizer/tokenizer/config.json" ]]; then
   lerobot-baat-train-tokenizer --config_path=configs/tokenizer_cpu.yaml --dataset.repo_id=local/metaworld_cpu \
     --dataset.root="$OUT/data" --output_dir="$OUT/tokenizer" --seed=1000 --device=cpu --tokenizer.align_weight=0.1

@@ -4,13 +4,9 @@
 # preset, lr 1e-2, 3000 steps at batch 64, 16 of 20), then 8 tasks x 3 episodes (seeds 1000-1002) per variant.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-bash scripts/setup_venv.sh bench
-export PATH="$PWD/.venv/bin:$PATH" OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 HF_HUB_OFFLINE=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+source scripts/reproduce_env.sh
 OUT=outputs/rtc_jumps
-if [[ ! -f "$OUT/data/meta/info.json" ]]; then
-  lerobot-baat-record-metaworld --tasks=mt50 --episodes_per_task=10 --root="$OUT/data" \
-    --repo_id=local/metaworld_cpu --episode_length=500
-fi
+record_mt50_demos "$OUT/data"
 python scripts/compare_metaworld.py --dataset-root "$OUT/data" --repo-id local/metaworld_cpu --tasks mt50 \
   --preset cpu --methods baat --seeds 1000 --steps 3000 --batch-size 64 --eval-episodes 10 --eval-seed 1000 \
   --replay-episodes-per-task 0 --jobs 1 --out "$OUT/compare" --resume
