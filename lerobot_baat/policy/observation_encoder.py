@@ -29,7 +29,7 @@ from torch import Tensor, nn
 from torchvision.ops.misc import FrozenBatchNorm2d
 
 from lerobot_baat.policy.text_encoding import HashedTextEncoder
-from lerobot_baat.tokenizer.decoder.functional import without_onednn
+from lerobot_baat.tokenizer.decoder.functional import linear_act_linear, without_onednn
 
 logger = logging.getLogger(__name__)
 
@@ -56,12 +56,6 @@ def sinusoid_2d(h: int, w: int, dim: int, device: torch.device, dtype: torch.dty
 
 def _mlp(in_dim: int, d_model: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_dim, d_model), nn.GELU(), nn.Linear(d_model, d_model))
-
-
-def _apply_mlp(mlp: nn.Sequential, x: Tensor) -> Tensor:
-    """An `_mlp` through its layers' functions: at batch 1 a module call costs about as much as its op."""
-    first, _, second = mlp
-    return F.linear(F.gelu(F.linear(x, first.weight, first.bias)), second.weight, second.bias)
 
 
 def _resnet_feature_hw(h: int, w: int) -> tuple[int, int]:
@@ -237,9 +231,9 @@ class ObservationEncoder(nn.Module):
             self._check_vector("env_state", env_state, self.env_state_dim, batch)
         with without_onednn(next(self.parameters()).device):  # its GELU, slow on a few rows (without_onednn)
             if self.state_mlp is not None:
-                tokens.append(_apply_mlp(self.state_mlp, state)[:, None])  # (B, 1, d)
+                tokens.append(linear_act_linear(self.state_mlp, state, F.gelu)[:, None])  # (B, 1, d)
             if self.env_state_mlp is not None:
-                tokens.append(_apply_mlp(self.env_state_mlp, env_state)[:, None])  # (B, 1, d)
+                tokens.append(linear_act_linear(self.env_state_mlp, env_state, F.gelu)[:, None])  # (B, 1, d)
         if self.camera_keys:
             if images is None:
                 raise ValueError(f"images is required (camera_keys={self.camera_keys}) but got None")

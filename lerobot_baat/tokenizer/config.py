@@ -127,12 +127,17 @@ class TokenizerConfig(draccus.ChoiceRegistry):
     def alignment_enabled(self) -> bool:
         return False
 
-    def boundary_dims(self) -> list[int]:
-        """The action dims the held-out boundary metrics report: the arm's (every dim but the last, usually
-        a gripper); a learned type's residual dims."""
+    def arm_dims(self, name: str = "action_dim") -> list[int]:
+        """Every action dim but the last (usually a gripper): the default of the dim lists (`name` says which,
+        in the error when action_dim is not set yet)."""
         if self.action_dim is None:
-            raise ValueError(f"{type(self).__name__}.action_dim is not set yet")
+            raise ValueError(f"{type(self).__name__}.{name} cannot be resolved before action_dim is set")
         return list(range(max(self.action_dim - 1, 1)))
+
+    def boundary_dims(self) -> list[int]:
+        """The action dims the held-out boundary metrics report: the arm's (`arm_dims`); a learned type's
+        residual dims."""
+        return self.arm_dims()
 
     @property
     def next_chunk_shift(self) -> int:
@@ -239,10 +244,8 @@ class LearnedTokenizerConfig(TokenizerConfig):
         return self.dim_feedforward if self.dim_feedforward is not None else 4 * self.dim_model
 
     def _resolve_dims(self, name: str, dims: list[int] | None) -> list[int]:
-        if self.action_dim is None:
-            raise ValueError(f"{type(self).__name__}.{name} cannot be resolved before action_dim is set")
-        if dims is None:
-            return list(range(max(self.action_dim - 1, 1)))
+        if dims is None or self.action_dim is None:
+            return self.arm_dims(name)
         dims = [int(d) for d in dims]
         if any(not 0 <= d < self.action_dim for d in dims) or len(set(dims)) != len(dims):
             _fail(self, name, f"distinct indices in [0, {self.action_dim})", dims)

@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
 
-from lerobot_baat.tokenizer.decoder.functional import sinusoidal_embedding
+from lerobot_baat.tokenizer.decoder.functional import linear_act_linear, sinusoidal_embedding
 from lerobot_baat.tokenizer.layers import feed_forward
 
 
@@ -65,22 +65,17 @@ class GlobalConditioning(nn.Module):
         absent everywhere)."""
         c = self.no_history.expand(batch, -1)  # (B, d)
         if self.history_mlp is not None and history is not None:
-            c = torch.where(history_mask[:, None], _silu_mlp(self.history_mlp, history), c)
+            c = torch.where(history_mask[:, None], linear_act_linear(self.history_mlp, history, F.silu), c)
         if self.time_mlp is not None:
             # x1000 so that the geometric frequencies resolve levels 1/T apart (DDPM's integer-step scale).
-            c = c + _silu_mlp(self.time_mlp, sinusoidal_embedding(level * 1000.0, c.shape[-1]))
+            level_emb = sinusoidal_embedding(level * 1000.0, c.shape[-1])  # (B, d)
+            c = c + linear_act_linear(self.time_mlp, level_emb, F.silu)
         return c
 
 
-def _silu_mlp(mlp: nn.Sequential, x: Tensor) -> Tensor:
-    """`mlp` (Linear, SiLU, Linear) applied through its layers' functions: at sampling time a module call
-    costs about as much as the single-row product inside it."""
-    first, _, second = mlp
-    return F.linear(F.silu(F.linear(x, first.weight, first.bias)), second.weight, second.bias)
-
-
 def _feed_forward(mlp: nn.Sequential, x: Tensor) -> Tensor:
-    """`feed_forward`'s (Linear, GELU, Dropout, Linear) through its layers' functions (see `_silu_mlp`)."""
+    """`feed_forward`'s (Linear, GELU, Dropout, Linear) through its layers' functions (as
+    `linear_act_linear`)."""
     first, _, dropout, second = mlp
     h = F.gelu(F.linear(x, first.weight, first.bias))
     if dropout.training and dropout.p > 0:

@@ -9,7 +9,7 @@ import threading
 
 import torch
 import torch.nn.functional as F  # noqa: N812
-from torch import Tensor
+from torch import Tensor, nn
 
 from lerobot_baat.tokenizer.config import REC_LOSSES
 
@@ -94,6 +94,13 @@ def blend_prefix(estimate: Tensor, prefix: Tensor | None, weights: Tensor | None
     if prefix is None:
         return estimate
     return torch.lerp(estimate, prefix.to(estimate.dtype), weights.to(estimate.dtype)[:, :, None])
+
+
+def linear_act_linear(mlp: nn.Sequential, x: Tensor, activation) -> Tensor:
+    """A (Linear, activation, Linear) `mlp` applied through its layers' functions, `activation` being the
+    function of its middle module: at batch 1 a module call costs about as much as the product inside it."""
+    first, _, second = mlp
+    return F.linear(activation(F.linear(x, first.weight, first.bias)), second.weight, second.bias)
 
 
 _ONEDNN_LOCK = threading.Lock()
