@@ -164,6 +164,22 @@ def test_generate_cache_equivalence_float32_trained_model_and_empty_prefix():
     torch.testing.assert_close(model.generate(empty), greedy_uncached(model, empty), rtol=0, atol=0)
 
 
+def test_scripted_steps_equal_the_python_functions(monkeypatch):
+    # Generation runs `_slot_step` / `_greedy_slots` as TorchScript where torch has it, else as plain Python:
+    # both give the same labels, greedy (the whole loop in one function) and sampled (a step per call).
+    from lerobot_baat.policy import ar_transformer
+
+    model = make_model(seed=4).eval()
+    prefix = random_prefix(3)
+    scripted = type(ar_transformer._scripted("_greedy_slots")).__name__
+    greedy = model.generate(prefix), model.generate(prefix[:1])
+    sampled = model.generate(prefix, temperature=1.0, generator=torch.Generator().manual_seed(0))
+    monkeypatch.setattr(ar_transformer, "_scripted", lambda name: getattr(ar_transformer, name))
+    assert torch.equal(model.generate(prefix), greedy[0]) and torch.equal(model.generate(prefix[:1]), greedy[1])
+    assert torch.equal(model.generate(prefix, temperature=1.0, generator=torch.Generator().manual_seed(0)), sampled)
+    assert scripted == "ScriptFunction" or not hasattr(torch.jit, "script")
+
+
 def test_generate_reused_cache_across_sizes_threads_and_train_mode():
     # A single environment's cache is reused across calls of one size on one thread: calls of other prefix
     # lengths and batch sizes in between, and other threads generating at the same time, leave it exact.

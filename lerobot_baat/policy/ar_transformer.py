@@ -18,11 +18,12 @@ Generation (`generate`) preallocates a key/value cache for all P + L tokens (`KV
 the prefix alone through the blocks (it never sees a slot token, so it needs no mask), then each step runs
 one slot token, BOS first, which sees every key so far (no mask either). Generation is L sequential steps
 of a few dozen tiny ops, so its cost is per-op overhead and weight reads, not arithmetic. In eval mode a step
-is `_step`: the blocks written out on the cache's views, built once (`KVCache.step_views`), a single
-environment's token a vector whose products are matrix-vector ones; the heads are applied as one matmul
-padded to (M, K_max) built once per call (`_padded_head`), oneDNN is off on the CPU (`without_onednn`), and
-nothing in the loop syncs with the host. In training mode (dropout active) a step runs the blocks' own
-forward. An optional `constraint` (a tokenizer's `decoding_constraint`, e.g. `FastDecodingConstraint`)
+is `_slot_step`: the blocks written out on the cache's views, built once (`KVCache.step_rows` ...), a single
+environment's token a vector whose products are matrix-vector ones; greedy decoding runs every slot in one
+function (`_greedy_slots`), both as TorchScript (`_scripted`: the same kernels without the interpreter between
+them); the heads are applied as one matmul padded to (M, K_max) built once per call (`_padded_head`), oneDNN
+is off on the CPU (`without_onednn`), and nothing in the loop syncs with the host. In training mode (dropout
+active) a step runs the blocks' own forward. An optional `constraint` (a tokenizer's `decoding_constraint`, e.g. `FastDecodingConstraint`)
 restricts the labels each slot may take (`allowed(slot)` -> M (B, K_m) bool masks or None), is told the
 labels picked (`update(labels)`), and ends generation early once `done`, filling the remaining slots with
 its `pad_label`.
@@ -30,7 +31,10 @@ its `pad_label`.
 
 from __future__ import annotations
 
+import functools
 import threading
+import warnings
+from typing import List, Optional  # TorchScript reads these, not PEP 604 unions
 
 import torch
 import torch.nn.functional as F
@@ -47,9 +51,9 @@ class KVCache:
     Layer i keeps one (max_len, B, 3 * d) buffer, token t in row t, laid out as the qkv projection emits it:
     a generation step writes its projection straight into its row, and attention reads (B, h, S, dh) views
     of the buffer, so that nothing is concatenated or copied per step. `length` counts the tokens already
-    written by every layer. `step_views` holds the views of each position from `first_step` on, where
-    tokens come one at a time, built once: building them at every step costs about as much as the step's
-    matrix products. A single environment's cache is reused across calls (`for_generation`), which spares
+    written by every layer. `step_rows` / `step_q` / `step_k` / `step_v` hold the views of each position from
+    `first_step` on, where tokens come one at a time, built once: building them at every step costs about as
+    much as the step's matrix products. A single environment's cache is reused across calls (`for_generation`), which spares
     building them per call too."""
 
     def __init__(self, n_layers: int, batch: int, n_heads: int, max_len: int, d_model: int, like: Tensor,
@@ -63,14 +67,20 @@ class KVCache:
             buf.view(max_len, batch, 3, n_heads, d_model // n_heads).permute(2, 1, 3, 0, 4).unbind(0)
             for buf in buffers
         ]
-        # Per layer and position t >= first_step (None before): (row t, (3 * d,) for a single environment,
-        # else (B, 3 * d); the query at t (B, h, 1, dh); the keys and the values up to t (B, h, t + 1, dh)).
-        self.step_views = []
+        # The views of each position t >= first_step where tokens come one at a time, flat over (layer, t):
+        # entry layer * steps + (t - first_step) (`steps` = max_len - first_step) is row t ((3 * d,) for a
+        # single environment, else (B, 3 * d)), the query at t (B, h, 1, dh) and the keys and the values up
+        # to t (B, h, t + 1, dh), in the lists `_slot_step` reads.
+        self.steps = max_len - first_step
+        self.step_rows, self.step_q, self.step_k, self.step_v = [], [], [], []
         for buf, (q, k, v) in zip(buffers, self.qkv, strict=True):
             rows = buf[:, 0] if batch == 1 else buf
-            views = [(rows[t], q.narrow(2, t, 1), k.narrow(2, 0, t + 1), v.narrow(2, 0, t + 1))
-                     for t in range(first_step, max_len)]
-            self.step_views.append([None] * first_step + views)
+            for t in range(first_step, max_len):
+                self.step_rows.append(rows[t])
+                self.step_q.append(q.narrow(2, t, 1))
+                self.step_k.append(k.narrow(2, 0, t + 1))
+                self.step_v.append(v.narrow(2, 0, t + 1))
+        self.first_step = first_step
 
     @classmethod
     def for_generation(cls, n_layers: int, batch: int, n_heads: int, max_len: int, d_model: int, like: Tensor,
@@ -117,12 +127,81 @@ def _linear(x: Tensor, weight: Tensor, bias: Tensor) -> Tensor:
     return F.linear(x, weight, bias)
 
 
-def _step_linear(x: Tensor, weight: Tensor, bias: Tensor, out: Tensor | None = None) -> Tensor:
+def _step_linear(x: Tensor, weight: Tensor, bias: Tensor, out: Optional[Tensor] = None) -> Tensor:
     """F.linear of a generation step's (B, d) rows, or addmv of one environment's (d,) vector (`_linear`),
     into `out` when given."""
     if x.dim() == 1:
+        if out is None:
+            return torch.addmv(bias, weight, x)
         return torch.addmv(bias, weight, x, out=out)
+    if out is None:
+        return torch.addmm(bias, x, weight.t())
     return torch.addmm(bias, x, weight.t(), out=out)
+
+
+# A generation step in eval mode, and the greedy loop over the slots, are plain functions of tensors and
+# lists (TorchScript's subset of Python, hence `typing`'s List / Optional): `_scripted` runs them as
+# TorchScript, which executes the same ATen kernels in the same order (the same numbers) without the
+# Python interpreter between them, about a third of a step's time at batch 1. TorchScript is deprecated in
+# favour of torch.compile, which on a CPU needs a C++ toolchain and compiles per shape at first use; where
+# a torch has no torch.jit.script the functions run as they are.
+def _slot_step(x: Tensor, weights: List[Tensor], eps: List[float], rows: List[Tensor], qs: List[Tensor],
+               ks: List[Tensor], vs: List[Tensor], at: int, stride: int) -> Tensor:
+    """One slot token x (B, d), or (d,) for a single environment, through the blocks at cache position
+    `first_step + at` -> the last block's output, same shape.
+
+    `TransformerBlock.forward` written out on the cache's views (`KVCache.step_rows` ...; layer i's at
+    index i * stride + at): the qkv product lands in the cache row, attention reads the cache in place,
+    every key so far (its own included), so no mask. `weights`: per block its 12 tensors in the order
+    read below (`_step_weights`), `eps`: per block its two LayerNorm eps. Same numbers as the blocks'
+    forward, to float rounding."""
+    d = x.shape[-1]
+    shape = [d]
+    heads = [d] if x.dim() == 1 else [x.shape[0], d]  # (B, h, 1, dh) -> (B, d): the heads in order
+    for layer in range(len(eps) // 2):
+        w, i = 12 * layer, layer * stride + at
+        _step_linear(torch.layer_norm(x, shape, weights[w], weights[w + 1], eps[2 * layer]), weights[w + 2],
+                     weights[w + 3], rows[i])
+        y = F.scaled_dot_product_attention(qs[i], ks[i], vs[i])
+        x = x + _step_linear(y.view(heads), weights[w + 4], weights[w + 5])
+        f = _step_linear(torch.layer_norm(x, shape, weights[w + 6], weights[w + 7], eps[2 * layer + 1]),
+                         weights[w + 8], weights[w + 9])
+        x = x + _step_linear(F.gelu(f), weights[w + 10], weights[w + 11])
+    return x
+
+
+def _greedy_slots(x: Tensor, weights: List[Tensor], eps: List[float], rows: List[Tensor], qs: List[Tensor],
+                  ks: List[Tensor], vs: List[Tensor], stride: int, ln_f: List[Tensor], ln_f_eps: float,
+                  head_weight: Tensor, head_bias: Tensor, table: Tensor, offsets: Tensor, slot_pos: Tensor,
+                  n_factors: int) -> Tensor:
+    """Greedy labels of every slot, from the BOS token x ((B, d) or (d,)): per slot `_slot_step`, the final
+    norm `ln_f` (weight, bias), the padded head (`_padded_head`), the argmax of each factor, and the next
+    slot's token, the sum of the chosen labels' embeddings (rows `offsets` + label of `table`) plus its
+    position `slot_pos` (L, d). -> (B, L, M) or (L, M)."""
+    n_slots, d = slot_pos.shape[0], x.shape[-1]
+    factors = [n_factors, -1] if x.dim() == 1 else [x.shape[0], n_factors, -1]
+    chosen_slots: List[Tensor] = []
+    for slot in range(n_slots):
+        h = torch.layer_norm(_slot_step(x, weights, eps, rows, qs, ks, vs, slot, stride), [d], ln_f[0], ln_f[1],
+                             ln_f_eps)
+        logits = _step_linear(h, head_weight, head_bias).view(factors)  # (B, M, K_max) or (M, K_max)
+        chosen = logits.argmax(-1)
+        chosen_slots.append(chosen)
+        if slot + 1 < n_slots:
+            x = torch.embedding(table, chosen + offsets).sum(-2).to(x.dtype) + slot_pos[slot + 1]
+    return torch.stack(chosen_slots, dim=-2)
+
+
+@functools.cache
+def _scripted(name: str):
+    """The TorchScript of `_slot_step` or `_greedy_slots` (module comment above), made at first use."""
+    fn = globals()[name]
+    script = getattr(torch.jit, "script", None)
+    if script is None:
+        return fn
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=DeprecationWarning)  # the comment above says why
+        return script(fn)
 
 
 class SelfAttention(nn.Module):
@@ -470,38 +549,15 @@ class FactorizedARTransformer(nn.Module):
             labels = self._generate(prefix, temperature, top_k, generator, constraint)
         return labels.clone()
 
-    def _step_weights(self) -> list[tuple]:
-        """Each block's parameters in the order `_step` reads them, looked up once per `generate` call."""
-        return [
-            (blk.ln1.weight, blk.ln1.bias, blk.ln1.eps, blk.attn.qkv.weight, blk.attn.qkv.bias,
-             blk.attn.proj.weight, blk.attn.proj.bias, blk.ln2.weight, blk.ln2.bias, blk.ln2.eps,
-             blk.ff_in.weight, blk.ff_in.bias, blk.ff_out.weight, blk.ff_out.bias)
-            for blk in self.blocks
-        ]
-
-    @staticmethod
-    def _step(x: Tensor, weights: list[tuple], cache: KVCache) -> Tensor:
-        """One slot token through the blocks in eval mode, at position cache.length: x (B, d), or (d,) for a
-        single environment -> the last block's output, same shape.
-
-        `TransformerBlock.forward` written out on the cache's views: per block it is a dozen ops, each of
-        which costs about as much as the dispatch around it, so none is spent on views, masks or copies
-        (the qkv product lands in the cache row, attention reads the cache in place). Same numbers as the
-        blocks' forward, to float rounding."""
-        pos = cache.length
-        *lead, d = x.shape  # ints: a view or norm shape given as a torch.Size costs as much as the op
-        shape = (d,)
-        for layer, (ln1_w, ln1_b, ln1_eps, qkv_w, qkv_b, proj_w, proj_b, ln2_w, ln2_b, ln2_eps, in_w, in_b,
-                    out_w, out_b) in enumerate(weights):
-            row, q, k, v = cache.step_views[layer][pos]
-            _step_linear(torch.layer_norm(x, shape, ln1_w, ln1_b, ln1_eps), qkv_w, qkv_b, out=row)
-            y = F.scaled_dot_product_attention(q, k, v)  # every key so far, its own included: no mask
-            # (B, h, 1, dh) -> (B, d): the heads in order
-            x = x + _step_linear(y.view(*lead, d), proj_w, proj_b)
-            f = _step_linear(torch.layer_norm(x, shape, ln2_w, ln2_b, ln2_eps), in_w, in_b)
-            x = x + _step_linear(F.gelu(f), out_w, out_b)
-        cache.advance(1)
-        return x
+    def _step_weights(self) -> tuple[list[Tensor], list[float]]:
+        """Each block's 12 tensors in the order `_slot_step` reads them, and its two LayerNorm eps."""
+        weights, eps = [], []
+        for blk in self.blocks:
+            weights += [blk.ln1.weight, blk.ln1.bias, blk.attn.qkv.weight, blk.attn.qkv.bias, blk.attn.proj.weight,
+                        blk.attn.proj.bias, blk.ln2.weight, blk.ln2.bias, blk.ff_in.weight, blk.ff_in.bias,
+                        blk.ff_out.weight, blk.ff_out.bias]
+            eps += [blk.ln1.eps, blk.ln2.eps]
+        return weights, eps
 
     def _prefill(self, prefix: Tensor, cache: KVCache) -> None:
         """Write the keys and values of the P prefix tokens (B, P, d) into the cache.
@@ -527,7 +583,7 @@ class FactorizedARTransformer(nn.Module):
         cache = KVCache.for_generation(self.n_layers, b, self.n_heads, p + n_slots, d, prefix, first_step=p)
         if p:
             self._prefill(prefix, cache)
-        slot_pos = self.slot_pos.to(prefix.dtype).unbind(0)  # L x (d,)
+        slot_pos = self.slot_pos.to(prefix.dtype)  # (L, d)
         # Slot tokens are (B, d) rows, or the (d,) vector of a single environment, whose products are then
         # matrix-vector ones (`_step_linear`). The first is BOS.
         x = self.bos.to(prefix.dtype) + slot_pos[0]
@@ -535,30 +591,32 @@ class FactorizedARTransformer(nn.Module):
         lead = x.shape[:-1]  # () or (B,)
         weight, bias = self._padded_head()  # (M * K_max, d), (M * K_max,)
         table, offsets = self.label_embedding.weight, self._label_offsets
+        steps = (*self._step_weights(), cache.step_rows, cache.step_q, cache.step_k, cache.step_v)
+        if not self.training and temperature == 0.0 and constraint is None:
+            return _scripted("_greedy_slots")(x, *steps, cache.steps, [self.ln_f.weight, self.ln_f.bias],
+                                              self.ln_f.eps, weight, bias, table, offsets,
+                                              slot_pos, n_factors).view(b, n_slots, n_factors)
         ln_f = (self.ln_f.normalized_shape, self.ln_f.weight, self.ln_f.bias, self.ln_f.eps)
-        weights = self._step_weights()
-        greedy = temperature == 0.0 and constraint is None
+        slot_step = _scripted("_slot_step")
         chosen_slots = []  # slot l: (B, M) or (M,)
         for slot in range(n_slots):
             # x: the token at position P + slot
             if self.training:  # dropout active: the blocks' own forward
                 h = self._run(x.reshape(b, 1, d), start=cache.length, prefix_len=p, cache=cache).view(x.shape)
             else:
-                h = torch.layer_norm(self._step(x, weights, cache), *ln_f)
+                h = torch.layer_norm(slot_step(x, *steps, slot, cache.steps), *ln_f)
+                cache.advance(1)
             logits = _step_linear(h, weight, bias).view(*lead, n_factors, -1)  # (B, M, K_max) or (M, K_max)
             logits = logits if logits.dtype == torch.float32 else logits.float()
-            if greedy:
-                chosen = logits.argmax(-1)
-            else:
-                allowed = constraint.allowed(slot) if constraint is not None else None
-                picked = self._pick(logits.view(b, n_factors, -1), temperature, top_k, generator, allowed)
-                chosen = picked.view(logits.shape[:-1])  # picked: (B, M)
-                if constraint is not None:
-                    constraint.update(picked)
-                    if constraint.done:  # every row has ended: the rest is padding
-                        pad = torch.full_like(chosen, constraint.pad_label)
-                        chosen_slots += [chosen] + [pad] * (n_slots - slot - 1)
-                        break
+            allowed = constraint.allowed(slot) if constraint is not None else None
+            picked = self._pick(logits.view(b, n_factors, -1), temperature, top_k, generator, allowed)
+            chosen = picked.view(logits.shape[:-1])  # picked: (B, M)
+            if constraint is not None:
+                constraint.update(picked)
+                if constraint.done:  # every row has ended: the rest is padding
+                    pad = torch.full_like(chosen, constraint.pad_label)
+                    chosen_slots += [chosen] + [pad] * (n_slots - slot - 1)
+                    break
             chosen_slots.append(chosen)
             if slot + 1 < n_slots:
                 emb = torch.embedding(table, chosen + offsets).sum(-2)  # (B, d) or (d,)

@@ -107,10 +107,12 @@ class FSQ(nn.Module):
         """Raise a ValueError naming the factor if any label is outside [0, K_m)."""
         if labels.dtype.is_floating_point:
             raise ValueError(f"FSQ labels must be an integer tensor, got dtype {labels.dtype}")
-        for m, k in enumerate(self.levels):
-            lab = labels[..., m]
-            if lab.numel() and (int(lab.min()) < 0 or int(lab.max()) >= k):
-                raise ValueError(
-                    f"FSQ label out of range for factor m={m}: expected values in [0, {k}), "
-                    f"got min={int(lab.min())} max={int(lab.max())}"
-                )
+        # One test over every factor (a control step's cost is per op); the message's loop runs on failure only.
+        if labels.numel() and bool(((labels < 0) | (labels >= self._levels.to(labels.device))).any()):
+            for m, k in enumerate(self.levels):
+                lab = labels[..., m]
+                if int(lab.min()) < 0 or int(lab.max()) >= k:
+                    raise ValueError(
+                        f"FSQ label out of range for factor m={m}: expected values in [0, {k}), "
+                        f"got min={int(lab.min())} max={int(lab.max())}"
+                    )
