@@ -2,7 +2,10 @@
 
 Measures, per policy and device (CPU, and CUDA when present), with random weights at batch size 1:
 - per fresh chunk: `predict_action_chunk` (for BAAT split into AR decoding and decoder sampling),
-- amortised per step: `select_action` over many steps (a chunk every `n_action_steps`).
+- amortised per step: `select_action` over many steps (a chunk every `n_action_steps`);
+- the cost of a decision against ACT of the same width: the BAAT cpu preset's and that ACT's fresh chunks timed
+  in turn, `--repeats` rounds (`interleaved`), as the median of each round's ratio, which a machine whose
+  speed drifts between the rows above (other jobs, other tenants of a host) leaves steadier.
 Observation/action sizes default to MetaWorld-state: observation.state (4), observation.environment_state
 (39), action (4). Writes a markdown table to stdout and --out.
 
@@ -20,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from lerobot_baat.benchmark.latency import timed
+from lerobot_baat.benchmark.latency import interleaved, timed
 
 logger = logging.getLogger("benchmark_inference")
 
@@ -55,7 +58,7 @@ def make_policies(args, device: str):
     out = []
     cpu_tokenizer = tokenizer_config_from_yaml(Path(__file__).resolve().parents[1] / "configs" / "tokenizer_cpu.yaml")
     baat_cpu = BAATConfig(tokenizer=cpu_tokenizer, dim_model=128, n_layers=2, n_heads=4, dim_feedforward=512, dropout=0.0, **common)
-    out.append(("BAAT cpu preset (AR 2x128, configs/tokenizer_cpu.yaml)", BAATPolicy(baat_cpu, dataset_stats=ds_stats), 16))
+    out.append((BAAT_ROW, BAATPolicy(baat_cpu, dataset_stats=ds_stats), 16))
     out.append(("BAAT paper size (AR 4x512, tokenizer 4+4x512)", BAATPolicy(BAATConfig(**common), dataset_stats=ds_stats), 16))
     out.append(("ACT default (4+1x512, chunk 100, exec 100)", ACTPolicy(ACTConfig(pretrained_backbone_weights=None, **common)), 100))
     out.append((
@@ -64,7 +67,7 @@ def make_policies(args, device: str):
         16,
     ))
     out.append((  # the ACT of scripts/compare_metaworld.py
-        "ACT width 128 (2+1 layers), chunk 20, exec 16",
+        ACT_ROW,
         ACTPolicy(ACTConfig(
             chunk_size=20, n_action_steps=16, dim_model=128, n_heads=4, dim_feedforward=512, n_encoder_layers=2,
             n_decoder_layers=1, n_vae_encoder_layers=2, pretrained_backbone_weights=None, **common,
@@ -93,6 +96,25 @@ def obs(args, device, g):
         "observation.environment_state": torch.randn(1, args.env_dim, generator=g).to(device),
         "task": ["reach the target"],
     }
+
+
+BAAT_ROW = "BAAT cpu preset (AR 2x128, configs/tokenizer_cpu.yaml)"
+ACT_ROW = "ACT width 128 (2+1 layers), chunk 20, exec 16"
+
+
+@torch.no_grad()
+def decision_cost(policies, args, device) -> dict:
+    """`interleaved` fresh chunks of ACT width 128 and the BAAT cpu preset (their names as keys)."""
+    by_name = {name: policy.eval() for name, policy, _ in policies}
+    o = obs(args, device, torch.Generator().manual_seed(0))
+
+    def chunk(policy):
+        def fn():
+            policy.reset()
+            policy.predict_action_chunk(o)
+        return fn
+
+    return interleaved({name: chunk(by_name[name]) for name in (ACT_ROW, BAAT_ROW)}, args.repeats, device)
 
 
 @torch.no_grad()
@@ -148,11 +170,13 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-    rows = []
+    rows, paired = [], []
     for device in devices:
-        for name, policy, n_exec in make_policies(args, device):
+        policies = make_policies(args, device)
+        for name, policy, n_exec in policies:
             rows.append({"device": device, **bench_one(name, policy, n_exec, args, device)})
-            del policy
+        paired.append((device, decision_cost(policies, args, device)))
+        del policies
     lines = [
         f"### Inference latency, batch 1 (obs state {args.state_dim} + env {args.env_dim}, action {args.action_dim})",
         "",
@@ -168,6 +192,10 @@ def main() -> None:
         lines.append(
             f"| {r['device']} | {r['policy']} | {r['params_m']:.1f} | {r['chunk_ms']:.1f} | {ar} | {dec} | {r['amortised_ms']:.2f} |"
         )
+    for device, r in paired:
+        lines += ["", f"Cost of a decision ({device}, fresh chunks timed in turn, {args.repeats} rounds): BAAT cpu preset "
+                  f"{r[BAAT_ROW]:.1f} ms, ACT width 128 {r[ACT_ROW]:.1f} ms, per-round ratio (median) "
+                  f"**{r[f'{BAAT_ROW}/{ACT_ROW}']:.2f}x**"]
     table = "\n".join(lines) + "\n"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(table)

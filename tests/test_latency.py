@@ -55,6 +55,27 @@ def test_a_fresh_chunk_follows_a_reset_and_steps_replan_every_n_action_steps():
         latency.measure(policy, pre, post, [{}], repeats=0, clock=clock)
 
 
+def test_interleaved_pairs_each_round():
+    # Each round's ratio, not the ratio of the medians: rounds (act, baat) of (1, 3), (2, 4), (3, 9) ms have
+    # ratios 3, 2, 3 (median 3), while the medians are 2 and 4 (ratio 2).
+    clock = FakeClock()
+
+    def calls(times_ms):
+        times = iter([times_ms[0], *times_ms])  # the warm-up round first
+
+        def fn():
+            clock.t += next(times) / 1000
+        return fn
+
+    out = latency.interleaved({"act": calls([1, 2, 3]), "baat": calls([3, 4, 9])}, repeats=3, clock=clock)
+    assert out["baat/act"] == pytest.approx(3.0)
+    assert out["act"] == pytest.approx(2.0) and out["baat"] == pytest.approx(4.0)
+    with pytest.raises(ValueError, match="fns: expected at least two calls"):
+        latency.interleaved({"act": calls([1])}, repeats=1, clock=clock)
+    with pytest.raises(ValueError, match="repeats: expected an integer >= 1, got 0"):
+        latency.interleaved({"a": calls([1]), "b": calls([1])}, repeats=0, clock=clock)
+
+
 def saved_checkpoint(dataset, folder, policy_type: str, **fields):
     """A freshly built LeRobot policy of ``policy_type`` with its processors, saved as a pretrained_model folder."""
     from lerobot.datasets import LeRobotDatasetMetadata

@@ -58,6 +58,27 @@ def timed(fn: Callable[[], object], device: str | torch.device = "cpu",
     return (clock() - t0) * 1000
 
 
+def interleaved(fns: dict[str, Callable[[], object]], repeats: int, device: str | torch.device = "cpu",
+                clock: Callable[[], float] = time.perf_counter) -> dict:
+    """Time the calls of ``fns`` in turn, ``repeats`` rounds of one call each after a warm-up round ->
+    {name: median ms} and, for each name after the first, ``"<name>/<first>"``: the median over rounds of its
+    time divided by the first's in the same round. A machine whose speed drifts (other jobs, other tenants of
+    a host) slows both calls of a round alike, so the paired ratio is steadier than a ratio of medians taken
+    at different times."""
+    if repeats < 1:
+        raise ValueError(f"repeats: expected an integer >= 1, got {repeats}")
+    if len(fns) < 2:
+        raise ValueError(f"fns: expected at least two calls to interleave, got {sorted(fns)}")
+    for fn in fns.values():
+        fn()
+    rounds = [{name: timed(fn, device, clock) for name, fn in fns.items()} for _ in range(repeats)]
+    first, *others = fns
+    out = {name: statistics.median(r[name] for r in rounds) for name in fns}
+    for name in others:
+        out[f"{name}/{first}"] = statistics.median(r[name] / r[first] for r in rounds)
+    return out
+
+
 @torch.no_grad()
 def measure(policy, preprocessor: Callable, postprocessor: Callable, frames: list[dict], repeats: int,
             clock: Callable[[], float] = time.perf_counter) -> dict:

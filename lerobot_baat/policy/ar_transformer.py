@@ -177,7 +177,8 @@ def _greedy_slots(x: Tensor, weights: List[Tensor], eps: List[float], rows: List
     """Greedy labels of every slot, from the BOS token x ((B, d) or (d,)): per slot `_slot_step`, the final
     norm `ln_f` (weight, bias), the padded head (`_padded_head`), the argmax of each factor, and the next
     slot's token, the sum of the chosen labels' embeddings (rows `offsets` + label of `table`) plus its
-    position `slot_pos` (L, d). -> (B, L, M) or (L, M)."""
+    position `slot_pos` (L, d). -> (B, L, M) or (L, M). The same labels as `generate`'s step-by-step
+    loop, to the float rounding of a sum of M rows."""
     n_slots, d = slot_pos.shape[0], x.shape[-1]
     factors = [n_factors, -1] if x.dim() == 1 else [x.shape[0], n_factors, -1]
     chosen_slots: List[Tensor] = []
@@ -188,7 +189,9 @@ def _greedy_slots(x: Tensor, weights: List[Tensor], eps: List[float], rows: List
         chosen = logits.argmax(-1)
         chosen_slots.append(chosen)
         if slot + 1 < n_slots:
-            x = torch.embedding(table, chosen + offsets).sum(-2).to(x.dtype) + slot_pos[slot + 1]
+            # The sum of the M chosen rows as one bag per row (B bags, or one): one op where lookup + sum are two.
+            emb = F.embedding_bag((chosen + offsets).view(-1, n_factors), table, mode="sum")  # (B, d) or (1, d)
+            x = emb.view(x.shape).to(x.dtype) + slot_pos[slot + 1]
     return torch.stack(chosen_slots, dim=-2)
 
 
