@@ -217,6 +217,39 @@ def test_baat_runs_its_preset_and_the_schedule_rows_name_what_they_evaluate(comp
     assert not any((tmp_path / x).exists() for x in "abcde")
 
 
+def test_chunk_control_and_sampled_rows_change_only_their_own_flags(compare, demos, tmp_path):
+    """mlp_bc_chunk is mlp_bc's recipe (its lr, --lr-mlp-bc included, and warm-up; no lr flag of its own) with only
+    the chunk flags added; baat_sampled evaluates baat's checkpoint with only the decoding flags added."""
+    out = tmp_path / "dry"
+    assert compare.main(args_for(demos, out, "--dry-run", "--lr-mlp-bc", "0.005",
+                                 "--methods", "baat,baat_sampled,mlp_bc,mlp_bc_chunk")) == 0
+    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+
+    def row(tool, method, key):
+        return next(c for c in cmds if c[0].endswith(tool) and f"/runs/{method}/seed1000/{key}" in " ".join(c))
+
+    chunk, floor = row("lerobot-train", "mlp_bc_chunk", "train"), row("lerobot-train", "mlp_bc", "train")
+    runs = out.resolve() / "runs"
+    assert set(chunk) - set(floor) == {"--policy.chunk_size=20", "--policy.n_action_steps=1",
+                                       f"--output_dir={runs}/mlp_bc_chunk/seed1000/train", "--job_name=mlp_bc_chunk_s1000"}
+    assert {"--policy.optimizer_lr=0.005", "--policy.scheduler_warmup_steps=3"} <= set(chunk)
+    sampled, greedy = row("lerobot-eval", "baat_sampled", "eval"), row("lerobot-eval", "baat", "eval")
+    assert set(sampled) - set(greedy) == {"--policy.decoding=sample", "--policy.temperature=1.0",
+                                          f"--output_dir={runs}/baat_sampled/seed1000/eval"}
+    assert "--lr-mlp-bc-chunk" not in compare.build_parser().format_help()
+
+
+def test_recipe_of_must_name_a_lerobot_row_with_its_own_recipe(compare):
+    from lerobot_baat.benchmark.compare.settings import Method, _by_name
+
+    floor = Method("mlp_bc", "lerobot", policy={"type": "mlp_bc"})
+    with pytest.raises(ValueError, match="Method x.recipe_of: expected a \"lerobot\" row with its own recipe declared "
+                                         "before it, got 'act'"):
+        _by_name((floor, Method("x", "lerobot", policy={"type": "mlp_bc"}, recipe_of="act")))
+    with pytest.raises(ValueError, match="Method y.recipe_of: expected it on a \"lerobot\" row only"):
+        Method("y", "schedule", base="mlp_bc", recipe_of="mlp_bc")
+
+
 def test_removed_methods_are_refused(compare, demos, tmp_path):
     """The rows of experiments that measured no gain are gone (CHANGELOG.md has their numbers)."""
     for method in ("baat_hlgauss", "baat_ema", "baat_actloss", "baat_deep", "baat_nested", "baat_beta1",

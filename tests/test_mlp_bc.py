@@ -1,4 +1,5 @@
-"""The `mlp_bc` floor inside LeRobot's factories: registration, training to overfit, save/load, bad input."""
+"""The `mlp_bc` floor inside LeRobot's factories: registration, training to overfit, save/load, bad input, and its
+chunking control (chunk_size H > 1: the loss over the chunk, the action queue)."""
 
 import pytest
 import torch
@@ -121,6 +122,9 @@ def test_save_load_gives_equal_actions(tiny_dataset, tmp_path):
         ({"hidden_dims": ()}, "hidden_dims"),
         ({"dropout": 1.0}, "dropout"),
         ({"n_obs_steps": 2}, "n_obs_steps"),
+        ({"chunk_size": 0}, "chunk_size: expected an integer >= 1, got 0"),
+        ({"chunk_size": 2, "n_action_steps": 3}, r"n_action_steps: expected an integer in \[1, chunk_size=2\], got 3"),
+        ({"n_action_steps": 0}, r"n_action_steps: expected an integer in \[1, chunk_size=1\], got 0"),
     ],
 )
 def test_bad_config_values_name_the_field(overrides, field):
@@ -138,3 +142,96 @@ def test_needs_a_state_input():
     )
     with pytest.raises(ValueError, match="STATE or ENV"):
         MLPBCPolicy(cfg)
+
+
+def chunk_policy(chunk_size: int, n_action_steps: int = 1, loss: str = "l1") -> MLPBCPolicy:
+    """A policy built from features alone (no dataset): inputs are already "normalized"."""
+    from lerobot.configs import FeatureType, PolicyFeature
+
+    torch.manual_seed(0)
+    cfg = MLPBCConfig(
+        device="cpu", chunk_size=chunk_size, n_action_steps=n_action_steps, loss=loss, hidden_dims=(16,),
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (STATE_DIM,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))},
+    )
+    return MLPBCPolicy(cfg)
+
+
+@pytest.mark.parametrize("loss", ["l1", "mse"])
+def test_chunk_loss_covers_every_kept_step_of_the_chunk(loss):
+    """Target = prediction + an offset c[b, h] on every dim of step h: the loss is the mean of |c| (or c^2) over the
+    (sample, step) pairs action_is_pad keeps, so a dropped mask (the padded steps' huge offsets count), a loss on the
+    first step only, or a per-sample mean that ignores the mask each give another value."""
+    h = 4
+    policy = chunk_policy(h, loss=loss)
+    batch = {"observation.state": torch.randn(3, STATE_DIM)}
+    pred = policy.predict_chunk(batch).detach()  # (B, H, A)
+    c = torch.tensor([[0.1, 0.2, 0.3, 0.4], [0.5, 0.6, 9.0, 9.0], [0.7, 9.0, 9.0, 9.0]])  # 9: padded steps
+    pad = torch.tensor([[False] * 4, [False, False, True, True], [False, True, True, True]])
+    batch.update({"action": pred + c[..., None], "action_is_pad": pad})
+    kept = c[~pad] if loss == "l1" else c[~pad] ** 2
+    mean, _ = policy.forward(batch)
+    torch.testing.assert_close(mean, kept.mean())
+    per_sample, _ = policy.forward(batch, reduction="none")
+    f = (lambda x: x) if loss == "l1" else (lambda x: x**2)
+    torch.testing.assert_close(per_sample, torch.stack([f(c[0]).mean(), f(c[1, :2]).mean(), f(c[2, :1]).mean()]))
+    # Gradients reach every kept step's outputs and none of the padded ones.
+    policy.zero_grad()
+    policy.forward(batch)[0].backward()
+    last = policy.model.net[-1].bias.grad.reshape(h, ACTION_DIM)
+    assert (last.abs().sum(-1) > 0).all()  # step 3 is kept in sample 0
+    with pytest.raises(ValueError, match=r"batch\['action'\]: expected shape \(B, chunk_size=4, A=4\)"):
+        policy.forward({**batch, "action": batch["action"][:, :1]})
+
+
+def test_queue_executes_n_action_steps_then_replans_from_the_current_observation():
+    """chunk 5, 2 executed: calls 1-2 return steps 0-1 of the chunk predicted at call 1, call 3 predicts again from
+    its own observation; reset() drops what is left in the queue."""
+    policy = chunk_policy(5, n_action_steps=2)
+    obs = [{"observation.state": torch.randn(2, STATE_DIM)} for _ in range(5)]
+    chunks = [policy.predict_action_chunk(o) for o in obs]
+    assert chunks[0].shape == (2, 5, ACTION_DIM)
+    policy.reset()
+    got = [policy.select_action(o) for o in obs]
+    expected = [chunks[0][:, 0], chunks[0][:, 1], chunks[2][:, 0], chunks[2][:, 1], chunks[4][:, 0]]
+    for g, e in zip(got, expected, strict=True):
+        torch.testing.assert_close(g, e)
+    policy.reset()  # a new episode starts with a fresh chunk, not the leftover chunks[4][:, 1]
+    torch.testing.assert_close(policy.select_action(obs[1]), chunks[1][:, 0])
+
+
+def test_chunk_size_1_is_the_one_step_floor():
+    """The defaults keep the one-step floor: one delta index, an output layer of A units (so checkpoints saved before
+    chunking load), a prediction at every step, and the loss on the current action masked by its pad flag."""
+    policy = chunk_policy(1, loss="mse")
+    assert policy.config.action_delta_indices == [0] and policy.model.net[-1].out_features == ACTION_DIM
+    obs = [{"observation.state": torch.randn(3, STATE_DIM)} for _ in range(3)]
+    for o in obs:
+        torch.testing.assert_close(policy.select_action(o), policy.model(o["observation.state"]))
+    batch = {**obs[0], "action": torch.randn(3, 1, ACTION_DIM), "action_is_pad": torch.tensor([[False], [True], [False]])}
+    per_sample = (policy.model(obs[0]["observation.state"]) - batch["action"][:, 0]).pow(2).mean(-1)
+    torch.testing.assert_close(policy.forward(batch)[0], per_sample[[0, 2]].mean())
+
+
+def test_chunk_model_save_load_round_trip(tiny_dataset, tmp_path):
+    """A chunk model trained a few steps through LeRobot's factories: the dataset gives it H actions per frame, and
+    the loaded checkpoint keeps chunk_size / n_action_steps and predicts the same chunk and the same queue."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    policy, pre, post, ds = build(tiny_dataset, chunk_size=5, n_action_steps=2, loss="l1", hidden_dims=(32,))
+    assert ds[0]["action"].shape == (5, ACTION_DIM) and ds[0]["action_is_pad"].shape == (5,)
+    train(policy, pre, ds, steps=5, batch_size=16)
+    policy.save_pretrained(tmp_path)
+    pre.save_pretrained(tmp_path)
+    post.save_pretrained(tmp_path)
+    loaded = MLPBCPolicy.from_pretrained(tmp_path)
+    assert (loaded.config.chunk_size, loaded.config.n_action_steps, loaded.config.loss) == (5, 2, "l1")
+    pre2, _ = make_pre_post_processors(loaded.config, pretrained_path=str(tmp_path))
+    obs = obs_batch(4, seed=2)
+    expected = policy.predict_action_chunk(pre(dict(obs)))
+    torch.testing.assert_close(loaded.predict_action_chunk(pre2(dict(obs))), expected)
+    assert expected.shape == (4, 5, ACTION_DIM)
+    policy.reset()
+    loaded.reset()
+    for _ in range(3):
+        torch.testing.assert_close(loaded.select_action(pre2(dict(obs))), policy.select_action(pre(dict(obs))))

@@ -1,8 +1,10 @@
 """MLPBCConfig: the ``mlp_bc`` policy type (``--policy.type=mlp_bc``).
 
-A single-step behaviour-cloning floor: an MLP maps the current low-dimensional observation
-(``observation.state`` and ``observation.environment_state``, concatenated) to the current action. No
-action chunking, no observation history, no language, no cameras (camera inputs are ignored).
+A behaviour-cloning floor: an MLP maps the current low-dimensional observation (``observation.state`` and
+``observation.environment_state``, concatenated) to the current action, or with ``chunk_size`` H > 1 to the
+next H actions (the chunking control: the same network and loss as the one-step floor, the output H times
+wider, executed ``n_action_steps`` at a time as LeRobot's ACT executes its chunks). No observation history,
+no language, no cameras (camera inputs are ignored).
 
 Defaults are sized for short CPU runs (a few thousand steps): 3 x 256 GELU layers, MSE on MIN_MAX
 normalized actions, AdamW at 1e-3 with a short linear warm-up and cosine annealing to 0 over the
@@ -30,8 +32,13 @@ class MLPBCConfig(PreTrainedConfig):
     activation: str = "gelu"
     # Dropout after each hidden activation; 0 = none.
     dropout: float = 0.0
-    # Regression loss on the normalized action: "mse" or "l1".
+    # Regression loss on the normalized action: "mse" or "l1" (over every step of the chunk that
+    # action_is_pad keeps).
     loss: str = "mse"
+    # Actions predicted per observation (H): 1 = the one-step floor; H > 1 predicts the next H actions at once.
+    chunk_size: int = 1
+    # Actions of each predicted chunk executed before predicting again (1 <= n_action_steps <= chunk_size).
+    n_action_steps: int = 1
 
     # STATE/ENV standardized; ACTION min-max scaled to [-1, 1] (MetaWorld actions are bounded).
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -68,6 +75,11 @@ class MLPBCConfig(PreTrainedConfig):
             raise ValueError(f"optimizer_lr: expected a value > 0, got {self.optimizer_lr}")
         if self.scheduler_warmup_steps < 0:
             raise ValueError(f"scheduler_warmup_steps: expected an integer >= 0, got {self.scheduler_warmup_steps}")
+        if self.chunk_size < 1:
+            raise ValueError(f"chunk_size: expected an integer >= 1, got {self.chunk_size}")
+        if not 1 <= self.n_action_steps <= self.chunk_size:
+            raise ValueError(f"n_action_steps: expected an integer in [1, chunk_size={self.chunk_size}], "
+                             f"got {self.n_action_steps}")
         if self.n_obs_steps != 1:
             raise ValueError(f"n_obs_steps: expected 1 (single-step observations), got {self.n_obs_steps}")
 
@@ -78,7 +90,7 @@ class MLPBCConfig(PreTrainedConfig):
 
     @property
     def action_delta_indices(self) -> list[int]:
-        return [0]
+        return list(range(self.chunk_size))
 
     @property
     def reward_delta_indices(self) -> None:

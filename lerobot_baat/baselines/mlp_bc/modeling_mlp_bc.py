@@ -1,14 +1,17 @@
-"""MLPBCPolicy: single-step MLP behaviour cloning (``--policy.type=mlp_bc``).
+"""MLPBCPolicy: MLP behaviour cloning of one action or a chunk of actions (``--policy.type=mlp_bc``).
 
 ``MLP`` is the network (tensors in, tensors out); ``MLPBCPolicy`` adapts it to LeRobot batches:
 inputs are the config's STATE/ENV features concatenated (already normalized by the preprocessor),
-the target is ``batch["action"]`` at delta index 0.
+the target is ``batch["action"]`` at delta indices ``0 .. chunk_size - 1`` (B, H, A), its steps past an
+episode's end masked by ``action_is_pad``. ``select_action`` executes ``n_action_steps`` of each chunk from
+a queue, then predicts again, as LeRobot's ACT does (chunk_size = 1: a prediction at every step).
 
 No ``from __future__ import annotations``: LeRobot checks ``issubclass(cfg_cls, <config annotation of
 __init__>)``, so the annotation must be the class itself, not a string.
 """
 
 import logging
+from collections import deque
 
 import torch
 import torch.nn.functional as F
@@ -56,13 +59,17 @@ class MLPBCPolicy(PreTrainedPolicy):
             logger.warning("mlp_bc uses only STATE/ENV inputs %s; ignoring %s", self.input_keys, ignored)
         in_dim = sum(int(config.input_features[k].shape[0]) for k in self.input_keys)
         self.action_dim = int(config.action_feature.shape[0])
-        self.model = MLP(in_dim, self.action_dim, config.hidden_dims, config.activation, config.dropout)
+        # One output per (step, action dim); chunk_size = 1 keeps the one-step floor's layer (and checkpoints).
+        self.model = MLP(in_dim, config.chunk_size * self.action_dim, config.hidden_dims, config.activation,
+                         config.dropout)
+        self.reset()
 
     def get_optim_params(self) -> dict:
         return self.parameters()
 
     def reset(self) -> None:
-        """Stateless: nothing to clear between episodes."""
+        """Start of an episode: drop the actions left in the queue."""
+        self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
 
     def _inputs(self, batch: dict[str, Tensor]) -> Tensor:
         parts = []
@@ -76,33 +83,48 @@ class MLPBCPolicy(PreTrainedPolicy):
         return torch.cat(parts, dim=-1)  # (B, sum D_k)
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """Regression loss over every step of the chunk that ``action_is_pad`` keeps: "mean" gives the mean over
+        the kept (sample, step) pairs, "none" (B,) each sample's mean over its kept steps (0 for a sample
+        with none)."""
+        if reduction not in ("mean", "none"):
+            raise ValueError(f"reduction: expected 'mean' or 'none', got {reduction!r}")
+        h = self.config.chunk_size
         target = batch[ACTION]
-        if target.dim() == 3:
-            target = target[:, 0]  # (B, 1, A) -> (B, A)
-        pred = self.model(self._inputs(batch))  # (B, A)
+        if target.dim() == 2:
+            target = target[:, None]  # (B, A) -> (B, 1, A)
+        if tuple(target.shape[1:]) != (h, self.action_dim):
+            raise ValueError(f"batch['action']: expected shape (B, chunk_size={h}, A={self.action_dim}) "
+                             f"(action_delta_indices), got {tuple(target.shape)}")
+        pred = self.predict_chunk(batch)  # (B, H, A)
         if self.config.loss == "mse":
             per_dim = F.mse_loss(pred, target, reduction="none")
         else:
             per_dim = F.l1_loss(pred, target, reduction="none")
-        per_sample = per_dim.mean(dim=-1)  # (B,)
+        per_step = per_dim.mean(dim=-1)  # (B, H)
         pad = batch.get(f"{ACTION}_is_pad")
-        if pad is not None:
-            valid = (~pad.reshape(pad.shape[0], -1)[:, 0]).float()  # (B,)
-            per_sample = per_sample * valid
-        else:
-            valid = torch.ones_like(per_sample)
+        valid = torch.ones_like(per_step) if pad is None else (~pad.reshape(per_step.shape)).float()  # (B, H)
         if reduction == "none":
+            per_sample = (per_step * valid).sum(dim=1) / valid.sum(dim=1).clamp(min=1.0)  # (B,)
             return per_sample, {"loss": per_sample.detach().mean().item()}
-        if reduction != "mean":
-            raise ValueError(f"reduction: expected 'mean' or 'none', got {reduction!r}")
-        loss = per_sample.sum() / valid.sum().clamp(min=1.0)
+        loss = (per_step * valid).sum() / valid.sum().clamp(min=1.0)
         return loss, {"loss": loss.item()}
+
+    def predict_chunk(self, batch: dict[str, Tensor]) -> Tensor:
+        """Normalized observations -> (B, H, A) normalized actions, with gradients (training and inference)."""
+        out = self.model(self._inputs(batch))  # (B, H * A)
+        return out.reshape(out.shape[0], self.config.chunk_size, self.action_dim)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """Observation batch -> (B, H, A) actions; stateless (the async server may call it directly)."""
         self.eval()
-        return self.model(self._inputs(batch)).unsqueeze(1)  # (B, 1, A)
+        return self.predict_chunk(batch)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        return self.predict_action_chunk(batch)[:, 0]  # (B, A)
+        """The next action (B, A): the first ``n_action_steps`` of a chunk are queued and executed one per call,
+        then a new chunk is predicted from that call's observation."""
+        if not self._action_queue:
+            chunk = self.predict_action_chunk(batch)[:, : self.config.n_action_steps]  # (B, n, A)
+            self._action_queue.extend(chunk.transpose(0, 1))  # n x (B, A)
+        return self._action_queue.popleft()

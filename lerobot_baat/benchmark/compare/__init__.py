@@ -29,12 +29,16 @@ method and training seed the script runs LeRobot's own command-line tools as sub
   (~2.6M parameters; LeRobot's default is 252M), 2 observation steps, horizon 16, 8 executed steps,
   DDIM with 10 inference steps.
 * ``mlp_bc``: ``lerobot-train --policy.type=mlp_bc`` (3 x 256 GELU MLP, single step; ~0.14M parameters).
+  ``mlp_bc_chunk`` (opt-in): the same network, loss and recipe (``mlp_bc``'s lr and warm-up: ``Method.recipe_of``)
+  predicting 20 actions per observation (``--policy.chunk_size=20``, BAAT's horizon) and executing the first at
+  every step (``--policy.n_action_steps=1``): the chunking control, without tokens.
 * schedule rows, named by what they evaluate: ``baat``'s / ``act``'s own checkpoint of the same seed evaluated
   again with other lerobot-eval flags, no training of their own (the schedule is read by ``select_action`` only),
   run right after their base in its job, and refused without their base in ``--methods``: ``baat_exec16`` (the
   paper's 16 of 20), ``baat_exec8`` / ``act_exec8`` (``--policy.n_action_steps=8``), ``baat_exec1`` (every step:
   each chunk decoded from the action just executed), ``act_te`` (every step with ACT's temporal ensembling,
-  ``--policy.temporal_ensemble_coeff=0.01``) and, opt-in, ``act_exec1`` (every step without it). A schedule row
+  ``--policy.temporal_ensemble_coeff=0.01``) and, opt-in, ``act_exec1`` (every step without it), ``baat_sampled`` /
+  ``baat_sampled_t0p5`` (``--policy.decoding=sample`` at temperature 1.0 / 0.5 instead of greedy). A schedule row
   that would evaluate its base's own schedule (``baat_exec1`` on the MetaWorld ``cpu`` preset, ``baat_exec16`` on
   the others) is left out of the default ``--methods`` and refused when named.
 * ``baat_bin`` (opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin

@@ -31,8 +31,8 @@ class Method:
     # "baat": a tokenizer stage, then BAAT's AR policy on that tokenizer (lerobot-train on the embodiment's BAAT
     # policy preset, configs/baat_<embodiment>_<preset>.yaml, as it is); "lerobot": a LeRobot policy trained by
     # lerobot-train with `policy`'s flags; "schedule": `base`'s checkpoint of the same seed evaluated again with
-    # `policy`'s flags (how many of a chunk's actions run before replanning and ACT's temporal ensembling are
-    # read by select_action only, so a training run of its own would repeat the base's).
+    # `policy`'s flags (how many of a chunk's actions run before replanning, ACT's temporal ensembling and BAAT's
+    # decoding are read at inference only, so a training run of its own would repeat the base's).
     pipeline: str
     # "baat" rows: the tokenizer's kind. "baat" is trained from the embodiment's BAAT tokenizer preset with
     # `tokenizer`'s overrides; another trained kind ("oat") from its own preset (Embodiment.tokenizer_config(kind=));
@@ -46,6 +46,9 @@ class Method:
     policy: dict[str, object] = field(default_factory=dict)
     base: str | None = None  # "schedule" rows: the method whose checkpoint it evaluates (in --methods too)
     plugin: str | None = None  # the package that registers its policy type, for when lerobot_baat does not
+    # A "lerobot" row that is another row's recipe with other policy flags: the method whose learning rate and
+    # warm-up it takes (None: its own, with a --lr-<method> flag).
+    recipe_of: str | None = None
     default: bool = True  # in --methods when the flag is not given (False: opt-in)
     alias: str | None = None  # another name --methods takes for it
     ablation: bool = False  # a row of the paper's Tables V-VIII (lerobot_baat.benchmark.ablations): opt-in
@@ -59,6 +62,9 @@ class Method:
         if (self.pipeline == "schedule") != (self.base is not None):
             raise ValueError(f"Method {self.name}.base: expected a base method exactly for a schedule row, got "
                              f"{self.base!r} for pipeline {self.pipeline!r}")
+        if self.recipe_of is not None and self.pipeline != "lerobot":
+            raise ValueError(f"Method {self.name}.recipe_of: expected it on a \"lerobot\" row only, got it on a "
+                             f"{self.pipeline!r} row")
         if self.tokenizer and (self.pipeline, self.tokenizer_type) != ("baat", "baat"):
             raise ValueError(f"Method {self.name}.tokenizer: expected no overrides for a row without a BAAT "
                              f"tokenizer preset, got {self.tokenizer}")
@@ -97,6 +103,10 @@ _REGISTRY = (
     }, cost=5),
     # The floor: a plain 3 x 256 MLP behaviour cloning, single step.
     Method("mlp_bc", "lerobot", policy={"type": "mlp_bc"}, plugin="lerobot_baat.baselines.mlp_bc"),
+    # The chunking control (opt-in): the floor's network, loss and recipe predicting BAAT's horizon of 20 actions
+    # from each observation and executing the first at every step, as baat's MetaWorld cpu preset replans.
+    Method("mlp_bc_chunk", "lerobot", policy={"type": "mlp_bc", "chunk_size": 20, "n_action_steps": 1},
+           plugin="lerobot_baat.baselines.mlp_bc", recipe_of="mlp_bc", default=False),
     # Schedule rows, named by what they evaluate: exec<N> executes N of a chunk's actions before replanning
     # (16: the paper's schedule; 1: every step, each chunk decoded from the action just executed); te: every step
     # with ACT's temporal ensembling (coefficient 0.01, the value LeRobot's ACTConfig notes ACT used). One that
@@ -108,6 +118,11 @@ _REGISTRY = (
     Method("act_exec8", "schedule", base="act", policy={"n_action_steps": 8}),
     Method("act_exec1", "schedule", base="act", policy={"n_action_steps": 1}, default=False),
     Method("act_te", "schedule", base="act", policy={"n_action_steps": 1, "temporal_ensemble_coeff": 0.01}),
+    # baat's checkpoint decoding each factor by sampling from its softmax instead of the argmax (opt-in): at
+    # temperature 1 (the trained distribution) and 0.5, paired with baat on the same episodes.
+    Method("baat_sampled", "schedule", base="baat", policy={"decoding": "sample", "temperature": 1.0}, default=False),
+    Method("baat_sampled_t0p5", "schedule", base="baat", policy={"decoding": "sample", "temperature": 0.5},
+           default=False),
     # BAAT's AR policy on the other tokenizer kinds (opt-in; --methods also takes the kinds' own names, the
     # paper's row names, and the outputs use the method's name).
     Method("baat_bin", "baat", tokenizer_type="bin", default=False, alias="bin", cost=2),
@@ -133,6 +148,10 @@ def _by_name(methods: tuple[Method, ...]) -> dict[str, Method]:
             raise ValueError(f"Method.name: expected a name of its own, got {m.name!r} declared twice")
         if m.base is not None and (m.base not in out or out[m.base].pipeline == "schedule"):
             raise ValueError(f"Method {m.name}.base: expected a trained method declared before it, got {m.base!r}")
+        if m.recipe_of is not None and (m.recipe_of not in out or out[m.recipe_of].recipe_of is not None
+                                        or out[m.recipe_of].pipeline != "lerobot"):
+            raise ValueError(f"Method {m.name}.recipe_of: expected a \"lerobot\" row with its own recipe declared "
+                             f"before it, got {m.recipe_of!r}")
         out[m.name] = m
     return out
 
@@ -146,10 +165,12 @@ RUN_ORDER = tuple(sorted(METHODS, key=lambda m: -METHODS[m].cost))  # costliest 
 
 def recipe(method: str) -> str:
     """The method whose learning rate and warm-up a method uses: every "baat" row baat's, a schedule row its
-    base's, a LeRobot policy its own."""
+    base's, a LeRobot policy its own or its `recipe_of`'s."""
     m = METHODS[method]
     if m.pipeline == "schedule":
         return recipe(m.base)
+    if m.recipe_of is not None:
+        return m.recipe_of
     return "baat" if m.pipeline == "baat" else method
 
 
