@@ -12,6 +12,17 @@ dropped and counted per task. Frames are written with
 opening), ``observation.environment_state`` (39: MetaWorld's full observation), ``action`` (4, what
 was executed) and the task's language description (``TASK_DESCRIPTIONS``), at the env's 80 fps.
 
+Pixels (``--obs_type=pixels_agent_pos``): the frames hold exactly what LeRobot's own ``metaworld`` env
+(``lerobot-eval --env.type=metaworld``, ``obs_type=pixels_agent_pos``) gives a policy, so a policy trained on
+them is evaluated by unmodified ``lerobot-eval``: ``observation.image`` (the corner2 camera, LeRobot's
+viewpoint, flipped upright as LeRobot flips it; stored as lossless PNG), ``observation.state`` (4: hand xyz +
+gripper opening, LeRobot's ``agent_pos``), ``action`` (4) and LeRobot's task descriptions
+(``lerobot.envs.metaworld.TASK_DESCRIPTIONS``, which is what ``lerobot-eval`` passes as the task); no
+``observation.environment_state``, which LeRobot's env does not have. The env renders 480x480 frames (LeRobot's
+env cannot render another size); ``--image_size=S`` stores them resized to S x S with the policy's own resize
+(``lerobot_baat.policy.image_transforms.resize_frame``), which ``--policy.image_size=S`` applies to the 480x480
+frames at evaluation. Rendering costs ~0.2 s a step on a 2-core CPU (``scripts/benchmark_rendering.py``).
+
 Seeds. ``meta/baat_record_seeds.json`` stores the seeds of the kept episodes per task (in episode
 order), the dropped seeds, the per-episode perturbation parameters and the recorder settings;
 ``load_recorded_seeds(root)`` returns ``{task: [seed, ...]}`` so that evaluation can avoid them
@@ -60,6 +71,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 
 from lerobot_baat.benchmark.embodiments import METAWORLD
 from lerobot_baat.benchmark.envs.metaworld_state import (
@@ -70,9 +82,11 @@ from lerobot_baat.benchmark.envs.metaworld_state import (
     METAWORLD_MAX_PATH_LENGTH,
     TASK_DESCRIPTIONS,
     MetaworldStateEnv,
+    _import_metaworld,
     task_list,
 )
 from lerobot_baat.benchmark.metaworld_experts import ExpertEpisode, make_expert_policy, run_expert_episode
+from lerobot_baat.policy.image_transforms import resize_frame
 from lerobot_baat.benchmark.recording import (
     Attempt,
     RecordConfig,
@@ -87,6 +101,9 @@ from lerobot_baat.benchmark.recording import (
 
 _TASK_INDEX = {name: i for i, name in enumerate(sorted(TASK_DESCRIPTIONS))}  # perturbation RNG stream id
 NOISE_KINDS = ("smooth", "iid")
+OBS_TYPES = ("state", "pixels_agent_pos")
+ENV_FRAME_SIZE = 480  # LeRobot's metaworld env renders 480x480 (MetaWorld's default; not configurable there)
+MIN_IMAGE_SIZE = 16
 
 
 @dataclass
@@ -230,12 +247,60 @@ class RecordMetaworldConfig(RecordConfig):
     # Human-like perturbation of the expert (speed, pauses, noise); false records the plain expert.
     perturb: bool = True
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    # "state": our metaworld_state features (observation.state, observation.environment_state); "pixels_agent_pos":
+    # LeRobot's metaworld env features (observation.image, observation.state), for lerobot-eval --env.type=metaworld.
+    obs_type: str = "state"
+    # Side of the stored frames in px (obs_type=pixels_agent_pos): 480 = the env's frames as they are; smaller
+    # = resized with the policy's resize (use the same --policy.image_size).
+    image_size: int = ENV_FRAME_SIZE
+
+    def __post_init__(self):
+        if self.obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type: expected one of {list(OBS_TYPES)}, got {self.obs_type!r}")
+        if (isinstance(self.image_size, bool) or not isinstance(self.image_size, int)
+                or not MIN_IMAGE_SIZE <= self.image_size <= ENV_FRAME_SIZE):
+            raise ValueError(f"image_size: expected an integer in [{MIN_IMAGE_SIZE}, {ENV_FRAME_SIZE}] (px), "
+                             f"got {self.image_size!r}")
+        super().__post_init__()
+
+    @property
+    def pixels(self) -> bool:
+        return self.obs_type == "pixels_agent_pos"
 
     def resolve_tasks(self) -> list[str]:
         return task_list(self.tasks, field_name="tasks")
 
     def default_repo_id(self) -> str:
-        return "local/metaworld_" + "_".join(t.strip().lower() for t in self.tasks.split(",") if t.strip())
+        suffix = f"_pixels{self.image_size}" if self.pixels else ""
+        return "local/metaworld_" + "_".join(t.strip().lower() for t in self.tasks.split(",") if t.strip()) + suffix
+
+
+@dataclass
+class PixelEpisode(ExpertEpisode):
+    """An expert episode with its camera frames: ``images[t]`` (S, S, 3) uint8 is seen with ``agent_pos[t]``."""
+
+    images: np.ndarray | None = None
+
+
+class FrameRecordingEnv(MetaworldStateEnv):
+    """``MetaworldStateEnv`` rendering LeRobot's pixel observation (480x480 corner2, flipped upright) at every
+    reset and step and keeping each frame, resized to ``image_size`` (``resize_frame``), in ``frames``."""
+
+    def __init__(self, task: str, image_size: int, episode_length: int = METAWORLD_MAX_PATH_LENGTH):
+        super().__init__(task=task, obs_type="pixels_state", render_mode="rgb_array", camera_name="corner2",
+                         episode_length=episode_length, observation_width=ENV_FRAME_SIZE,
+                         observation_height=ENV_FRAME_SIZE)
+        self.image_size = image_size
+        self.frames: list[np.ndarray] = []
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self.frames = []
+        return super().reset(seed=seed, options=options)
+
+    def _format_obs(self, raw_obs: np.ndarray) -> dict[str, np.ndarray]:
+        obs = super()._format_obs(raw_obs)
+        self.frames.append(resize_frame(obs["pixels"], self.image_size))
+        return obs
 
 
 class MetaworldRecorder(Recorder):
@@ -249,21 +314,50 @@ class MetaworldRecorder(Recorder):
     task_descriptions = TASK_DESCRIPTIONS
     progress_label = "MetaWorld demos"
 
+    def __init__(self, cfg: RecordMetaworldConfig):
+        super().__init__(cfg)
+        if cfg.pixels:  # what lerobot-eval --env.type=metaworld passes as the task
+            _import_metaworld()
+            from lerobot.envs.metaworld import TASK_DESCRIPTIONS as LEROBOT_TASK_DESCRIPTIONS
+
+            self.task_descriptions = LEROBOT_TASK_DESCRIPTIONS
+
     def features(self) -> dict[str, dict]:
-        return dataset_features(AGENT_POS_NAMES, ENV_STATE_NAMES, ACTION_NAMES)
+        if not self.cfg.pixels:
+            return dataset_features(AGENT_POS_NAMES, ENV_STATE_NAMES, ACTION_NAMES)
+        size = self.cfg.image_size
+        return {
+            OBS_IMAGE: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]},
+            OBS_STATE: {"dtype": "float32", "shape": (len(AGENT_POS_NAMES),), "names": AGENT_POS_NAMES},
+            ACTION: {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": ACTION_NAMES},
+        }
+
+    def frames(self, episode) -> Iterator[dict]:
+        if not self.cfg.pixels:
+            yield from super().frames(episode)
+            return
+        for t in range(episode.length):
+            yield {OBS_IMAGE: episode.images[t], OBS_STATE: episode.agent_pos[t], ACTION: episode.actions[t]}
 
     def settings(self) -> dict:
         cfg = self.cfg
-        return {"perturb": cfg.perturb, "perturbation": asdict(cfg.perturbation) if cfg.perturb else None}
+        pixels = {"obs_type": cfg.obs_type, "image_size": cfg.image_size} if cfg.pixels else {}
+        return {"perturb": cfg.perturb, "perturbation": asdict(cfg.perturbation) if cfg.perturb else None, **pixels}
 
     @contextmanager
     def episodes(self, task: str) -> Iterator[Callable[[int], Attempt]]:
-        env = MetaworldStateEnv(task=task, render_mode=None, episode_length=self.cfg.episode_length)
+        cfg = self.cfg
+        if cfg.pixels:
+            env = FrameRecordingEnv(task, cfg.image_size, episode_length=cfg.episode_length)
+        else:
+            env = MetaworldStateEnv(task=task, render_mode=None, episode_length=cfg.episode_length)
         policy = make_expert_policy(task)
-        perturbation = self.cfg.perturbation if self.cfg.perturb else None
+        perturbation = cfg.perturbation if cfg.perturb else None
 
         def run(seed: int) -> Attempt:
             episode, params = run_demo_episode(env, seed, perturbation, policy=policy)
+            if cfg.pixels:
+                episode = PixelEpisode(**vars(episode), images=np.stack(env.frames[: episode.length]))
             return Attempt(episode, episode.success, {"perturbation": params})
 
         try:

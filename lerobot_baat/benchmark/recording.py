@@ -3,7 +3,8 @@
 A recorder resets its env with seeds ``seed, seed+1, ...`` per task, runs its scripted expert and keeps the
 episodes it accepts until it has ``episodes_per_task`` of them, or gives up after ``max_attempts_per_task``
 attempts; the rest are dropped and their seeds kept too. The kept episodes are written with
-``LeRobotDataset.create(..., use_videos=False)`` into a temporary folder next to ``root``, then
+``LeRobotDataset.create(..., use_videos=False)`` (camera frames as lossless PNG images, which read back
+exactly) into a temporary folder next to ``root``, then
 ``meta/baat_record_seeds.json`` (the kept and dropped seeds per task, one record per episode, the recorder's
 settings), and the folder is renamed to ``root``: an existing ``root`` is refused and nothing is left behind on
 any error, SIGTERM included. The seeds let evaluation avoid them (``load_recorded_seeds``).
@@ -22,7 +23,7 @@ import signal
 import threading
 import time
 import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -164,6 +165,12 @@ class Recorder:
         """The task's episode runner (seed -> Attempt), with the envs it needs open while it is in use."""
         raise NotImplementedError
 
+    def frames(self, episode) -> Iterator[dict]:
+        """The dataset frames of a kept episode, step by step, without the task (the features of `features`)."""
+        for t in range(episode.length):
+            yield {"observation.state": episode.agent_pos[t],
+                   "observation.environment_state": episode.environment_state[t], "action": episode.actions[t]}
+
     def record(self) -> RecordSummary:
         """Record ``cfg.tasks`` into a new LeRobotDataset at ``cfg.root``."""
         from lerobot.datasets import LeRobotDataset
@@ -228,13 +235,8 @@ class Recorder:
                     progress.set_postfix(task=task, dropped=stats.dropped)
                     continue
                 episode = result.episode
-                for t in range(episode.length):
-                    dataset.add_frame({
-                        "observation.state": episode.agent_pos[t],
-                        "observation.environment_state": episode.environment_state[t],
-                        "action": episode.actions[t],
-                        "task": description,
-                    })
+                for frame in self.frames(episode):
+                    dataset.add_frame({**frame, "task": description})
                 dataset.save_episode()
                 episodes_meta.append({"episode_index": len(episodes_meta), "task": task, "seed": seed,
                                       "length": episode.length, **result.record})

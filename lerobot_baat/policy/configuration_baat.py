@@ -32,6 +32,7 @@ from lerobot_baat.tokenizer.config import BAATTokenizerConfig, TokenizerConfig, 
 
 DECODING_MODES = ("greedy", "sample")
 RTC_HISTORY_MODES = ("first_leftover", "junction", "none")
+MIN_IMAGE_SIZE = 16  # px: below it a ResNet's layer4 map is a single cell of mostly padding
 
 
 @PreTrainedConfig.register_subclass("baat")
@@ -68,6 +69,13 @@ class BAATConfig(PreTrainedConfig):
     vision_backbone: str = "resnet18"
     # torchvision weights name, e.g. "ResNet18_Weights.IMAGENET1K_V1" (needs a download); None = random init.
     pretrained_backbone_weights: str | None = None
+    # Side in px that every camera image is resized to (square, antialiased bilinear) by the pre-processor, at
+    # training and at evaluation alike, so 480x480 env frames and smaller dataset frames reach the trunk at one
+    # size; the cameras' input_features take this shape. None = images as the dataset stores them.
+    image_size: int | None = None
+    # Training-time random shift of camera images (DrQ's edge-pad and random crop), up to this many px; 0 = off.
+    # The observation encoder applies it in training mode only, never at evaluation.
+    image_random_shift: int = 0
 
     # ---- autoregressive transformer (eq. 8) ----
     # Width of the AR transformer and of the observation tokens it is conditioned on.
@@ -170,6 +178,13 @@ class BAATConfig(PreTrainedConfig):
                 raise ValueError(f"BAATConfig.{name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"BAATConfig.dropout must be in [0, 1), got {self.dropout}")
+        if self.image_size is not None and (isinstance(self.image_size, bool) or self.image_size < MIN_IMAGE_SIZE):
+            raise ValueError(f"BAATConfig.image_size must be None or an integer >= {MIN_IMAGE_SIZE} (px), "
+                             f"got {self.image_size!r}")
+        shift_limit = math.inf if self.image_size is None else self.image_size / 2
+        if isinstance(self.image_random_shift, bool) or not 0 <= self.image_random_shift < shift_limit:
+            raise ValueError(f"BAATConfig.image_random_shift must be an integer in [0, image_size / 2) px, got "
+                             f"image_random_shift={self.image_random_shift!r} (image_size={self.image_size})")
         if self.n_obs_steps != 1:
             raise ValueError(f"BAATConfig.n_obs_steps must be 1 (single-frame observations), got {self.n_obs_steps}")
         self.check_action_normalization()
@@ -252,8 +267,18 @@ class BAATConfig(PreTrainedConfig):
             tokenizer_steps=self.tokenizer_steps if self.trains_tokenizer else 0,
         )
 
+    def apply_image_size(self) -> None:
+        """Camera input_features reshaped to (C, image_size, image_size), what the pre-processor's resize gives."""
+        if self.image_size is None:
+            return
+        for key, feat in self.image_features.items():
+            shape = (feat.shape[0], self.image_size, self.image_size)
+            if tuple(feat.shape) != shape:
+                self.input_features[key] = dataclasses.replace(feat, shape=shape)
+
     def validate_features(self) -> None:
         self.check_action_normalization()
+        self.apply_image_size()
         self.resolve_tokenizer()
         if self.action_feature is None:
             raise ValueError("BAAT needs an 'action' output feature; none was found in output_features")

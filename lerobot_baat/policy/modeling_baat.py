@@ -88,6 +88,7 @@ class BAATModel(nn.Module):
             use_task=config.use_task,
             image_backbone=config.vision_backbone,
             pretrained_backbone_weights=config.pretrained_backbone_weights,
+            random_shift=config.image_random_shift,
             dropout=config.dropout,
         )
         image_shapes = {k: tuple(f.shape) for k, f in config.image_features.items()}

@@ -12,6 +12,10 @@ with each bracket present only when that modality is configured.
   Normalization layers: with `pretrained_backbone_weights` the trunk uses frozen BatchNorm (its
   ImageNet statistics are kept, as in LeRobot's ACT); from scratch it uses GroupNorm (16 channels per
   group), which does not depend on batch statistics.
+  Augmentation: with `random_shift` > 0, each camera image is shifted by up to +-random_shift px
+  (image_transforms.random_shift: edge-pad and random crop, DrQ) in training mode only; `eval()`
+  turns it off. Images reach the encoder at the policy's resolution: the pre-processor resizes them
+  (`BAATConfig.image_size`).
 - task: one token from HashedTextEncoder (offline hashed n-grams, no download).
 
 Inputs for modalities that are not configured are ignored (e.g. extra camera keys in `images`).
@@ -28,6 +32,7 @@ import torchvision
 from torch import Tensor, nn
 from torchvision.ops.misc import FrozenBatchNorm2d
 
+from lerobot_baat.policy.image_transforms import random_shift as shift_images
 from lerobot_baat.policy.text_encoding import HashedTextEncoder
 from lerobot_baat.tokenizer.decoder.functional import linear_act_linear, without_onednn
 
@@ -79,6 +84,7 @@ class ObservationEncoder(nn.Module):
             enum name such as "ResNet18_Weights.IMAGENET1K_V1", which torchvision DOWNLOADS on first use
             (or loads from its cache, $TORCH_HOME).
         dropout: dropout on the output tokens.
+        random_shift: training-time random shift of camera images, in px (0 = off); never in eval mode.
     """
 
     def __init__(
@@ -91,6 +97,7 @@ class ObservationEncoder(nn.Module):
         image_backbone: str = "resnet18",
         pretrained_backbone_weights: str | None = None,
         dropout: float = 0.0,
+        random_shift: int = 0,
     ):
         super().__init__()
         camera_keys = list(camera_keys)
@@ -102,6 +109,8 @@ class ObservationEncoder(nn.Module):
         for name, dim in (("state_dim", state_dim), ("env_state_dim", env_state_dim)):
             if dim is not None and dim < 1:
                 raise ValueError(f"{name} must be None or >= 1, got {name}={dim}")
+        if isinstance(random_shift, bool) or not isinstance(random_shift, int) or random_shift < 0:
+            raise ValueError(f"random_shift must be an integer >= 0 (px), got random_shift={random_shift!r}")
         if len(set(camera_keys)) != len(camera_keys):
             raise ValueError(f"camera_keys must be distinct, got camera_keys={camera_keys}")
         self.d_model = d_model
@@ -109,6 +118,7 @@ class ObservationEncoder(nn.Module):
         self.env_state_dim = env_state_dim
         self.camera_keys = camera_keys
         self.use_task = use_task
+        self.random_shift = random_shift
 
         self.state_mlp = _mlp(state_dim, d_model) if state_dim is not None else None
         self.env_state_mlp = _mlp(env_state_dim, d_model) if env_state_dim is not None else None
@@ -185,6 +195,8 @@ class ObservationEncoder(nn.Module):
                 )
             if not img.dtype.is_floating_point:
                 raise ValueError(f"images[{key!r}] must be a floating-point tensor, got dtype {img.dtype}")
+            if self.training and self.random_shift:
+                img = shift_images(img, self.random_shift)
             imgs.append(img)
         if len({tuple(i.shape) for i in imgs}) == 1:
             # Same size everywhere: one backbone pass over all cameras stacked on the batch axis.

@@ -31,11 +31,9 @@ importing this module only registers the env type. Rendering (``render()``, pixe
 needs an OpenGL backend chosen with ``MUJOCO_GL`` before MuJoCo is first used; on a headless
 Linux machine use ``MUJOCO_GL=egl``.
 
-MetaWorld 3.0.0 writes 11 values per weld constraint, but MuJoCo >= 4 has 12 (``mjNEQDATA``),
-so MetaWorld crashes in ``reset_mocap_welds`` on import of any env. When MuJoCo's
-``mjNEQDATA`` is not 11, ``_import_metaworld`` patches that method to write the same 11 values
-and zero the new 12th one (MuJoCo 4's changelog: a zero ``eq_data[11]`` means "use the given
-relative pose", which is MetaWorld 3.0.0's behaviour on MuJoCo 3).
+MetaWorld 3.0.0 crashes on MuJoCo >= 4 (its weld rows have 11 values, MuJoCo 4's 12); importing this
+module installs ``metaworld_compat``, which patches MetaWorld on its import, for LeRobot's own
+``metaworld`` env type as well.
 """
 
 from __future__ import annotations
@@ -53,6 +51,8 @@ from gymnasium import spaces
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
+
+from lerobot_baat.benchmark.envs.metaworld_compat import patch_metaworld
 
 logger = logging.getLogger(__name__)
 
@@ -143,25 +143,11 @@ TASK_DESCRIPTIONS: dict[str, str] = {
 # ---------------------------------------------------------------------------------------------
 
 
-def _patched_reset_mocap_welds(self) -> None:
-    """MetaWorld 3.0.0's ``reset_mocap_welds`` with rows sized to MuJoCo's ``mjNEQDATA``."""
-    import mujoco
-
-    model = self.model
-    if model.nmocap > 0 and model.eq_data is not None:
-        for i in range(model.eq_data.shape[0]):
-            if model.eq_type[i] == mujoco.mjtEq.mjEQ_WELD:
-                row = np.zeros(model.eq_data.shape[1], dtype=np.float64)
-                # anchor(3)=0, relpos(3)=0, relquat(4)=(-1,0,0,0), torquescale=5; rest 0
-                row[:11] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 5.0]
-                model.eq_data[i] = row
-
-
 @functools.cache
 def _import_metaworld():
     """Import ``metaworld`` (patched for MuJoCo >= 4 where needed) with actionable errors."""
     try:
-        import mujoco
+        import mujoco  # noqa: F401  (its own errors first: a missing package or a broken GL backend)
     except ImportError as err:
         raise ImportError(
             "env.type=metaworld_state needs MuJoCo and MetaWorld: "
@@ -178,14 +164,9 @@ def _import_metaworld():
         raise ImportError(
             "env.type=metaworld_state needs MetaWorld 3.0.0: pip install 'lerobot_policy_baat[metaworld]'"
         ) from err
-    from metaworld.sawyer_xyz_env import SawyerMocapBase
+    from metaworld import sawyer_xyz_env
 
-    if (
-        getattr(mujoco, "mjNEQDATA", 11) != 11
-        and SawyerMocapBase.reset_mocap_welds is not _patched_reset_mocap_welds
-    ):
-        logger.debug("Patching MetaWorld reset_mocap_welds for mjNEQDATA=%s", mujoco.mjNEQDATA)
-        SawyerMocapBase.reset_mocap_welds = _patched_reset_mocap_welds
+    patch_metaworld(sawyer_xyz_env)  # already done by the import hook, unless MetaWorld came first
     return metaworld
 
 
