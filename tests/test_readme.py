@@ -9,7 +9,8 @@ README = REPO / "README.md"
 BENCHMARKS = REPO / "docs" / "benchmarks.md"
 LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
 # The pages the README's entry-point table and the brief promise: one per job.
-JOB_PAGES = {"installation", "tokenizer", "policy", "environments", "deployment", "harness", "design", "benchmarks"}
+JOB_PAGES = {"installation", "tokenizer", "policy", "environments", "deployment", "harness", "design", "benchmarks",
+             "diagnostics"}
 
 
 def section(text: str, heading: str) -> str:
