@@ -100,7 +100,7 @@ def test_cli_times_a_saved_checkpoint_with_its_processors(tiny_dataset, tmp_path
     assert latency.main([f"--policy_path={model}", *args]) == 0
     result = json.loads(out.read_text())
     assert result["policy_type"] == "mlp_bc" and result["steps"] == 7 and result["repeats"] == 3
-    assert result["n_action_steps"] is None and result["batch_size"] == 1  # a single-step policy and result["threads"] == 1
+    assert result["n_action_steps"] == 1 and result["batch_size"] == 1  # the one-step floor: an action per prediction
     assert result["chunk_ms"] > 0 and result["step_ms"] > 0 and len(result["load_avg"]) == 3
     bad = tmp_path / "nothing_here"
     with pytest.raises(FileNotFoundError, match="--policy_path: expected a pretrained_model folder"):
