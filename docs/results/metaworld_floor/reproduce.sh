@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# BAAT (replanning every step) against the one-step MLP floor (--policy.type=mlp_bc: 3 x 256 GELU, lr 1e-2) and
+# the chunking control (mlp_bc_chunk: the same network predicting 20 actions, the first executed every step) on
+# MetaWorld MT50 state, side by side in one harness run: one recording, 3000 policy steps at batch 64, lerobot-eval
+# MT50 x 10 episodes (seeds 1000-1009) per training seed. SEEDS (default 1000) takes a comma list.
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+source scripts/reproduce_env.sh
+OUT=outputs/metaworld_floor
+record_mt50_demos "$OUT/data"
+python scripts/compare_metaworld.py --dataset-root "$OUT/data" --repo-id local/metaworld_cpu --tasks mt50 \
+  --preset cpu --methods baat,mlp_bc,mlp_bc_chunk --seeds "${SEEDS:-1000}" --steps 3000 --batch-size 64 \
+  --eval-episodes 10 --eval-seed 1000 --jobs 2 --out "$OUT/compare" --resume
