@@ -183,3 +183,14 @@ def test_image_options_are_validated():
         BAATConfig(image_size=32, image_random_shift=16)
     with pytest.raises(ValueError, match="image_random_shift"):
         BAATConfig(image_random_shift=-1)
+
+
+def test_pixels_smoke_script_starts_and_names_a_bad_argument():
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "pixels_smoke.sh"
+    ok = subprocess.run(["bash", str(script), "--help"], capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0 and "lerobot-eval --env.type=metaworld" in ok.stdout, ok.stderr
+    bad = subprocess.run(["bash", str(script), "--bogus"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "unknown argument '--bogus' (expected [--out DIR])" in bad.stderr
