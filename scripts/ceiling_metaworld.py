@@ -63,6 +63,9 @@ def parse_args(argv=None):
     p.add_argument("--dataset-root", type=Path, default=None, help="the demonstrations: their seeds are refused")
     p.add_argument("--eval-info", type=Path, default=None,
                    help="a lerobot-eval output dir (or eval_info.json) of this checkpoint on these tasks: paired row")
+    p.add_argument("--eval-tasks", default=None,
+                   help="the --env.task that lerobot-eval output ran (e.g. mt50, whose per-task rows are numbered "
+                        "within the suite; default: --tasks)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--report-only", action="store_true", help="rebuild the tables from --out's files, run nothing")
     args = p.parse_args(argv)
@@ -272,7 +275,12 @@ def main(argv=None) -> int:
     if args.eval_info is not None:
         from lerobot_baat.benchmark.report import load_eval_info
 
-        eval_info = {t: v for t, v in load_eval_info(args.eval_info, args.tasks).items() if t in tasks}
+        evaluated = load_eval_info(args.eval_info, args.eval_tasks or args.tasks)
+        eval_info = {t: v for t, v in evaluated.items() if t in tasks}
+        if not eval_info:
+            print(f"--eval-info: expected results of the tasks {tasks[:3]}..., got {sorted(evaluated)[:3]}... "
+                  "(give the output's own --env.task with --eval-tasks)", file=sys.stderr)
+            return 2
     doc = report(args.out, settings, eval_info)
     print((args.out / "ceiling.md").read_text())
     return 0 if doc["tasks"] else 1

@@ -196,6 +196,17 @@ def test_script_resumes_by_task_and_refuses_other_settings(tmp_path):
     assert doc["per_task"][TASK]["direct"] == doc["per_task"][TASK]["expert"]
     assert doc["splits"][0]["a"] == "direct" and doc["splits"][0]["difference"] == 0
     assert "| direct |" in (out / "ceiling.md").read_text()
+    # A lerobot-eval output of the whole suite numbers its tasks within it: --eval-tasks names the suite.
+    from lerobot_baat.benchmark.embodiments import get_embodiment
+
+    (suite, names), = get_embodiment("metaworld").resolve_tasks("mt50", "task")
+    info = tmp_path / "eval_info.json"
+    info.write_text(json.dumps({"per_task": [{"task_group": suite, "task_id": names.index(TASK),
+                                              "metrics": {"successes": doc["per_task"][TASK]["direct"]}}]}))
+    assert script.main(base + ["--modes", "direct", "--report-only", "--eval-info", str(info)]) == 2  # mt50/<i> only
+    assert script.main(base + ["--modes", "direct", "--report-only", "--eval-info", str(info),
+                               "--eval-tasks", "mt50"]) == 0
+    assert "| lerobot_eval |" in (out / "ceiling.md").read_text()
     assert script.main([*base[:-4], "--replan", "3", "--out", str(out), "--modes", "direct"]) == 2
     with pytest.raises(SystemExit):
         script.parse_args(["--out", str(out), "--modes", "tokens"])  # tokens needs --policy-path
