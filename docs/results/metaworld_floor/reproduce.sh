@@ -11,3 +11,10 @@ record_mt50_demos "$OUT/data"
 python scripts/compare_metaworld.py --dataset-root "$OUT/data" --repo-id local/metaworld_cpu --tasks mt50 \
   --preset cpu --methods baat,mlp_bc,mlp_bc_chunk --seeds "${SEEDS:-1000}" --steps 3000 --batch-size 64 \
   --eval-episodes 10 --eval-seed 1000 --jobs 2 --out "$OUT/compare" --resume
+# Then the closed-loop ceiling of seed 1000's tokens on the 11 tasks where the floor led BAAT most (the closed-loop
+# findings' list): the expert, the expert's chunks through the tokenizer, and the checkpoint, on the same episodes.
+python scripts/ceiling_metaworld.py \
+  --policy-path "$OUT/compare/runs/baat/seed1000/train/checkpoints/last/pretrained_model" \
+  --tasks shelf-place-v3,lever-pull-v3,pick-out-of-hole-v3,plate-slide-back-side-v3,push-wall-v3,basketball-v3,coffee-pull-v3,handle-pull-side-v3,plate-slide-v3,box-close-v3,push-back-v3 \
+  --episodes 10 --seed 1000 --dataset-root "$OUT/data" --modes direct,tokens,policy --out "$OUT/ceiling" \
+  --eval-info "$OUT/compare/runs/baat/seed1000/eval" --eval-tasks mt50
