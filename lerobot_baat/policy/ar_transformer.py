@@ -23,10 +23,10 @@ environment's token a vector whose products are matrix-vector ones; greedy decod
 function (`_greedy_slots`), both as TorchScript (`_scripted`: the same kernels without the interpreter between
 them); the heads are applied as one matmul padded to (M, K_max) built once per call (`_padded_head`), oneDNN
 is off on the CPU (`without_onednn`), and nothing in the loop syncs with the host. In training mode (dropout
-active) a step runs the blocks' own forward. An optional `constraint` (a tokenizer's `decoding_constraint`, e.g. `FastDecodingConstraint`)
-restricts the labels each slot may take (`allowed(slot)` -> M (B, K_m) bool masks or None), is told the
-labels picked (`update(labels)`), and ends generation early once `done`, filling the remaining slots with
-its `pad_label`.
+active) a step runs the blocks' own forward. An optional `constraint` (a tokenizer's `decoding_constraint`,
+e.g. `FastDecodingConstraint`) restricts the labels each slot may take (`allowed(slot)` -> M (B, K_m) bool
+masks or None), is told the labels picked (`update(labels)`), and ends generation early once `done`,
+filling the remaining slots with its `pad_label`.
 """
 
 from __future__ import annotations
@@ -53,8 +53,8 @@ class KVCache:
     of the buffer, so that nothing is concatenated or copied per step. `length` counts the tokens already
     written by every layer. `step_rows` / `step_q` / `step_k` / `step_v` hold the views of each position from
     `first_step` on, where tokens come one at a time, built once: building them at every step costs about as
-    much as the step's matrix products. A single environment's cache is reused across calls (`for_generation`), which spares
-    building them per call too."""
+    much as the step's matrix products. A single environment's cache is reused across calls
+    (`for_generation`), which spares building them per call too."""
 
     def __init__(self, n_layers: int, batch: int, n_heads: int, max_len: int, d_model: int, like: Tensor,
                  first_step: int = 0):
@@ -80,7 +80,6 @@ class KVCache:
                 self.step_q.append(q.narrow(2, t, 1))
                 self.step_k.append(k.narrow(2, 0, t + 1))
                 self.step_v.append(v.narrow(2, 0, t + 1))
-        self.first_step = first_step
 
     @classmethod
     def for_generation(cls, n_layers: int, batch: int, n_heads: int, max_len: int, d_model: int, like: Tensor,
