@@ -568,3 +568,30 @@ def test_mlp_backbone_overfits_a_tiny_dataset(kind, steps):
 def test_unknown_backbone_is_refused():
     with pytest.raises(ValueError, match=r"backbone in \['attention', 'mlp'\], got backbone='cnn'"):
         tiny("diffusion", backbone="cnn")
+
+
+def test_reuse_while_unchanged_remakes_after_any_change_of_its_tensors():
+    """The kept value is returned while its tensors are untouched, and made anew after an in-place update (an
+    optimizer step, load_state_dict), a new storage (param.data = ...), a dtype change, or with autograd on."""
+    from lerobot_baat.tokenizer.decoder.functional import reuse_while_unchanged
+
+    w = torch.ones(3)
+    made = []
+
+    def make():
+        made.append(1)
+        return w.sum()
+
+    cache = {}
+    with torch.no_grad():
+        assert reuse_while_unchanged(cache, "k", (w,), make) == 3 and len(made) == 1
+        assert reuse_while_unchanged(cache, "k", (w,), make) == 3 and len(made) == 1
+        w.mul_(2)
+        assert reuse_while_unchanged(cache, "k", (w,), make) == 6 and len(made) == 2
+        w.data = torch.full((3,), 5.0)
+        assert reuse_while_unchanged(cache, "k", (w,), make) == 15 and len(made) == 3
+        w.data = w.data.double()
+        assert reuse_while_unchanged(cache, "k", (w,), make) == 15 and len(made) == 4
+        assert reuse_while_unchanged(cache, "other", (w,), make) == 15 and len(made) == 5
+    reuse_while_unchanged(cache, "k", (w,), make)
+    assert len(made) == 6

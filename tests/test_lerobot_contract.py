@@ -114,7 +114,7 @@ def action_batch(b=16, h=8, seed=0, mean=5.0, std=3.0):
     }
 
 
-def test_baat_without_statistics_refuses_to_act_even_after_reload(tmp_path):
+def test_baat_without_statistics_refuses_to_act_even_after_reload_until_they_are_filled(tmp_path):
     from lerobot_baat.policy.modeling_baat import BAATPolicy
 
     policy = BAATPolicy(state_only_config())
@@ -131,6 +131,9 @@ def test_baat_without_statistics_refuses_to_act_even_after_reload(tmp_path):
     assert not loaded.has_action_statistics
     with pytest.raises(ValueError, match="no action statistics yet"):
         loaded.select_action(obs)
+    # Statistics filled in place after a refusal (stage 1 does so): the policy acts.
+    loaded.tokenizer.set_normalization(torch.zeros(4), torch.ones(4))
+    assert loaded.select_action(obs).shape == (2, 4)
 
 
 def test_baat_without_statistics_takes_the_dataset_metadata_at_stage_1(tiny_dataset):

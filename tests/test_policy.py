@@ -715,3 +715,29 @@ def test_decisions_are_pinned():
         torch.manual_seed(0)
         chunk = policy.predict_action_chunk(obs, history=history)
         torch.testing.assert_close(chunk, pinned[key], rtol=0, atol=1e-5, msg=key)
+
+
+def test_decisions_follow_in_place_weight_updates():
+    """What one environment's decisions reuse between calls (the padded head, the decoder's timestep embedding,
+    the action-statistics check) is made anew after an in-place change of the weights or statistics, as an
+    optimizer step or load_state_dict makes: the decisions then equal those of a policy built with the new
+    weights that never decided before."""
+    def change(policy):
+        with torch.no_grad():
+            policy.model.ar.head.weight.copy_(policy.model.ar.head.weight.flip(0))
+            first = policy.tokenizer.decoder.backbone.time_mlp[0]
+            first.weight.mul_(3.0)
+            policy.tokenizer.action_scale.mul_(2.0)
+
+    policy, pinned = pinned_policy()
+    obs = {k: pinned[f"inputs.{k}"][:1] for k in ("observation.state", "observation.environment_state")}
+    history = pinned["inputs.history"][:1]
+    before = policy.predict_labels(obs), policy.predict_action_chunk(obs, history=history)
+    change(policy)
+    fresh, _ = pinned_policy()
+    change(fresh)
+    expected = fresh.predict_labels(obs), fresh.predict_action_chunk(obs, history=history)
+    after = policy.predict_labels(obs), policy.predict_action_chunk(obs, history=history)
+    assert not torch.equal(expected[0], before[0]) and not torch.allclose(expected[1], before[1])
+    assert torch.equal(after[0], expected[0])
+    torch.testing.assert_close(after[1], expected[1], rtol=0, atol=0)

@@ -21,9 +21,9 @@ of a few dozen tiny ops, so its cost is per-op overhead and weight reads, not ar
 is `_slot_step`: the blocks written out on the cache's views, built once (`KVCache.step_rows` ...), a single
 environment's token a vector whose products are matrix-vector ones; greedy decoding runs every slot in one
 function (`_greedy_slots`), both as TorchScript (`_scripted`: the same kernels without the interpreter between
-them); the heads are applied as one matmul padded to (M, K_max) built once per call (`_padded_head`), oneDNN
-is off on the CPU (`without_onednn`), and nothing in the loop syncs with the host. In training mode (dropout
-active) a step runs the blocks' own forward. An optional `constraint` (a tokenizer's `decoding_constraint`,
+them); the heads are applied as one matmul padded to (M, K_max), built once while the weights are unchanged
+(`_padded_head`), oneDNN is off on the CPU (`without_onednn`), and nothing in the loop syncs with the host. In
+training mode (dropout active) a step runs the blocks' own forward. An optional `constraint` (a tokenizer's `decoding_constraint`,
 e.g. `FastDecodingConstraint`) restricts the labels each slot may take (`allowed(slot)` -> M (B, K_m) bool
 masks or None), is told the labels picked (`update(labels)`), and ends generation early once `done`,
 filling the remaining slots with its `pad_label`.
@@ -40,7 +40,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lerobot_baat.tokenizer.decoder.functional import without_onednn
+from lerobot_baat.tokenizer.decoder.functional import reuse_while_unchanged, without_onednn
 
 _REUSED_CACHES = threading.local()  # `KVCache.for_generation`'s caches, per thread
 
@@ -188,9 +188,7 @@ def _greedy_slots(x: Tensor, weights: List[Tensor], eps: List[float], rows: List
         chosen = logits.argmax(-1)
         chosen_slots.append(chosen)
         if slot + 1 < n_slots:
-            # The sum of the M chosen rows as one bag per row (B bags, or one): one op where lookup + sum are two.
-            emb = F.embedding_bag((chosen + offsets).view(-1, n_factors), table, mode="sum")  # (B, d) or (1, d)
-            x = emb.view(x.shape).to(x.dtype) + slot_pos[slot + 1]
+            x = torch.embedding(table, chosen + offsets).sum(-2) + slot_pos[slot + 1]  # (B, d) or (d,)
     return torch.stack(chosen_slots, dim=-2)
 
 
@@ -311,6 +309,7 @@ class FactorizedARTransformer(nn.Module):
         k_max = max(levels)
         rows = torch.cat([m * k_max + torch.arange(k) for m, k in enumerate(levels)])
         self.register_buffer("_padded_rows", rows, persistent=False)
+        self._derived: dict = {}  # values made from the weights, reused while they are unchanged
         self.label_embedding = nn.Embedding(sum(levels), d_model)
         self.bos = nn.Parameter(torch.zeros(d_model))
         self.slot_pos = nn.Parameter(torch.zeros(num_slots, d_model))
@@ -591,7 +590,8 @@ class FactorizedARTransformer(nn.Module):
         x = self.bos.to(prefix.dtype) + slot_pos[0]
         x = x if b == 1 else x.expand(b, d)
         lead = x.shape[:-1]  # () or (B,)
-        weight, bias = self._padded_head()  # (M * K_max, d), (M * K_max,)
+        weight, bias = reuse_while_unchanged(self._derived, "padded_head", (self.head.weight, self.head.bias),
+                                             self._padded_head)  # (M * K_max, d), (M * K_max,)
         table, offsets = self.label_embedding.weight, self._label_offsets
         steps = (*self._step_weights(), cache.step_rows, cache.step_q, cache.step_k, cache.step_v)
         if not self.training and temperature == 0.0 and constraint is None:

@@ -127,6 +127,7 @@ class BAATPolicy(PreTrainedPolicy):
         self.labeler = TokenLabeler(self.tokenizer, config.token_cache_dir)
         self._dataset_meta = dataset_meta
         self._warned_no_task = False
+        self._derived: dict = {}  # values made from weights or buffers, reused while they are unchanged
         if not config.trains_tokenizer:
             self.tokenizer.requires_grad_(False)
         self.reset()
@@ -295,7 +296,7 @@ class BAATPolicy(PreTrainedPolicy):
         before this chunk (None = absent: an episode's first chunk); no internal state, so LeRobot's async
         server may call it directly. LeRobot's real-time chunking arguments steer the decoding onto the
         previous chunk's leftover (rtc.py); d = 0 or None, or no leftover, is exactly the un-steered chunk."""
-        require_action_statistics(self.tokenizer, "predict actions")
+        require_action_statistics(self.tokenizer, "predict actions", self._derived)
         if self.training:  # eval() walks every module: a real cost at every control step
             self.eval()
         z_q = self.tokenizer.labels_to_coords(self.predict_labels(batch, kwargs.get("generator")))  # (B, L, M)

@@ -60,6 +60,7 @@ class HashedTextEncoder(nn.Module):
         self.empty_bucket = num_buckets  # the dedicated bucket of feature-less strings
         self.embedding = nn.EmbeddingBag(num_buckets + 1, d_model, mode="mean")
         self.norm = nn.LayerNorm(d_model)
+        self._bag_cache: dict = {}
 
     def bucket_ids(self, text: str) -> list[int]:
         """The bucket ids that `text` is pooled over (the empty bucket if it has no features)."""
@@ -76,9 +77,20 @@ class HashedTextEncoder(nn.Module):
             raise ValueError(f"texts must be a list of str, got {type(texts).__name__}: {texts!r:.200}")
         if len(texts) == 0:
             raise ValueError("texts must contain at least one string, got an empty list")
-        bags = [self.bucket_ids(t) for t in texts]
-        device = self.embedding.weight.device
-        flat = torch.tensor([i for bag in bags for i in bag], dtype=torch.long, device=device)  # (N,)
-        lengths = torch.tensor([0] + [len(bag) for bag in bags[:-1]], dtype=torch.long)
-        offsets = lengths.cumsum(0).to(device)  # (B,)
+        flat, offsets = self._bags(tuple(texts), self.embedding.weight.device)
         return self.norm(self.embedding(flat, offsets))  # (B, d_model)
+
+    def _bags(self, texts: tuple[str, ...], device: torch.device) -> tuple[Tensor, Tensor]:
+        """EmbeddingBag's (flat ids (N,), offsets (B,)) of `texts` on `device`. Kept for the last batches seen:
+        an episode asks for the same strings at every control step, and building the two index tensors
+        costs about as much as the lookup."""
+        key = (texts, device)
+        bags = self._bag_cache.get(key)
+        if bags is None:
+            ids = [self.bucket_ids(t) for t in texts]
+            flat = torch.tensor([i for bag in ids for i in bag], dtype=torch.long, device=device)  # (N,)
+            lengths = torch.tensor([0] + [len(bag) for bag in ids[:-1]], dtype=torch.long)
+            if len(self._bag_cache) >= 64:  # training batches rarely repeat: keep only a few
+                self._bag_cache.clear()
+            bags = self._bag_cache[key] = (flat, lengths.cumsum(0).to(device))  # (N,), (B,)
+        return bags

@@ -19,6 +19,7 @@ from torch import Tensor
 
 from lerobot_baat.policy.configuration_baat import BAATConfig
 from lerobot_baat.tokenizer.base import ActionTokenizer, make_tokenizer, normalization_from_actions, normalization_from_stats
+from lerobot_baat.tokenizer.decoder.functional import reuse_while_unchanged
 
 logger = logging.getLogger(__name__)
 
@@ -73,8 +74,14 @@ def has_action_statistics(tokenizer: ActionTokenizer) -> bool:
     return bool(torch.isfinite(tokenizer.action_loc).all() and torch.isfinite(tokenizer.action_scale).all())
 
 
-def require_action_statistics(tokenizer: ActionTokenizer, use: str) -> None:
-    if not has_action_statistics(tokenizer):
+def require_action_statistics(tokenizer: ActionTokenizer, use: str, cache: dict | None = None) -> None:
+    """ValueError naming `use` when the tokenizer has no action statistics. With a `cache` (a policy's, asked
+    at every control step) the answer is kept while the statistics buffers are unchanged: the check is two
+    reductions and two host syncs."""
+    known = (has_action_statistics(tokenizer) if cache is None else reuse_while_unchanged(
+        cache, "action_statistics", (tokenizer.action_loc, tokenizer.action_scale),
+        lambda: has_action_statistics(tokenizer)))
+    if not known:
         raise ValueError(
             f"BAAT cannot {use}: the policy has no action statistics yet (it was built without dataset "
             "statistics and has not started training). Build it with dataset_stats "

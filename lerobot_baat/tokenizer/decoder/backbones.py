@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
 
-from lerobot_baat.tokenizer.decoder.functional import linear_act_linear, sinusoidal_embedding
+from lerobot_baat.tokenizer.decoder.functional import linear_act_linear, reuse_while_unchanged, sinusoidal_embedding
 from lerobot_baat.tokenizer.layers import feed_forward
 
 
@@ -57,6 +57,7 @@ class GlobalConditioning(nn.Module):
             else None
         )
         self.no_history = nn.Parameter(torch.randn(d_model) * 0.02)
+        self._derived: dict = {}  # values made from the weights, reused while they are unchanged
 
     def global_condition(
         self, level: Tensor | None, history: Tensor | None, history_mask: Tensor | None, batch: int
@@ -67,10 +68,22 @@ class GlobalConditioning(nn.Module):
         if self.history_mlp is not None and history is not None:
             c = torch.where(history_mask[:, None], linear_act_linear(self.history_mlp, history, F.silu), c)
         if self.time_mlp is not None:
-            # x1000 so that the geometric frequencies resolve levels 1/T apart (DDPM's integer-step scale).
-            level_emb = sinusoidal_embedding(level * 1000.0, c.shape[-1])  # (B, d)
-            c = c + linear_act_linear(self.time_mlp, level_emb, F.silu)
+            c = c + self.time_embedding(level)
         return c
+
+    def time_embedding(self, level: Tensor) -> Tensor:
+        """(B,) noise levels -> (B, d), the time MLP of their sinusoidal features. A single level on the CPU
+        (one environment's decision; deterministic sampling visits the same levels at every call) is made
+        once per level while the weights are unchanged (`reuse_while_unchanged`): it is a dozen small ops."""
+        def embed() -> Tensor:
+            # x1000 so that the geometric frequencies resolve levels 1/T apart (DDPM's integer-step scale).
+            return linear_act_linear(self.time_mlp, sinusoidal_embedding(level * 1000.0, self.no_history.shape[-1]), F.silu)
+
+        if level.numel() != 1 or level.device.type != "cpu":
+            return embed()
+        first, _, second = self.time_mlp
+        return reuse_while_unchanged(self._derived, ("time", float(level), level.dtype),
+                                     (first.weight, first.bias, second.weight, second.bias), embed)
 
 
 def _feed_forward(mlp: nn.Sequential, x: Tensor) -> Tensor:

@@ -152,3 +152,20 @@ def _randint(high: int, n: int, generator: torch.Generator | None, like: Tensor)
 
 def _shape(x) -> str:
     return f"shape {tuple(x.shape)}" if isinstance(x, Tensor) else f"{type(x).__name__}"
+
+
+def reuse_while_unchanged(cache: dict, key, tensors, compute):
+    """`compute()`, kept in `cache[key]` and returned again while every tensor of `tensors` (the parameters it
+    is made from) holds the same storage, dtype and in-place version, so an optimizer step, a
+    `load_state_dict` or a `.to()` makes it anew. For values read at every control step that depend only on
+    the weights (a padded head, a timestep embedding): remaking them costs several small ops a decision.
+    With autograd recording it always computes (a kept value would carry an old graph)."""
+    if torch.is_grad_enabled():
+        return compute()
+    stamp = tuple((t.data_ptr(), t.dtype, t.device, t._version) for t in tensors)
+    hit = cache.get(key)
+    if hit is not None and hit[0] == stamp:
+        return hit[1]
+    value = compute()
+    cache[key] = (stamp, value)
+    return value
