@@ -11,8 +11,9 @@ policy:
   type: baat
   device: cpu
   push_to_hub: false
-  image_size: 64
+  image_size: 64  # the recording's size (pixels_smoke.sh records at 64): the resize only acts on the env's 480 px
   image_random_shift: 4
+  vision_backbone: conv4  # the CPU-sized trunk: ResNet-18 costs ~9x more per training step at 64 px
   tokenizer_steps: 100
   dim_model: 64
   n_layers: 1

@@ -5,8 +5,9 @@
 1. ``pytest`` on the tests that have CUDA cases (``tests/test_cuda.py``, the ``cuda`` parameters of
    ``tests/test_soft_dtw.py``); they skip cleanly without CUDA.
 2. Throughput of the pixel policy's camera path on each device (CPU with one thread, and CUDA when there is
-   one): a training step (forward + backward) of the observation encoder (ResNet-18 from scratch with GroupNorm,
-   random shift on) at 96 and 128 px, images per second, for the batch sizes of the cpu and gpu presets.
+   one): a training step (forward + backward) of the observation encoder (from scratch with GroupNorm, random
+   shift on), images per second: the cpu pixel presets' `conv4` trunk at 64 px beside ResNet-18 at 64, 96 and
+   128 px on the CPU, and ResNet-18 at the gpu preset's batch sizes on CUDA.
 
 Without CUDA it runs the CPU rows only and says so; it exits non-zero only when a test fails.
 """
@@ -24,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CUDA_TESTS = ["tests/test_cuda.py", "tests/test_soft_dtw.py"]
 
 
-def encoder_step_images_per_s(device: str, size: int, batch: int, seconds: float = 3.0) -> float:
+def encoder_step_images_per_s(device: str, trunk: str, size: int, batch: int, seconds: float = 3.0) -> float:
     """Images per second of an observation-encoder training step (forward + backward + AdamW) on `device`."""
     import torch
 
@@ -32,7 +33,7 @@ def encoder_step_images_per_s(device: str, size: int, batch: int, seconds: float
 
     cam = "observation.image"
     enc = ObservationEncoder(128, state_dim=4, env_state_dim=None, camera_keys=[cam], use_task=False,
-                             random_shift=4).to(device).train()
+                             image_backbone=trunk, random_shift=4).to(device).train()
     opt = torch.optim.AdamW(enc.parameters(), lr=1e-4)
     obs = {"state": torch.randn(batch, 4, device=device), "images": {cam: torch.rand(batch, 3, size, size,
                                                                                       device=device)}}
@@ -70,19 +71,20 @@ def main(argv: list[str] | None = None) -> int:
         rc = subprocess.call([sys.executable, "-m", "pytest", "-q", "-rs", *CUDA_TESTS], cwd=ROOT)
     torch.set_num_threads(1)
     rows = []
-    plan = [("cpu", 96, 16), ("cpu", 128, 16)]
+    plan = [("cpu", "conv4", 64, 32), ("cpu", "resnet18", 64, 32), ("cpu", "resnet18", 96, 16),
+            ("cpu", "resnet18", 128, 16)]
     if cuda:
-        plan += [("cuda", 96, 64), ("cuda", 96, 256), ("cuda", 128, 256)]
-    for device, size, batch in plan:
+        plan += [("cuda", "resnet18", 96, 64), ("cuda", "resnet18", 96, 256), ("cuda", "resnet18", 128, 256)]
+    for device, trunk, size, batch in plan:
         if time.perf_counter() - start > args.budget_s:
-            print(f"budget of {args.budget_s:.0f} s spent: skipping {device} {size} px batch {batch}")
+            print(f"budget of {args.budget_s:.0f} s spent: skipping {device} {trunk} {size} px batch {batch}")
             continue
-        rows.append({"device": device, "image_px": size, "batch": batch,
-                     "images_per_s": encoder_step_images_per_s(device, size, batch)})
-    print("| device | image px | batch | encoder train step, images/s | ms per step |")
-    print("|---|---:|---:|---:|---:|")
+        rows.append({"device": device, "trunk": trunk, "image_px": size, "batch": batch,
+                     "images_per_s": encoder_step_images_per_s(device, trunk, size, batch)})
+    print("| device | trunk | image px | batch | encoder train step, images/s | ms per step |")
+    print("|---|---|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['device']} | {r['image_px']} | {r['batch']} | {r['images_per_s']:.0f} | "
+        print(f"| {r['device']} | {r['trunk']} | {r['image_px']} | {r['batch']} | {r['images_per_s']:.0f} | "
               f"{1000 * r['batch'] / r['images_per_s']:.0f} |")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

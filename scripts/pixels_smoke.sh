@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # BAAT from pixels end to end on LeRobot's own MetaWorld env, smoke sizes (plumbing, not a useful policy):
 # record 2 tasks x 2 scripted demos as LeRobot's pixel features (64 px), train both stages with lerobot-train,
-# evaluate with unmodified lerobot-eval --env.type=metaworld (1 episode per task, 480x480 frames resized by the
-# policy's pre-processor). Usage: bash scripts/pixels_smoke.sh [--out DIR]   (default outputs/pixels_smoke)
+# evaluate with unmodified lerobot-eval --env.type=metaworld (1 episode of the first task, 480x480 frames resized by
+# the policy's pre-processor). Usage: bash scripts/pixels_smoke.sh [--out DIR]   (default outputs/pixels_smoke)
 set -euo pipefail
 OUT=outputs/pixels_smoke
 while [ $# -gt 0 ]; do
@@ -31,6 +31,8 @@ rm -rf "$OUT/train"
 step train lerobot-train --config_path=configs/baat_metaworld_pixels_smoke.yaml \
   --dataset.repo_id=$REPO_ID --dataset.root="$OUT/data" --output_dir="$OUT/train" --job_name=pixels_smoke
 rm -rf "$OUT/eval"
+# One episode of one task: LeRobot's metaworld env runs an episode to 500 steps unless it succeeds (it does not read
+# --env.episode_length) at ~0.3 s a rendered step here, so each failed episode costs minutes.
 step eval lerobot-eval --policy.path="$OUT/train/checkpoints/last/pretrained_model" --env.type=metaworld \
-  --env.task="$TASKS" --eval.n_episodes=1 --eval.batch_size=1 --policy.device=cpu --seed=1000 \
+  --env.task="${TASKS%%,*}" --eval.n_episodes=1 --eval.batch_size=1 --policy.device=cpu --seed=1000 \
   --output_dir="$OUT/eval"

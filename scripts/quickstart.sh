@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
-# BAAT on MetaWorld-state (default) or ALOHA-state, end to end, in one output folder:
+# BAAT on MetaWorld-state (default), MetaWorld from pixels or ALOHA-state, end to end, in one output folder:
 #   record scripted demos -> train the tokenizer -> train the policy -> lerobot-eval on unseen seeds
 #   -> replay SR of the tokenizer -> per-task success table (markdown), JSON, PNG, commands, timings.
 #
-#   scripts/quickstart.sh [--embodiment metaworld|aloha] --preset smoke|cpu|paper [--out DIR]
+#   scripts/quickstart.sh [--embodiment metaworld|metaworld_pixels|aloha] --preset smoke|cpu|paper [--out DIR]
 #
 # metaworld smoke: 3 tasks x 3 demos, seconds-long trainings, 2 eval episodes per task (plumbing, < 10 min on 2 cores)
 # metaworld cpu:   MT50 x 10 demos, CPU-sized tokenizer and policy, 10 eval episodes per task (the real CPU run)
 # metaworld paper: MT50 x 50 demos, the paper's sizes, 50 eval episodes per task (for a GPU)
+# metaworld_pixels smoke: reach x 2 demos at 64 px, 1 eval episode on LeRobot's metaworld env (plumbing, ~6 min)
+# metaworld_pixels cpu:   5 short tasks x 10 demos at 64 px, conv4 trunk, 5 eval episodes per task (~1 h)
 # aloha smoke:     transfer_cube x 3 demos, seconds-long trainings, 2 eval episodes (plumbing)
 # aloha cpu:       transfer_cube x 30 demos, configs/tokenizer_aloha_cpu.yaml, policy 2000 steps at batch 64, 20 eval episodes
 set -euo pipefail
@@ -23,11 +25,13 @@ while [[ $# -gt 0 ]]; do
     --preset=*) PRESET="${1#*=}"; shift ;;
     --out) OUT="$2"; shift 2 ;;
     --out=*) OUT="${1#*=}"; shift ;;
-    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
-    *) echo "quickstart.sh: unknown argument '$1' (expected [--embodiment metaworld|aloha] --preset smoke|cpu|paper [--out DIR])" >&2; exit 2 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    *) echo "quickstart.sh: unknown argument '$1' (expected [--embodiment metaworld|metaworld_pixels|aloha] --preset smoke|cpu|paper [--out DIR])" >&2; exit 2 ;;
   esac
 done
 
+RECORD_FLAGS=()
+TOKENIZER_FLAGS=()
 case "$EMBODIMENT" in
   metaworld)
     case "$PRESET" in
@@ -40,6 +44,21 @@ case "$EMBODIMENT" in
     # renders ~6 frames/s here, which would dominate an MT50 evaluation.
     EVAL_NO_VIDEO="--eval.recording=true"
     NAME="$PRESET" ;;
+  metaworld_pixels)
+    # LeRobot's metaworld env runs every failed episode to 500 steps (it does not read --env.episode_length) and
+    # renders each: the evaluation is the budget, so few episodes of short tasks (configs/baat_metaworld_pixels_cpu.yaml).
+    case "$PRESET" in
+      smoke) TASKS="reach-v3"; DEMOS=2; EVAL_EPISODES=1; EVAL_BATCH=1; EPISODE_LENGTH=500 ;;
+      cpu)   TASKS="handle-press-v3,coffee-button-v3,handle-press-side-v3,plate-slide-side-v3,door-unlock-v3"
+             DEMOS=10; EVAL_EPISODES=5; EVAL_BATCH=5; EPISODE_LENGTH=500
+             TOKENIZER_FLAGS=(--steps=2000) ;;  # the MT50 tokenizer preset's 6000 steps are sized for 50 tasks
+      *) echo "quickstart.sh: --preset for --embodiment metaworld_pixels must be one of smoke, cpu; got '${PRESET}'" >&2; exit 2 ;;
+    esac
+    RECORD_FLAGS=(--obs_type=pixels_agent_pos --image_size=64)  # the presets' --policy.image_size
+    # LeRobot's default, stated: this env renders every observation, and lerobot-eval's videos of the first 10
+    # episodes cannot be skipped (--eval.recording=true fails on the env's 'pixels/top' feature name).
+    EVAL_NO_VIDEO="--env.render_mode=rgb_array"
+    NAME="pixels_${PRESET}" ;;
   aloha)
     case "$PRESET" in
       smoke) TASKS="transfer_cube"; DEMOS=3; EVAL_EPISODES=2; EVAL_BATCH=2; EPISODE_LENGTH=400 ;;
@@ -49,7 +68,7 @@ case "$EMBODIMENT" in
     esac
     EVAL_NO_VIDEO="--env.render_mode=null"  # no camera at all: aloha_state renders only for videos
     NAME="aloha_${PRESET}" ;;
-  *) echo "quickstart.sh: --embodiment must be one of metaworld, aloha; got '${EMBODIMENT}'" >&2; exit 2 ;;
+  *) echo "quickstart.sh: --embodiment must be one of metaworld, metaworld_pixels, aloha; got '${EMBODIMENT}'" >&2; exit 2 ;;
 esac
 
 HERE="$(cd "$(dirname "$0")/.." && pwd)"
@@ -91,7 +110,7 @@ run() {  # run NAME CMD...: log the command, time it, keep its output
 }
 
 run record "$RECORDER" --tasks="$TASKS" --episodes_per_task="$DEMOS" \
-  --root="$OUT/data" --repo_id="$REPO_ID" --episode_length="$EPISODE_LENGTH"
+  --root="$OUT/data" --repo_id="$REPO_ID" --episode_length="$EPISODE_LENGTH" ${RECORD_FLAGS[@]+"${RECORD_FLAGS[@]}"}
 
 "$PY" - "$OUT/data" "$EVAL_SEED" "$EVAL_EPISODES" <<'EOF'
 import sys
@@ -105,7 +124,8 @@ if clash:
 EOF
 
 run tokenizer lerobot-baat-train-tokenizer --config_path="$TOKENIZER_CONFIG" \
-  --dataset.repo_id="$REPO_ID" --dataset.root="$OUT/data" --output_dir="$OUT/tokenizer"
+  --dataset.repo_id="$REPO_ID" --dataset.root="$OUT/data" --output_dir="$OUT/tokenizer" \
+  ${TOKENIZER_FLAGS[@]+"${TOKENIZER_FLAGS[@]}"}
 
 run replay "$PY" -m lerobot_baat.benchmark.replay_sr --tokenizer="$OUT/tokenizer/tokenizer" --dataset_root="$OUT/data" \
   --repo_id="$REPO_ID" --max_episodes_per_task=3 --out="$OUT/replay_sr.json"

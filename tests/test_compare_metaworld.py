@@ -463,7 +463,7 @@ def test_embodiment_flag_must_agree_with_the_dataset(compare, demos, aloha_demos
         compare.main(aloha_args(aloha_demos, out, "--embodiment", "metaworld", "--dry-run"))
     with pytest.raises(ValueError, match=r"--embodiment: expected 'metaworld' .*got 'aloha'"):
         compare.main(args_for(demos, out, "--embodiment", "aloha", "--dry-run"))
-    with pytest.raises(ValueError, match=r"--embodiment: expected one of \['metaworld', 'aloha'\], got 'humanoid'"):
+    with pytest.raises(ValueError, match=r"--embodiment: expected one of \['metaworld', 'metaworld_pixels', 'aloha'\], got 'humanoid'"):
         compare.main(aloha_args(aloha_demos, out, "--embodiment", "humanoid", "--dry-run"))
     with pytest.raises(FileNotFoundError, match="--dataset-root: expected a dataset written by"):
         compare.main(aloha_args(tmp_path, out, "--dry-run"))  # a folder without the recorder's seeds file

@@ -215,9 +215,12 @@ def test_quickstart_embodiment_argument_errors(tmp_path):
         return subprocess.run(["bash", str(QUICKSTART), *args], check=False, capture_output=True, text=True, cwd=tmp_path)
 
     bad = quickstart("--embodiment", "humanoid", "--preset", "smoke")
-    assert bad.returncode == 2 and "--embodiment must be one of metaworld, aloha; got 'humanoid'" in bad.stderr
+    assert bad.returncode == 2 and "--embodiment must be one of metaworld, metaworld_pixels, aloha; got 'humanoid'" in bad.stderr
     paper = quickstart("--embodiment=aloha", "--preset", "paper")
     assert paper.returncode == 2 and "--preset for --embodiment aloha must be one of smoke, cpu; got 'paper'" in paper.stderr
+    pixels = quickstart("--embodiment", "metaworld_pixels", "--preset", "paper")
+    assert pixels.returncode == 2 and ("--preset for --embodiment metaworld_pixels must be one of smoke, cpu; got 'paper'"
+                                       in pixels.stderr)
     (tmp_path / "taken").mkdir()
     taken = quickstart("--embodiment", "aloha", "--preset", "smoke", "--out", str(tmp_path / "taken"))
     assert taken.returncode == 2 and "already exists" in taken.stderr

@@ -48,7 +48,7 @@ from pathlib import Path
 
 from lerobot_baat.benchmark import compare
 from lerobot_baat.benchmark.compare.report import resumed_note
-from lerobot_baat.benchmark.compare.settings import DEFAULT_METHODS, METHODS, tokenizer_overrides
+from lerobot_baat.benchmark.compare.settings import METHODS, tokenizer_overrides
 
 logger = logging.getLogger("ablations_metaworld")
 DEFAULT_ROW = "baat"
@@ -316,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     args = build_parser().parse_args(argv)
     keys = parse_tables(args.tables)
-    if args.methods != ",".join(DEFAULT_METHODS):
+    if args.methods is not None:
         raise ValueError("--methods: not used by the ablations (their rows come from --tables), got "
                          f"{args.methods!r}")
     methods = table_methods(keys)

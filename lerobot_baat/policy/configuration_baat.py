@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
 
+from lerobot_baat.policy.observation_encoder import CONV_TRUNK, VISION_BACKBONES
 from lerobot_baat.policy.schedulers import BAATTwoStageSchedulerConfig
 from lerobot_baat.tokenizer.config import BAATTokenizerConfig, TokenizerConfig, reconcile_tokenizer_config
 
@@ -65,7 +66,10 @@ class BAATConfig(PreTrainedConfig):
     # ---- observation encoder ----
     # Encode the `task` string (offline hashed n-gram embedding) as a conditioning token.
     use_task: bool = True
-    # torchvision backbone for cameras (a ResNet-18 trunk, as LeRobot's ACT).
+    # Camera trunk: a torchvision ResNet ("resnet18", as LeRobot's ACT; "resnet34", "resnet50", ...; 1/32 of the
+    # image side, GroupNorm from scratch) or "conv4", a small from-scratch trunk for CPU budgets (four 3x3
+    # stride-2 convolutions of 32 channels with GroupNorm: 1/16 of the side, 4 x 4 tokens at 64 px, ~28K
+    # parameters, so that a CPU trains a pixel policy in minutes, which ResNet-18 does not).
     vision_backbone: str = "resnet18"
     # torchvision weights name, e.g. "ResNet18_Weights.IMAGENET1K_V1" (needs a download); None = random init.
     pretrained_backbone_weights: str | None = None
@@ -178,6 +182,12 @@ class BAATConfig(PreTrainedConfig):
                 raise ValueError(f"BAATConfig.{name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"BAATConfig.dropout must be in [0, 1), got {self.dropout}")
+        if self.vision_backbone not in VISION_BACKBONES:
+            raise ValueError(f"BAATConfig.vision_backbone must be one of {list(VISION_BACKBONES)}, got "
+                             f"{self.vision_backbone!r}")
+        if self.vision_backbone == CONV_TRUNK and self.pretrained_backbone_weights is not None:
+            raise ValueError(f"BAATConfig.pretrained_backbone_weights must be None with vision_backbone="
+                             f"{CONV_TRUNK!r} (trained from scratch), got {self.pretrained_backbone_weights!r}")
         if self.image_size is not None and (isinstance(self.image_size, bool) or self.image_size < MIN_IMAGE_SIZE):
             raise ValueError(f"BAATConfig.image_size must be None or an integer >= {MIN_IMAGE_SIZE} (px), "
                              f"got {self.image_size!r}")

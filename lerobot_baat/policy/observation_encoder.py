@@ -5,11 +5,14 @@ Token order (all (B, *, d_model)):
 with each bracket present only when that modality is configured.
 
 - state, env_state: one token each from a small MLP (Linear -> GELU -> Linear).
-- cameras: one ResNet trunk (torchvision, avgpool/fc removed) shared by all cameras, a 1x1 conv to
-  d_model, and one token per feature-map position with a fixed 2-D sinusoidal position embedding plus
-  a learned per-camera embedding. Images are used as given: normalize them beforehand (e.g. with the
+- cameras: one trunk shared by all cameras, a 1x1 conv to d_model, and one token per feature-map position
+  with a fixed 2-D sinusoidal position embedding plus a learned per-camera embedding. The trunk
+  (`image_backbone`) is a torchvision ResNet (avgpool/fc removed; 1/32 of the input side) or "conv4", a small
+  from-scratch trunk sized for a CPU: four 3x3 stride-2 convolutions of 32 channels, each with GroupNorm and
+  ReLU (1/16 of the input side: 4 x 4 tokens at 64 px; ~28K parameters against ResNet-18's 11M), DrQ's
+  encoder width with every layer strided. Images are used as given: normalize them beforehand (e.g. with the
   policy's preprocessor; ImageNet statistics when using pretrained weights).
-  Normalization layers: with `pretrained_backbone_weights` the trunk uses frozen BatchNorm (its
+  Normalization layers: with `pretrained_backbone_weights` the ResNet trunk uses frozen BatchNorm (its
   ImageNet statistics are kept, as in LeRobot's ACT); from scratch it uses GroupNorm (16 channels per
   group), which does not depend on batch statistics.
   Augmentation: with `random_shift` > 0, each camera image is shifted by up to +-random_shift px
@@ -30,7 +33,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 import torchvision
 from torch import Tensor, nn
-from torchvision.ops.misc import FrozenBatchNorm2d
+from torchvision.ops.misc import Conv2dNormActivation, FrozenBatchNorm2d
 
 from lerobot_baat.policy.image_transforms import random_shift as shift_images
 from lerobot_baat.policy.text_encoding import HashedTextEncoder
@@ -39,6 +42,10 @@ from lerobot_baat.tokenizer.decoder.functional import linear_act_linear, without
 logger = logging.getLogger(__name__)
 
 _RESNETS = ("resnet18", "resnet34", "resnet50", "resnet101", "resnet152")
+CONV_TRUNK = "conv4"  # the small from-scratch trunk (`conv_trunk`)
+VISION_BACKBONES = (CONV_TRUNK, *_RESNETS)
+CONV_TRUNK_CHANNELS = 32
+CONV_TRUNK_LAYERS = 4
 
 
 def _sinusoid_1d(n: int, dim: int, device: torch.device, dtype: torch.dtype) -> Tensor:
@@ -63,11 +70,21 @@ def _mlp(in_dim: int, d_model: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_dim, d_model), nn.GELU(), nn.Linear(d_model, d_model))
 
 
-def _resnet_feature_hw(h: int, w: int) -> tuple[int, int]:
-    """Spatial size of a torchvision ResNet's layer4 output: 5 stride-2 stages, each ceil(x / 2)."""
-    for _ in range(5):
+def feature_hw(backbone: str, h: int, w: int) -> tuple[int, int]:
+    """Spatial size of a trunk's output for an (h, w) image: each stride-2 stage (3x3 or 7x7 conv with padding,
+    or ResNet's max pool) gives ceil(x / 2); a ResNet has 5 of them, "conv4" 4."""
+    for _ in range(CONV_TRUNK_LAYERS if backbone == CONV_TRUNK else 5):
         h, w = (h + 1) // 2, (w + 1) // 2
     return h, w
+
+
+def conv_trunk(channels: int = CONV_TRUNK_CHANNELS, layers: int = CONV_TRUNK_LAYERS) -> nn.Sequential:
+    """(B, 3, H, W) -> (B, channels, ceil(H / 2^layers), ceil(W / 2^layers)): 3x3 stride-2 conv, GroupNorm, ReLU,
+    `layers` times (torchvision's Conv2dNormActivation)."""
+    return nn.Sequential(*(
+        Conv2dNormActivation(3 if i == 0 else channels, channels, kernel_size=3, stride=2, norm_layer=_group_norm)
+        for i in range(layers)
+    ))
 
 
 class ObservationEncoder(nn.Module):
@@ -79,7 +96,8 @@ class ObservationEncoder(nn.Module):
         env_state_dim: E, the environment state size (`observation.environment_state`), or None.
         camera_keys: names of the cameras (keys of `images` at forward); [] for no images.
         use_task: add one token for the task string.
-        image_backbone: a torchvision ResNet name ("resnet18", "resnet34", "resnet50", ...).
+        image_backbone: "conv4" (the small from-scratch trunk) or a torchvision ResNet name ("resnet18",
+            "resnet34", "resnet50", ...).
         pretrained_backbone_weights: None (random init, nothing downloads) or a torchvision weights
             enum name such as "ResNet18_Weights.IMAGENET1K_V1", which torchvision DOWNLOADS on first use
             (or loads from its cache, $TORCH_HOME).
@@ -119,36 +137,25 @@ class ObservationEncoder(nn.Module):
         self.camera_keys = camera_keys
         self.use_task = use_task
         self.random_shift = random_shift
+        self.image_backbone = image_backbone
 
         self.state_mlp = _mlp(state_dim, d_model) if state_dim is not None else None
         self.env_state_mlp = _mlp(env_state_dim, d_model) if env_state_dim is not None else None
 
         self.backbone: nn.Module | None = None
         if camera_keys:
-            if image_backbone not in _RESNETS:
+            if image_backbone not in VISION_BACKBONES:
                 raise ValueError(
-                    f"image_backbone must be one of {_RESNETS}, got image_backbone={image_backbone!r}"
+                    f"image_backbone must be one of {VISION_BACKBONES}, got image_backbone={image_backbone!r}"
                 )
-            if pretrained_backbone_weights is not None:
-                try:  # resolve the enum name first, so a typo fails here and not after a download
-                    torchvision.models.get_model_weights(image_backbone).verify(pretrained_backbone_weights)
-                except (KeyError, ValueError, TypeError) as err:
-                    raise ValueError(
-                        f"pretrained_backbone_weights must name a torchvision weights enum of {image_backbone} "
-                        f"such as 'ResNet18_Weights.IMAGENET1K_V1', got {pretrained_backbone_weights!r}"
-                    ) from err
-                logger.info(
-                    "Loading %s weights %s (may download)", image_backbone, pretrained_backbone_weights
-                )
-                norm_layer = FrozenBatchNorm2d
+            if image_backbone == CONV_TRUNK:
+                if pretrained_backbone_weights is not None:
+                    raise ValueError(f"pretrained_backbone_weights must be None with image_backbone={CONV_TRUNK!r} "
+                                     f"(it has no pretrained weights), got {pretrained_backbone_weights!r}")
+                self.backbone = conv_trunk()
+                feat_channels = CONV_TRUNK_CHANNELS
             else:
-                norm_layer = _group_norm
-            resnet = getattr(torchvision.models, image_backbone)(
-                weights=pretrained_backbone_weights, norm_layer=norm_layer
-            )
-            feat_channels = resnet.fc.in_features
-            # conv1, bn1, relu, maxpool, layer1..layer4 (drop avgpool and fc): (B, 3, H, W) -> (B, C, h, w)
-            self.backbone = nn.Sequential(*list(resnet.children())[:-2])
+                self.backbone, feat_channels = _resnet_trunk(image_backbone, pretrained_backbone_weights)
             self.feature_proj = nn.Conv2d(feat_channels, d_model, kernel_size=1)
             self.camera_embedding = nn.Parameter(torch.randn(len(camera_keys), d_model) * 0.02)
 
@@ -166,7 +173,7 @@ class ObservationEncoder(nn.Module):
                     f"got {sorted(image_shapes)}"
                 )
             _, h, w = image_shapes[key]
-            fh, fw = _resnet_feature_hw(h, w)
+            fh, fw = feature_hw(self.image_backbone, h, w)
             n += fh * fw
         return n
 
@@ -259,6 +266,25 @@ class ObservationEncoder(nn.Module):
         dtype = tokens[0].dtype
         out = torch.cat([t if t.dtype == dtype else t.to(dtype) for t in tokens], dim=1)  # (B, P, d)
         return self.dropout(out) if self.training else out
+
+
+def _resnet_trunk(name: str, weights: str | None) -> tuple[nn.Sequential, int]:
+    """A torchvision ResNet without avgpool and fc, (B, 3, H, W) -> (B, C, h, w), and C."""
+    if weights is not None:
+        try:  # resolve the enum name first, so a typo fails here and not after a download
+            torchvision.models.get_model_weights(name).verify(weights)
+        except (KeyError, ValueError, TypeError) as err:
+            raise ValueError(
+                f"pretrained_backbone_weights must name a torchvision weights enum of {name} "
+                f"such as 'ResNet18_Weights.IMAGENET1K_V1', got {weights!r}"
+            ) from err
+        logger.info("Loading %s weights %s (may download)", name, weights)
+        norm_layer = FrozenBatchNorm2d
+    else:
+        norm_layer = _group_norm
+    resnet = getattr(torchvision.models, name)(weights=weights, norm_layer=norm_layer)
+    # conv1, bn1, relu, maxpool, layer1..layer4 (drop avgpool and fc)
+    return nn.Sequential(*list(resnet.children())[:-2]), resnet.fc.in_features
 
 
 def _group_norm(num_channels: int) -> nn.GroupNorm:

@@ -1,6 +1,6 @@
 """Compare BAAT with LeRobot's ACT and Diffusion Policy, a plain MLP floor and BAAT's alignment ablation on
-MetaWorld-state or ALOHA-state, in one harness: same dataset, same step budget and batch size, same
-evaluation seeds.
+MetaWorld-state, MetaWorld from pixels or ALOHA-state, in one harness: same dataset, same step budget and batch
+size, same evaluation seeds.
 
     python scripts/compare_metaworld.py --dataset-root DIR --repo-id ID --tasks mt50 --out OUT \
         --preset cpu [--seeds 1000,1001,1002] [--methods baat,baat_noalign,act,diffusion,mlp_bc] \
@@ -71,6 +71,14 @@ for 4 short episodes); without a render mode the env returns no frame, so no vid
 task's video thread logs a harmless ``AttributeError`` traceback) and the success flags are unchanged.
 ``--eval.recording=true`` (quickstart.sh) also avoids rendering but writes every rollout frame to a
 dataset, which cost ~25% more evaluation time here.
+
+A pixel dataset (``lerobot-baat-record-metaworld --obs_type=pixels_agent_pos``; its camera feature in
+``meta/info.json`` is what makes it one: embodiment ``metaworld_pixels``) is evaluated on LeRobot's own
+``--env.type=metaworld`` with the task names it takes, by default on the dataset's tasks with ``baat,act,diffusion``
+(``Method.on_pixels``). BAAT trains on ``configs/baat_metaworld_pixels_<preset>.yaml`` at the recording's size;
+Diffusion Policy's random crop is the recording's side less twice that preset's ``image_random_shift``
+(``Method.crop_field``); and a ``resize`` stage adds BAAT's resize step to each LeRobot policy's saved pre-processor
+(``lerobot_baat.benchmark.resize_checkpoint``), so that every policy meets the env's 480 px frames at that size.
 
 Warm-up: each method's scheduler warm-up is ``min(its default, steps // 10)`` (BAAT 200, Diffusion 500,
 MLP 100; ACT has no scheduler), so a short budget is not spent warming up.

@@ -16,6 +16,7 @@ from lerobot_baat.benchmark.compare.settings import (
     RUN_ORDER,
     Settings,
     is_fitted,
+    pixel_flags,
     policy_flags,
     recipe,
     tokenizer_overrides,
@@ -54,7 +55,7 @@ def warmup(method: str, steps: int) -> int:
 
 @dataclass
 class Stage:
-    name: str  # tokenizer | train | eval | latency | replay
+    name: str  # tokenizer | train | resize | eval | latency | replay
     cmd: list[str]
     log: Path
     # What the command writes (inside its run folder): removed before a --resume run repeats the stage, so
@@ -138,7 +139,18 @@ def train_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) 
     ]
     if lr_key in DEFAULT_WARMUP:
         cmd.append(f"--policy.scheduler_warmup_steps={warmup(lr_key, s.steps)}")
+    if s.image_size is not None:
+        cmd += pixel_flags(method, s.image_size, s.image_shift)
     return Stage("train", cmd, logs / f"{method}_s{seed}_train.log", (run_dir / "train", run_dir / "token_cache"))
+
+
+def resize_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -> Stage:
+    """A LeRobot policy's checkpoint on a pixel dataset: BAAT's resize step added to its pre-processor
+    (lerobot_baat.benchmark.resize_checkpoint), so that lerobot-eval's 480 px frames reach it at the dataset's
+    size, as they reach BAAT. It rewrites the train stage's checkpoint, which a repeated train stage remakes."""
+    cmd = [sys.executable, "-m", "lerobot_baat.benchmark.resize_checkpoint",
+           f"--policy_path={checkpoint(s, method, seed)}", f"--image_size={s.image_size}"]
+    return Stage("resize", cmd, logs / f"{method}_s{seed}_resize.log")
 
 
 def checkpoint(s: Settings, method: str, seed: int) -> Path:
@@ -156,7 +168,8 @@ def eval_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Path) -
     cmd = [cli("lerobot-eval")] + plugin_discovery(METHODS[method].base or method, "env")
     cmd += [
         f"--policy.path={checkpoint(s, method, seed)}", "--policy.device=cpu", *eval_overrides(method),
-        f"--env.type={s.embodiment.env_type}", f"--env.task={s.tasks}", "--env.render_mode=null",
+        f"--env.type={s.embodiment.env_type}", f"--env.task={s.embodiment.env_task(s.tasks)}",
+        "--env.render_mode=null",
     ]
     if s.episode_length is not None:
         cmd.append(f"--env.episode_length={s.episode_length}")
@@ -191,8 +204,10 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
             p = Pipeline(method, seed, run_dir)
             if m.pipeline == "baat" and method not in s.tokenizers:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
-            p.stages += [train_stage(s, method, seed, run_dir, logs), eval_stage(s, method, seed, run_dir, logs),
-                         latency_stage(s, method, seed, run_dir, logs)]
+            p.stages.append(train_stage(s, method, seed, run_dir, logs))
+            if m.pipeline == "lerobot" and s.image_size is not None:
+                p.stages.append(resize_stage(s, method, seed, run_dir, logs))
+            p.stages += [eval_stage(s, method, seed, run_dir, logs), latency_stage(s, method, seed, run_dir, logs)]
             # Last: it needs only the tokenizer, so an output from before this stage existed resumes by
             # adding it, without repeating the policy's stages.
             if m.pipeline == "baat" and s.replay_episodes_per_task > 0:

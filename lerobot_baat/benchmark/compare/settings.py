@@ -14,6 +14,7 @@ from pathlib import Path
 import yaml
 
 from lerobot_baat.benchmark.embodiments import Embodiment, get_embodiment, recorded_embodiment
+from lerobot_baat.benchmark.embodiments import image_size as dataset_image_size
 
 logger = logging.getLogger("compare_metaworld")
 
@@ -55,6 +56,12 @@ class Method:
     # Its pipeline's wall time relative to the others': --jobs starts the costliest pipelines first, so that
     # they pack well (a schedule row runs in its base's job, after it: running.groups).
     cost: int = 0
+    # In the default --methods on a pixel dataset too. There every evaluated step renders a frame (~100x a state
+    # step), so by default only BAAT and the two peers that read the camera run; the others run when named.
+    on_pixels: bool = False
+    # A "lerobot" row's random-crop field (Diffusion Policy's crop_shape): on a pixel dataset of side S it is set
+    # to S - 2 x the BAAT pixel preset's image_random_shift, the same +-shift augmentation (`pixel_flags`).
+    crop_field: str | None = None
 
     def __post_init__(self):
         if self.pipeline not in PIPELINES:
@@ -84,23 +91,24 @@ def _ablation(name: str, **tokenizer: object) -> Method:
 # Every method the harness runs, in the order of its report's tables.
 _REGISTRY = (
     # The paper's method: the embodiment's tokenizer preset at lambda_align 0.1, then the policy preset.
-    Method("baat", "baat", cost=3),
+    Method("baat", "baat", cost=3, on_pixels=True),
     Method("baat_noalign", "baat", tokenizer={"align_weight": 0.0}, cost=3),  # no alignment term
-    # LeRobot's ACT at width 128 (~1.1M parameters), chunk 20 with 16 executed, no camera backbone. Both baselines
-    # would leave observation.environment_state unnormalized (their normalization_mapping has no ENV entry): each
-    # normalizes it as its robot state.
+    # LeRobot's ACT at width 128 (~1.1M parameters), chunk 20 with 16 executed; on a pixel dataset its ResNet-18
+    # trunk from scratch (no weight download). Both baselines would leave observation.environment_state
+    # unnormalized (their normalization_mapping has no ENV entry): each normalizes it as its robot state.
     Method("act", "lerobot", policy={
         "type": "act", "dim_model": 128, "n_heads": 4, "dim_feedforward": 512, "n_encoder_layers": 2,
         "n_decoder_layers": 1, "use_vae": True, "latent_dim": 32, "n_vae_encoder_layers": 2, "chunk_size": 20,
         "n_action_steps": 16, "dropout": 0.0, "pretrained_backbone_weights": None,
         "normalization_mapping": {"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"},
-    }, cost=1),
-    # LeRobot's Diffusion Policy with a 2-level U-Net (~2.6M parameters; LeRobot's default is 252M), DDIM 10 steps.
+    }, cost=1, on_pixels=True),
+    # LeRobot's Diffusion Policy with a 2-level U-Net (~2.6M parameters; LeRobot's default is 252M), DDIM 10 steps;
+    # on a pixel dataset its ResNet-18 trunk with GroupNorm from scratch and a random crop (crop_field).
     Method("diffusion", "lerobot", policy={
         "type": "diffusion", "n_obs_steps": 2, "horizon": 16, "n_action_steps": 8, "down_dims": [96, 192],
         "noise_scheduler_type": "DDIM", "num_inference_steps": 10, "pretrained_backbone_weights": None,
         "normalization_mapping": {"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX", "ACTION": "MIN_MAX"},
-    }, cost=5),
+    }, cost=5, on_pixels=True, crop_field="crop_shape"),
     # The floor: a plain 3 x 256 MLP behaviour cloning, single step.
     Method("mlp_bc", "lerobot", policy={"type": "mlp_bc"}, plugin="lerobot_baat.baselines.mlp_bc"),
     # The chunking control (opt-in): the floor's network, loss and recipe predicting BAAT's horizon of 20 actions
@@ -159,6 +167,7 @@ def _by_name(methods: tuple[Method, ...]) -> dict[str, Method]:
 METHODS = _by_name(_REGISTRY)
 METHOD_ALIASES = {m.alias: m.name for m in _REGISTRY if m.alias}
 DEFAULT_METHODS = tuple(m.name for m in _REGISTRY if m.default)
+PIXEL_DEFAULT_METHODS = tuple(m.name for m in _REGISTRY if m.default and m.on_pixels)
 AR_METHODS = tuple(m.name for m in _REGISTRY if m.pipeline == "baat")  # BAAT's AR policy on a tokenizer of its own
 RUN_ORDER = tuple(sorted(METHODS, key=lambda m: -METHODS[m].cost))  # costliest first, then in declaration order
 
@@ -222,6 +231,9 @@ DEFAULT_LRS = {
     # Not swept: baat 1e-3 and act 3e-4 are the measured transfer-cube runs' values (30 demos, 2000 steps at
     # batch 64), mlp_bc 1e-2 the floor's; diffusion takes MetaWorld's tuned value (never run on ALOHA).
     "aloha": {"baat": 1e-3, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
+    # Not swept: baat 1e-3, its pixel presets' own (state MetaWorld's 1e-2 was tuned without a camera trunk);
+    # the others MetaWorld-state's.
+    "metaworld_pixels": {"baat": 1e-3, "act": 3e-4, "diffusion": 3e-4, "mlp_bc": 1e-2},
 }
 # Each recipe's scheduler warm-up at most (min(this, steps // 10), so a short budget is not spent warming up);
 # ACT has no scheduler.
@@ -238,6 +250,7 @@ class Preset:
     eval_episodes: int
     episode_length: int | None  # None = the env's default (MetaWorld 500, ALOHA 400)
     num_workers: int = 0  # lerobot-train --num_workers
+    tokenizer_steps: int | None = None  # BAAT tokenizer steps; None = the tokenizer preset file's
 
 
 PRESETS = {  # embodiment -> preset name -> defaults
@@ -252,6 +265,17 @@ PRESETS = {  # embodiment -> preset name -> defaults
         # The measured transfer-cube recipe (docs/benchmarks.md): 2000 steps at batch 64, one data
         # worker, 20 evaluation episodes (~10 s).
         "cpu": Preset(steps=2000, batch_size=64, eval_episodes=20, episode_length=None, num_workers=1),
+    },
+    # Pixel datasets (lerobot-baat-record-metaworld --obs_type=pixels_agent_pos) on LeRobot's metaworld env, whose
+    # every step renders (~0.2 s here) and whose failed episodes run 500 steps: the evaluation is the budget.
+    "metaworld_pixels": {
+        # Plumbing only: 1 episode per task; the tokenizer's smoke preset as it is.
+        "smoke": Preset(steps=30, batch_size=16, eval_episodes=1, episode_length=None),
+        # One method's record + train + evaluation in about an hour on 2 cores (docs/harness.md has the
+        # arithmetic): the steps, batch and data worker of configs/baat_metaworld_pixels_cpu.yaml, 5 episodes per
+        # task, 2000 tokenizer steps (the MT50 preset's 6000 are sized for 50 tasks).
+        "cpu": Preset(steps=2000, batch_size=32, eval_episodes=5, episode_length=None, num_workers=1,
+                      tokenizer_steps=2000),
     },
 }
 
@@ -272,15 +296,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dataset-root", required=True, type=Path,
                    help="dataset written by lerobot-baat-record-metaworld or lerobot-baat-record-aloha")
     p.add_argument("--repo-id", required=True, help="the dataset's repo id (any name for a local dataset)")
-    p.add_argument("--embodiment", help="metaworld or aloha: must match the dataset's recorder (default: the dataset's)")
-    p.add_argument("--tasks", help="evaluation tasks. metaworld: names, comma list, mt10/mt50, ... (default mt50); "
+    p.add_argument("--embodiment", help="metaworld, metaworld_pixels or aloha: must match the dataset's recorder and "
+                                        "its observations (default: the dataset's)")
+    p.add_argument("--tasks", help="evaluation tasks. metaworld: names, comma list, mt10/mt50, ... (default mt50; on "
+                                   "a pixel dataset its own tasks); "
                                    "aloha: one of transfer_cube, insertion (default transfer_cube)")
     p.add_argument("--out", required=True, type=Path, help="output folder (must not exist, unless --resume)")
     p.add_argument("--preset", default="cpu",
                    help=f"default steps, batch, episodes: {({e: sorted(v) for e, v in PRESETS.items()})}")
-    p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
-                   help=f"comma list among {','.join(METHODS)} (or the kind names {','.join(METHOD_ALIASES)}); the "
-                        "default leaves out a schedule row that would evaluate its base's own schedule")
+    p.add_argument("--methods",
+                   help=f"comma list among {','.join(METHODS)} (or the kind names {','.join(METHOD_ALIASES)}); "
+                        f"default {','.join(DEFAULT_METHODS)} (on a pixel dataset {','.join(PIXEL_DEFAULT_METHODS)}), "
+                        "less a schedule row that would evaluate its base's own schedule")
     p.add_argument("--seeds", default="1000", help="training seeds, comma list (one full run per seed)")
     p.add_argument("--steps", type=int, help="policy training steps for every method (default: preset)")
     p.add_argument("--batch-size", type=int, help="batch size for every policy (default: preset)")
@@ -333,6 +360,10 @@ class Settings:
     lr_tokenizer: float | None
     tokenizer_config: Path | None  # None when no method trains a BAAT tokenizer
     baat_config: Path | None  # None when no method is BAAT's AR policy
+    # Pixel datasets: the side of their frames (what every policy is shown; the peers' checkpoints resize the env's
+    # 480 px frames to it) and the BAAT pixel preset's random shift (the peers' crop); None on state datasets.
+    image_size: int | None = None
+    image_shift: int | None = None
     tokenizers: dict[str, Path] = field(default_factory=dict)  # method -> pre-trained tokenizer to reuse
     # kind -> its tokenizer preset file, for the rows of another trained kind (oat) that train one here
     type_tokenizer_configs: dict[str, Path] = field(default_factory=dict)
@@ -399,17 +430,43 @@ def evaluated_schedule(method: str, fields: list[str], baat_config: Path | None)
     return {k: declared.get(k, defaults[k]) for k in fields}
 
 
-def without_repeated_schedules(methods: list[str], baat_config: Path | None, text: str) -> list[str]:
+def default_tasks(emb: Embodiment, dataset_root: Path) -> str:
+    """--tasks when it is not given: the embodiment's (mt50 on MetaWorld-state), but a pixel dataset's own tasks,
+    whose every evaluated step renders a frame."""
+    if not emb.pixels:
+        return emb.default_tasks
+    return ",".join(emb.load_recorded_seeds(dataset_root))
+
+
+def default_methods(emb: Embodiment) -> tuple[str, ...]:
+    """The methods --methods names when it is not given: fewer on a pixel dataset (`Method.on_pixels`)."""
+    return PIXEL_DEFAULT_METHODS if emb.pixels else DEFAULT_METHODS
+
+
+def pixel_flags(method: str, image_size: int, image_shift: int) -> list[str]:
+    """A trained method's flags on a pixel dataset of side ``image_size``: BAAT's image_size (its resize, so that
+    it sees what the peers see), a peer's random crop (`Method.crop_field`) of the same +-``image_shift``."""
+    m = METHODS[method]
+    if m.pipeline == "baat":
+        return [f"--policy.image_size={image_size}"]
+    if m.crop_field is not None:
+        side = image_size - 2 * image_shift
+        return [f"--policy.{m.crop_field}={flag_value([side, side])}"]
+    return []
+
+
+def without_repeated_schedules(methods: list[str], baat_config: Path | None, text: str,
+                               explicit: bool = True) -> list[str]:
     """`methods` less each schedule row whose flags are its base's own schedule (baat_exec1 where the preset
     replans every step, baat_exec16 where it executes 16 of 20): it would evaluate the base's very row again.
-    Left out of the default --methods (`text`, the flag's value); named in another --methods, a ValueError."""
+    Left out of the default --methods (``explicit`` False); named in --methods (`text`), a ValueError."""
     kept = []
     for name in methods:
         m = METHODS[name]
         if m.pipeline == "schedule" and evaluated_schedule(m.base, list(m.policy), baat_config) == m.policy:
             flags = " ".join(policy_flags(name))
             where = f" ({baat_config.name})" if METHODS[m.base].pipeline == "baat" else ""
-            if text != ",".join(DEFAULT_METHODS):
+            if explicit:
                 raise ValueError(f"--methods: {name} evaluates {flags} on {m.base}'s checkpoint, which is "
                                  f"{m.base}'s own schedule{where}; expected it left out, got {text!r}")
             logger.info("%s left out of the default --methods: %s is %s's own schedule%s", name, flags, m.base, where)
@@ -424,9 +481,10 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
         raise ValueError(f"--preset: expected one of {sorted(PRESETS[emb.name])} for the {emb.name} embodiment, "
                          f"got {args.preset!r}")
     preset = PRESETS[emb.name][args.preset]
-    tasks = args.tasks if args.tasks is not None else emb.default_tasks
+    tasks = args.tasks if args.tasks is not None else default_tasks(emb, args.dataset_root)
     task_names = emb.task_list(tasks, "--tasks")
-    methods = parse_methods(args.methods)
+    methods_text = args.methods if args.methods is not None else ",".join(default_methods(emb))
+    methods = parse_methods(methods_text)
     seeds = parse_int_list(args.seeds, "seeds")
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds: expected distinct seeds, got {seeds}")
@@ -441,6 +499,13 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
             raise ValueError(f"--{name}: expected an integer >= 1, got {value}")
     if args.tokenizer_steps is not None and args.tokenizer_steps < 1:
         raise ValueError(f"--tokenizer-steps: expected an integer >= 1, got {args.tokenizer_steps}")
+    image_size = image_shift = None
+    if emb.pixels:
+        image_size = dataset_image_size(args.dataset_root)
+        image_shift = int(policy_preset(emb.policy_config(CONFIGS_DIR, args.preset)).get("image_random_shift", 0))
+        if not 0 <= 2 * image_shift < image_size:
+            raise ValueError(f"{emb.policy_config(CONFIGS_DIR, args.preset).name}: image_random_shift expected in "
+                             f"[0, {image_size} / 2) for the dataset's {image_size} px frames, got {image_shift}")
     if num_workers < 0:
         raise ValueError(f"--num-workers: expected an integer >= 0, got {num_workers}")
     if args.replay_episodes_per_task < 0:
@@ -450,6 +515,11 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     episode_length = args.episode_length if args.episode_length is not None else preset.episode_length
     if episode_length is not None and episode_length < 1:
         raise ValueError(f"--episode-length: expected an integer >= 1, got {episode_length}")
+    if episode_length is not None and not emb.settable_episode_length and episode_length != emb.episode_length:
+        raise ValueError(f"--episode-length: the {emb.env_type} env of {emb.name} datasets always runs "
+                         f"{emb.episode_length} steps (it does not read --env.episode_length), so expected it unset "
+                         f"or {emb.episode_length}, got {episode_length}")
+    tokenizer_steps = args.tokenizer_steps if args.tokenizer_steps is not None else preset.tokenizer_steps
     lrs = {m: DEFAULT_LRS[emb.name][m] if getattr(args, f"lr_{m}") is None else getattr(args, f"lr_{m}")
            for m in LR_METHODS}
     for m, lr in lrs.items():
@@ -479,16 +549,16 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     baat_cfg = None
     if any(m in AR_METHODS for m in methods):
         baat_cfg = emb.policy_config(CONFIGS_DIR, args.preset)
-    methods = without_repeated_schedules(methods, baat_cfg, args.methods)
+    methods = without_repeated_schedules(methods, baat_cfg, methods_text, explicit=args.methods is not None)
     return Settings(
         dataset_root=args.dataset_root.resolve(), repo_id=args.repo_id, embodiment=emb, tasks=tasks,
         task_names=task_names, out=args.out.resolve(), preset=args.preset,
-        methods=methods, seeds=seeds, steps=steps, batch_size=batch, tokenizer_steps=args.tokenizer_steps,
+        methods=methods, seeds=seeds, steps=steps, batch_size=batch, tokenizer_steps=tokenizer_steps,
         eval_episodes=episodes, eval_batch_size=eval_batch, eval_seed=args.eval_seed,
         episode_length=episode_length, num_workers=num_workers, jobs=args.jobs, lrs=lrs,
         lr_tokenizer=args.lr_tokenizer, tokenizer_config=tok_cfg, baat_config=baat_cfg, tokenizers=tokenizers,
         type_tokenizer_configs=kind_cfgs, replay_episodes_per_task=args.replay_episodes_per_task,
-        dry_run=args.dry_run, resume=args.resume,
+        dry_run=args.dry_run, resume=args.resume, image_size=image_size, image_shift=image_shift,
     )
 
 
