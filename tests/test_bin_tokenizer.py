@@ -338,7 +338,9 @@ def test_compare_harness_baat_bin_row_is_baat_on_a_fitted_bin_tokenizer(tmp_path
     from baat_testing import record_reach_demos
 
     compare = importlib.import_module("lerobot_baat.benchmark.compare")
-    assert "baat_bin" not in compare.build_parser().parse_args(["--dataset-root=x", "--repo-id=x", "--out=x"]).methods
+    from lerobot_baat.benchmark.compare.settings import DEFAULT_METHODS, PIXEL_DEFAULT_METHODS
+
+    assert "baat_bin" not in DEFAULT_METHODS + PIXEL_DEFAULT_METHODS  # opt-in: run when named
     demos = record_reach_demos(tmp_path / "demos", "local/cmp")
     out = tmp_path / "dry"
     assert compare.main(["--dataset-root", str(demos), "--repo-id", "local/cmp", "--tasks", "reach-v3", "--out", str(out),
