@@ -7,6 +7,7 @@ Importing this package registers, in LeRobot's registries:
 - the environment types `metaworld_state` and `aloha_state`,
 - the robot type `baat_sim`, a driver-free simulated robot for `lerobot-rollout`,
 - the policy type `mlp_bc`, a plain MLP behaviour-cloning floor for the MetaWorld comparison.
+It also makes LeRobot 0.6.x read a sample's windows one column at a time (`lerobot_baat.dataset_reading`).
 The tokenizer kinds (`BAATTokenizer`, `BinTokenizer`, `FastTokenizer`, `OATTokenizer`) register under `ActionTokenizer` when imported here.
 LeRobot imports it automatically through the `lerobot_policy_baat` shim module.
 """
@@ -16,6 +17,7 @@ try:
 except ImportError as err:  # pragma: no cover - a packaging error, not a runtime path
     raise ImportError("lerobot_baat needs LeRobot: pip install 'lerobot[training]>=0.6.1,<0.7'") from err
 
+from lerobot_baat import dataset_reading  # noqa: F401  (LeRobot 0.6.1 reads windows a column at a time)
 from lerobot_baat.baselines.mlp_bc.configuration_mlp_bc import MLPBCConfig
 from lerobot_baat.benchmark.envs.aloha_state import AlohaStateEnvConfig
 from lerobot_baat.benchmark.envs.metaworld_state import MetaworldStateEnvConfig

@@ -9,17 +9,16 @@ MetaWorld env crashes in ``reset_mocap_welds`` (``could not broadcast input arra
 LeRobot's ``lerobot-eval --env.type=metaworld`` imports MetaWorld itself, after it has imported this plugin
 (``register_third_party_plugins``), and, with more than one env per task, in forkserver worker processes that
 never import the plugin. So `install` (run when the plugin is imported) patches MetaWorld right after any
-later import of ``metaworld.sawyer_xyz_env`` (a post-import hook on ``sys.meta_path``, which costs nothing
+later import of ``metaworld.sawyer_xyz_env`` (`lerobot_baat.post_import.when_imported`, which costs nothing
 until then), and adds this module to the forkserver's preload list, so the workers forked from it carry the
 hook too. Nothing here imports MuJoCo or MetaWorld before they are imported anyway.
 """
 
 from __future__ import annotations
 
-import importlib.abc
-import importlib.machinery
 import logging
-import sys
+
+from lerobot_baat.post_import import when_imported
 
 logger = logging.getLogger(__name__)
 
@@ -52,39 +51,9 @@ def patch_metaworld(sawyer_xyz_env_module) -> None:
         base.reset_mocap_welds = _patched_reset_mocap_welds
 
 
-class _PatchingLoader(importlib.abc.Loader):
-    """The real loader of ``metaworld.sawyer_xyz_env``, then `patch_metaworld` on the fresh module."""
-
-    def __init__(self, loader):
-        self._loader = loader
-
-    def create_module(self, spec):
-        return self._loader.create_module(spec)
-
-    def exec_module(self, module):
-        self._loader.exec_module(module)
-        patch_metaworld(module)
-
-
-class _PostImportPatcher(importlib.abc.MetaPathFinder):
-    """Finds ``metaworld.sawyer_xyz_env`` with the other finders and wraps its loader."""
-
-    def find_spec(self, fullname, path, target=None):
-        if fullname != _TARGET:
-            return None
-        spec = importlib.machinery.PathFinder.find_spec(fullname, path, target)
-        if spec is None or spec.loader is None:
-            return None
-        spec.loader = _PatchingLoader(spec.loader)
-        return spec
-
-
 def install() -> None:
     """Patch MetaWorld now if it is imported, else on its import; in forkserver workers too."""
-    if _TARGET in sys.modules:
-        patch_metaworld(sys.modules[_TARGET])
-    elif not any(isinstance(f, _PostImportPatcher) for f in sys.meta_path):
-        sys.meta_path.insert(0, _PostImportPatcher())
+    when_imported(_TARGET, patch_metaworld)
     try:
         from multiprocessing import forkserver
 
