@@ -6,9 +6,10 @@ column, so every other column of every row of the window is converted too: on an
 of all 21 rows are decoded and thrown away (~20 of ~22 ms a sample here), and on a state dataset the
 other vectors cost ~3 ms a sample against ~0.5 ms for the column alone. Newer LeRobot reads the column only
 (huggingface/lerobot#4392). `patch_dataset_reader` gives 0.6.x the same read: each key's rows are taken from a
-one-column view of `hf_dataset`, kept on the reader while its `hf_dataset` stays the same object. The
-tensors returned are the same (`tests/test_dataset_reading.py`), for every policy of the process, so
-`lerobot-train` loads samples faster whatever it trains; other LeRobot versions are left as they are.
+one-column view of `hf_dataset`, kept on the reader while its `hf_dataset` stays the same object; a reader
+unpickled in a spawned DataLoader worker patches its class there (`rebuild_reader`). The tensors returned are
+the same (`tests/test_dataset_reading.py`), for every policy of the process, so `lerobot-train` loads samples
+faster whatever it trains; other LeRobot versions are left as they are.
 """
 
 from __future__ import annotations
@@ -49,6 +50,19 @@ def query_columns(reader, query_indices: dict[str, list[int]]) -> dict[str, torc
     return result
 
 
+def rebuild_reader(reader_class, state: dict):
+    """Unpickles a `DatasetReader`: importing this module (as unpickling this function does) patches its class in
+    a process that never imported the plugin, such as a DataLoader worker spawned by `lerobot-train`."""
+    reader = reader_class.__new__(reader_class)
+    reader.__dict__.update(state)
+    return reader
+
+
+def _reduce_reader(self):
+    state = {k: v for k, v in self.__dict__.items() if k != "_column_views"}  # views are remade on first use
+    return rebuild_reader, (type(self), state)
+
+
 def patch_dataset_reader(dataset_reader_module) -> None:
     """Route LeRobot 0.6.x's `DatasetReader._query_hf_dataset` through `query_columns` (no-op twice or elsewhere)."""
     import lerobot
@@ -67,6 +81,9 @@ def patch_dataset_reader(dataset_reader_module) -> None:
     _query_hf_dataset.lerobot_original = reader_class._query_hf_dataset  # kept for the equality tests
     _query_hf_dataset.__doc__ = query_columns.__doc__
     reader_class._query_hf_dataset = _query_hf_dataset
+    # LeRobot's DataLoader workers are spawned (`--dataloader_multiprocessing_context`, default "spawn"): they
+    # unpickle the dataset without importing the plugin, so the reader pickles as a call to `rebuild_reader`.
+    reader_class.__reduce__ = _reduce_reader
 
 
 def install() -> None:

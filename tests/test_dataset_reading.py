@@ -103,3 +103,22 @@ def test_importing_the_plugin_installs_the_read_in_either_order(order):
     code = "; ".join(imports if order == "plugin first" else imports[::-1])
     code += "; assert DatasetReader._query_hf_dataset.reads_one_column"
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_a_reader_unpickled_where_the_plugin_was_never_imported_reads_one_column(image_dataset, tmp_path):
+    """What a DataLoader worker spawned by lerobot-train does: unpickle the dataset, nothing imported before."""
+    import pickle
+
+    ds = _open(*image_dataset, keys=[CAM])
+    expected = _lerobots_item(ds, 3)
+    (tmp_path / "ds.pkl").write_bytes(pickle.dumps(ds))
+    torch.save(expected[CAM], tmp_path / "frames.pt")
+    code = (
+        "import pickle, sys, torch\n"
+        "ds = pickle.loads(open(sys.argv[1], 'rb').read())\n"
+        "from lerobot.datasets.dataset_reader import DatasetReader\n"
+        "assert 'lerobot_baat' in sys.modules and DatasetReader._query_hf_dataset.reads_one_column\n"
+        "assert torch.equal(ds[3]['observation.image'], torch.load(sys.argv[2]))\n"
+    )
+    subprocess.run([sys.executable, "-c", code, str(tmp_path / "ds.pkl"), str(tmp_path / "frames.pt")],
+                   check=True, timeout=120)
