@@ -14,13 +14,12 @@
 # shortest scripted demos (29-50 steps) among those BAAT-state solves on every evaluation episode: a rendered step
 # costs ~0.2 s to record and twice that to evaluate (lerobot-eval also renders its videos), and an episode the
 # policy fails runs LeRobot's full 500 steps, so short, solvable tasks are what keeps the evaluation in budget.
-# Why 10 demos per task: 50 demos x ~45 steps x ~0.25 s is ~10 min of recording, a sixth of the budget.
-# A step is ~0.1 s of conv4 trunk and AR policy at batch 32 but ~0.3 s of data: LeRobot reads the 21 actions of
-# each sample's window row by row with the frame column decoded too (~10 ms a sample on a pixel dataset, 0.4 ms
-# on the action column alone). So:
-steps: 2000  # ~0.3 s each, ~11 min: 28 epochs of the ~2.3K frames, where the state cpu preset's 5000 would be 25 min
-batch_size: 32  # the data cost grows with the batch; 32 keeps a step near 0.3 s
-num_workers: 1  # the samples are read in a worker while the step trains: the data cost alone sets the pace
+# Why 10 demos per task: 50 demos (2154 frames) took 377 s to record here, a tenth of the budget.
+# A step is ~0.13 s of conv4 trunk and AR policy at batch 32 plus ~0.01 s waiting for data (the plugin has LeRobot
+# read each sample's 21-action window from the action column alone: docs/installation.md). So:
+steps: 2000  # ~0.15 s each, ~5 min: 28 epochs of the ~2.2K frames; the evaluation, not training, is the budget
+batch_size: 32  # sized when LeRobot's read made data cost grow with the batch; not swept on pixels since
+num_workers: 1  # the samples are read in a worker while the step trains
 log_freq: 100
 save_freq: 2000
 env_eval_freq: 0

@@ -10,6 +10,7 @@ import shlex
 import subprocess
 import sys
 from contextlib import contextmanager
+from pathlib import Path
 
 os.environ["HF_HUB_OFFLINE"] = "1"
 
@@ -211,3 +212,27 @@ def test_resize_checkpoint_makes_a_peer_see_env_frames_at_its_training_size(tmp_
         add_image_resize_step(ckpt, SIZE + 16)
     with pytest.raises(ValueError, match="image_size: expected an integer >= 16"):
         add_image_resize_step(ckpt, 8)
+
+
+def test_resize_checkpoint_leaves_the_checkpoint_as_it_was_when_the_swap_fails(tmp_path, monkeypatch):
+    """A failure while the new pre-processor files move in puts the old ones back: no half-written checkpoint."""
+    import shutil
+
+    from lerobot_baat.benchmark import resize_checkpoint
+
+    ckpt = tmp_path / "pretrained_model"
+    _act_checkpoint(ckpt, SIZE)
+    before = {p.name: p.read_bytes() for p in ckpt.iterdir()}
+    real_move, calls = shutil.move, []
+
+    def failing_move(src, dst):  # the last file (the config) fails, after the state files moved in
+        calls.append(dst)
+        if Path(dst).name == "policy_preprocessor.json":
+            raise OSError("disk full")
+        return real_move(src, dst)
+
+    monkeypatch.setattr(resize_checkpoint.shutil, "move", failing_move)
+    with pytest.raises(OSError, match="disk full"):
+        resize_checkpoint.add_image_resize_step(ckpt, SIZE)
+    assert len(calls) >= 2 and Path(calls[-1]).name == "policy_preprocessor.json"
+    assert {p.name: p.read_bytes() for p in ckpt.iterdir()} == before

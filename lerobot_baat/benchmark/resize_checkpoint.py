@@ -54,13 +54,25 @@ def add_image_resize_step(policy_path: str | Path, image_size: int) -> bool:
     at = next((i for i, s in enumerate(pipeline.steps) if isinstance(s, NormalizerProcessorStep)),
               len(pipeline.steps))
     pipeline.steps.insert(at, BAATImageResizeProcessorStep(image_size=image_size))
-    # Written beside, then swapped in: the normalizer's state file is named by its step index, which moves.
+    # Written beside, then swapped in (the normalizer's state file is named by its step index, which moves, so the
+    # file set changes): the old files are set aside first and put back if any new one fails to move in.
     with tempfile.TemporaryDirectory(dir=path) as tmp:
-        pipeline.save_pretrained(tmp, config_filename=config.name)
+        written, aside = Path(tmp) / "new", Path(tmp) / "old"
+        pipeline.save_pretrained(written, config_filename=config.name)
+        aside.mkdir()
         for old in path.glob(f"{PREPROCESSOR}*"):
-            old.unlink()
-        for new in Path(tmp).iterdir():
-            shutil.move(str(new), path / new.name)
+            old.rename(aside / old.name)
+        moved: list[Path] = []
+        try:
+            for new in sorted(written.iterdir(), key=lambda f: f.name == config.name):  # the config last
+                shutil.move(str(new), path / new.name)
+                moved.append(path / new.name)
+        except BaseException:
+            for new in moved:
+                new.unlink()
+            for old in aside.iterdir():
+                old.rename(path / old.name)
+            raise
     logger.info("%s: baat_image_resize(%d) inserted at step %d", config, image_size, at)
     return True
 
