@@ -9,7 +9,7 @@
 #   lerobot-train --config_path=configs/baat_metaworld_pixels_cpu.yaml --policy.tokenizer_path=TOK/tokenizer \
 #     --dataset.repo_id=ID --dataset.root=DATA --output_dir=OUT
 #   lerobot-eval --policy.path=OUT/checkpoints/last/pretrained_model --env.type=metaworld --env.task=$TASKS \
-#     --eval.n_episodes=5 --eval.batch_size=5 --eval.use_async_envs=false --policy.device=cpu --seed=1000
+#     --eval.n_episodes=5 --eval.batch_size=1 --eval.use_async_envs=false --policy.device=cpu --seed=1000
 # Tasks: handle-press-v3,coffee-button-v3,handle-press-side-v3,plate-slide-side-v3,door-unlock-v3, the five with the
 # shortest scripted demos (29-50 steps) among those BAAT-state solves on every evaluation episode: a rendered step
 # costs ~0.2 s to record and twice that to evaluate (lerobot-eval also renders its videos), and an episode the

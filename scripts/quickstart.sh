@@ -50,7 +50,8 @@ case "$EMBODIMENT" in
     case "$PRESET" in
       smoke) TASKS="reach-v3"; DEMOS=2; EVAL_EPISODES=1; EVAL_BATCH=1; EPISODE_LENGTH=500 ;;
       cpu)   TASKS="handle-press-v3,coffee-button-v3,handle-press-side-v3,plate-slide-side-v3,door-unlock-v3"
-             DEMOS=10; EVAL_EPISODES=5; EVAL_BATCH=5; EPISODE_LENGTH=500
+             # one env at a time: a batch of synchronous envs renders them all until its slowest episode ends
+             DEMOS=10; EVAL_EPISODES=5; EVAL_BATCH=1; EPISODE_LENGTH=500
              TOKENIZER_FLAGS=(--steps=2000) ;;  # the MT50 tokenizer preset's 6000 steps are sized for 50 tasks
       *) echo "quickstart.sh: --preset for --embodiment metaworld_pixels must be one of smoke, cpu; got '${PRESET}'" >&2; exit 2 ;;
     esac

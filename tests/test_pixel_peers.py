@@ -125,6 +125,18 @@ def test_pixel_dataset_runs_the_peers_on_lerobot_metaworld_env(pixel_demos, tmp_
     assert order[act + 1] == "resize" and order[act + 2].endswith("lerobot-eval")
 
 
+def test_pixel_cpu_preset_evaluates_one_env_at_a_time(pixel_demos, tmp_path):
+    """A batch of LeRobot's synchronous envs renders every env until its slowest episode ends (500 steps for a
+    failure), so the pixel cpu preset runs its 5 episodes a task one at a time: the same seeds, fewer frames."""
+    from lerobot_baat.benchmark.compare.settings import build_parser, resolve_settings
+
+    base = ["--dataset-root", str(pixel_demos), "--repo-id", "local/px", "--out", str(tmp_path / "o"), "--preset", "cpu"]
+    s = resolve_settings(build_parser().parse_args(base))
+    assert (s.eval_episodes, s.eval_batch_size) == (5, 1)
+    assert s.eval_seeds == [1000, 1001, 1002, 1003, 1004]
+    assert resolve_settings(build_parser().parse_args([*base, "--eval-batch-size", "5"])).eval_batch_size == 5
+
+
 def test_pixel_dataset_refuses_what_lerobot_metaworld_env_cannot_do(pixel_demos, tmp_path):
     compare = importlib.import_module("lerobot_baat.benchmark.compare")
     base = ["--dataset-root", str(pixel_demos), "--repo-id", "local/px", "--preset", "smoke", "--dry-run"]

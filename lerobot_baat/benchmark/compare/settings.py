@@ -251,6 +251,9 @@ class Preset:
     episode_length: int | None  # None = the env's default (MetaWorld 500, ALOHA 400)
     num_workers: int = 0  # lerobot-train --num_workers
     tokenizer_steps: int | None = None  # BAAT tokenizer steps; None = the tokenizer preset file's
+    # lerobot-eval --eval.batch_size; None = the episodes per task, at most 10. A batch of LeRobot's synchronous
+    # envs steps every env until its slowest episode ends, so one failed episode makes the batch run all of them.
+    eval_batch_size: int | None = None
 
 
 PRESETS = {  # embodiment -> preset name -> defaults
@@ -267,15 +270,16 @@ PRESETS = {  # embodiment -> preset name -> defaults
         "cpu": Preset(steps=2000, batch_size=64, eval_episodes=20, episode_length=None, num_workers=1),
     },
     # Pixel datasets (lerobot-baat-record-metaworld --obs_type=pixels_agent_pos) on LeRobot's metaworld env, whose
-    # every step renders (~0.2 s here) and whose failed episodes run 500 steps: the evaluation is the budget.
+    # every step renders (~0.2 s here) and whose failed episodes run 500 steps: the evaluation is the budget. One
+    # env at a time renders each episode's own steps only: a batch of 5 with one failure renders 5 x 500 frames.
     "metaworld_pixels": {
         # Plumbing only: 1 episode per task; the tokenizer's smoke preset as it is.
-        "smoke": Preset(steps=30, batch_size=16, eval_episodes=1, episode_length=None),
+        "smoke": Preset(steps=30, batch_size=16, eval_episodes=1, episode_length=None, eval_batch_size=1),
         # One method's record + train + evaluation in about an hour on 2 cores (docs/harness.md has the
         # arithmetic): the steps, batch and data worker of configs/baat_metaworld_pixels_cpu.yaml, 5 episodes per
         # task, 2000 tokenizer steps (the MT50 preset's 6000 are sized for 50 tasks).
         "cpu": Preset(steps=2000, batch_size=32, eval_episodes=5, episode_length=None, num_workers=1,
-                      tokenizer_steps=2000),
+                      tokenizer_steps=2000, eval_batch_size=1),
     },
 }
 
@@ -313,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, help="batch size for every policy (default: preset)")
     p.add_argument("--tokenizer-steps", type=int, help="BAAT tokenizer steps (default: tokenizer yaml)")
     p.add_argument("--eval-episodes", type=int, help="episodes per task (default: preset)")
-    p.add_argument("--eval-batch-size", type=int, help="parallel envs per task in lerobot-eval (default: episodes, at most 10)")
+    p.add_argument("--eval-batch-size", type=int, help="parallel envs per task in lerobot-eval (default: the preset's; else episodes, at most 10)")
     p.add_argument("--eval-seed", type=int, default=1000, help="lerobot-eval --seed (episode i gets seed + i)")
     p.add_argument("--episode-length", type=int, help="evaluation step limit per episode (default: preset / env)")
     p.add_argument("--num-workers", type=int, help="lerobot-train --num_workers for every method (default: preset)")
@@ -491,7 +495,10 @@ def resolve_settings(args: argparse.Namespace) -> Settings:
     steps = args.steps if args.steps is not None else preset.steps
     batch = args.batch_size if args.batch_size is not None else preset.batch_size
     episodes = args.eval_episodes if args.eval_episodes is not None else preset.eval_episodes
-    eval_batch = args.eval_batch_size if args.eval_batch_size is not None else min(episodes, 10)
+    if args.eval_batch_size is not None:
+        eval_batch = args.eval_batch_size
+    else:
+        eval_batch = preset.eval_batch_size if preset.eval_batch_size is not None else min(episodes, 10)
     num_workers = args.num_workers if args.num_workers is not None else preset.num_workers
     for name, value in (("steps", steps), ("batch-size", batch), ("eval-episodes", episodes),
                         ("eval-batch-size", eval_batch), ("jobs", args.jobs)):
