@@ -112,7 +112,7 @@ def label_accuracy(policy, preprocessor, repo_id: str, root: str | Path, by_task
         sums = _Sums(tokenizer.config.num_factors)
         for raw in loader:
             batch = preprocessor(raw)
-            chunk = policy._split_action_window(batch)[2]  # (B, H, A) raw actions, padded as training saw them
+            chunk = policy.split_action_window(batch)[2]  # (B, H, A) raw actions, padded as training saw them
             labels = tokenizer.encode(chunk).long()  # (B, L, M)
             mask = tokenizer.label_mask(labels)
             mask = torch.ones(labels.shape[:2], dtype=torch.bool) if mask is None else mask.bool()  # (B, L)

@@ -225,7 +225,7 @@ class BAATPolicy(PreTrainedPolicy):
             "task": None if task is None else list(task),
         }
 
-    def _split_action_window(self, batch: dict) -> tuple[Tensor, ...]:
+    def split_action_window(self, batch: dict) -> tuple[Tensor, ...]:
         """(B, W, A) window of `action_delta_indices` -> history (B, A), its mask (B,), chunk (B, H, A), its
         valid steps (B, H), and the chunk S = next_chunk_shift steps later with its valid steps (None when S = 0)."""
         h, a_dim, s = self.config.tokenizer.horizon, self.config.tokenizer.action_dim, self.config.next_chunk_shift
@@ -245,7 +245,7 @@ class BAATPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ training
     def forward(self, batch: dict, reduction: str = "mean") -> tuple[Tensor, dict]:
-        history, history_mask, chunk, valid, next_chunk, next_valid = self._split_action_window(batch)
+        history, history_mask, chunk, valid, next_chunk, next_valid = self.split_action_window(batch)
         if self.in_tokenizer_stage or not self.config.tokenizer.trainable:  # stage 1 starts, or a fitted tokenizer's first batch
             actions = torch.cat([chunk[valid], history[history_mask]])  # (N, A)
             fill_action_statistics(self.tokenizer, self.config, self._dataset_meta, actions)
