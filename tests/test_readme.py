@@ -52,7 +52,7 @@ def test_every_relative_link_in_readme_and_docs_resolves():
 def test_results_at_a_glance_come_from_the_benchmarks_page():
     glance = section(README.read_text(), "Results at a glance")
     numbers = re.findall(r"\|\s*\**(\d+(?:\.\d+)?)%\**\s*\|", glance)
-    assert 1 <= len(numbers) <= 6, numbers
+    assert 1 <= len(numbers) <= 8, numbers
     bench = BENCHMARKS.read_text()
     missing = [n for n in numbers if not re.search(rf"(?<![\d.]){re.escape(n)}(?![\d])", bench)]
     assert not missing, f"README numbers not on docs/benchmarks.md: {missing}"

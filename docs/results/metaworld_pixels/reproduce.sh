@@ -3,7 +3,8 @@
 # metaworld_pixels cpu preset): 5 short MetaWorld tasks x 10 scripted demos recorded in LeRobot's own observation
 # format at 64 px (camera corner2, agent_pos), 2000 policy steps at batch 32 for every method, every policy
 # evaluated by lerobot-eval on LeRobot's own metaworld env (480 px frames, resized by each saved pre-processor)
-# on 5 episodes per task (seeds 1000-1004). Writes outputs/metaworld_pixels/{data,compare}.
+# on 5 episodes per task (seeds 1000-1004), one env at a time; BAAT also at 16 of 20 and ACT with temporal
+# ensembling on the same checkpoints. Writes outputs/metaworld_pixels/{data,compare}.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 source scripts/reproduce_env.sh
@@ -14,4 +15,4 @@ if [[ ! -f "$OUT/data/meta/info.json" ]]; then
     --root="$OUT/data" --repo_id=local/metaworld_pixels_cpu --episode_length=500
 fi
 python scripts/compare_metaworld.py --dataset-root "$OUT/data" --repo-id local/metaworld_pixels_cpu --preset cpu \
-  --seeds "${SEEDS:-1000}" --jobs 2 --out "$OUT/compare" --resume
+  --methods baat,act,diffusion,baat_exec16,act_te --seeds "${SEEDS:-1000}" --jobs 2 --out "$OUT/compare" --resume
