@@ -15,9 +15,9 @@
 # costs ~0.2 s to record and twice that to evaluate (lerobot-eval also renders its videos), and an episode the
 # policy fails runs LeRobot's full 500 steps, so short, solvable tasks are what keeps the evaluation in budget.
 # Why 10 demos per task: 50 demos (2154 frames) took 377 s to record here, a tenth of the budget.
-# A step is ~0.13 s of conv4 trunk and AR policy at batch 32 plus ~0.01 s waiting for data (the plugin has LeRobot
+# A step is ~0.15 s of conv4 trunk and AR policy at batch 32 plus ~0.01 s waiting for data (the plugin has LeRobot
 # read each sample's 21-action window from the action column alone: docs/installation.md). So:
-steps: 2000  # ~0.15 s each, ~5 min: 28 epochs of the ~2.2K frames; the evaluation, not training, is the budget
+steps: 2000  # ~0.17 s each, ~6 min: 28 epochs of the ~2.2K frames; the evaluation, not training, is the budget
 batch_size: 32  # sized when LeRobot's read made data cost grow with the batch; not swept on pixels since
 num_workers: 1  # the samples are read in a worker while the step trains
 log_freq: 100

@@ -2,14 +2,14 @@
 
 `DatasetReader._query_hf_dataset` reads a key's window (e.g. the 21 actions of a BAAT sample) as
 `hf_dataset[key][rows]`. On LeRobot 0.6.1 with `datasets` 4 that formats the whole rows and then keeps one
-column, so every other column of every row of the window is converted too: on an image dataset the frames
-of all 21 rows are decoded and thrown away (~20 of ~22 ms a sample here), and on a state dataset the
-other vectors cost ~3 ms a sample against ~0.5 ms for the column alone. Newer LeRobot reads the column only
-(huggingface/lerobot#4392). `patch_dataset_reader` gives 0.6.x the same read: each key's rows are taken from a
-one-column view of `hf_dataset`, kept on the reader while its `hf_dataset` stays the same object; a reader
-unpickled in a spawned DataLoader worker patches its class there (`rebuild_reader`). The tensors returned are
-the same (`tests/test_dataset_reading.py`), for every policy of the process, so `lerobot-train` loads samples
-faster whatever it trains; other LeRobot versions are left as they are.
+column, so every other column of every row of the window is converted too: on an image dataset the frames of
+all 21 rows are decoded and thrown away, and a sample costs several times what its columns do
+(`scripts/benchmark_dataset_reading.py`; docs/benchmarks.md has the rows). Upstream LeRobot reads the column
+alone (huggingface/lerobot#4392). `patch_dataset_reader` gives 0.6.x the same read: each key's rows are taken
+from a one-column view of `hf_dataset`, kept on the reader while its `hf_dataset` stays the same object; a
+reader unpickled in a spawned DataLoader worker patches its class there (`rebuild_reader`). The tensors
+returned are the same (`tests/test_dataset_reading.py`), for every policy of the process, so `lerobot-train`
+loads samples faster whatever it trains; other LeRobot versions are left as they are.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from lerobot_baat.post_import import when_imported
 
 logger = logging.getLogger(__name__)
 
-# The LeRobot minor versions whose reader formats whole rows (the fix is upstream from 0.7).
+# The LeRobot versions whose reader formats whole rows (0.6.1 measured; the upstream fix came after it).
 PATCHED_VERSIONS = ("0.6.",)
 
 
