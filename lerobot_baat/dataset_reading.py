@@ -15,6 +15,8 @@ loads samples faster whatever it trains; other LeRobot versions are left as they
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import torch
 
@@ -78,12 +80,25 @@ def patch_dataset_reader(dataset_reader_module) -> None:
         return query_columns(self, query_indices)
 
     _query_hf_dataset.reads_one_column = True
-    _query_hf_dataset.lerobot_original = reader_class._query_hf_dataset  # kept for the equality tests
+    _query_hf_dataset.lerobot_original = reader_class._query_hf_dataset  # for `lerobots_own_read`
     _query_hf_dataset.__doc__ = query_columns.__doc__
     reader_class._query_hf_dataset = _query_hf_dataset
     # LeRobot's DataLoader workers are spawned (`--dataloader_multiprocessing_context`, default "spawn"): they
     # unpickle the dataset without importing the plugin, so the reader pickles as a call to `rebuild_reader`.
     reader_class.__reduce__ = _reduce_reader
+
+
+@contextmanager
+def lerobots_own_read() -> Iterator[None]:
+    """Within it, `DatasetReader` reads as LeRobot 0.6.x itself does (to compare the two reads, tensors or time)."""
+    from lerobot.datasets.dataset_reader import DatasetReader
+
+    patched = DatasetReader._query_hf_dataset
+    DatasetReader._query_hf_dataset = patched.lerobot_original
+    try:
+        yield
+    finally:
+        DatasetReader._query_hf_dataset = patched
 
 
 def install() -> None:

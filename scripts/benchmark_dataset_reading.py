@@ -12,6 +12,7 @@ Checks that both reads return the same tensors, prints the median per-sample tim
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import statistics
@@ -19,8 +20,6 @@ import time
 from pathlib import Path
 
 import torch
-
-logger = logging.getLogger("benchmark_dataset_reading")
 
 
 def _read_all(dataset, indices) -> tuple[float, list[dict]]:
@@ -43,32 +42,27 @@ def main(argv: list[str] | None = None) -> dict:
         if getattr(args, name) < 1:
             p.error(f"--{name}: expected an integer >= 1, got {getattr(args, name)}")
 
-    import lerobot_baat  # noqa: F401  (installs the one-column read)
     from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
-    from lerobot.datasets.dataset_reader import DatasetReader
+
+    from lerobot_baat.dataset_reading import lerobots_own_read  # importing the plugin installs the one-column read
 
     meta = LeRobotDatasetMetadata(args.repo_id, root=args.dataset_root)
     window = {"action": [i / meta.fps for i in range(-1, args.horizon)]}
     dataset = LeRobotDataset(args.repo_id, root=args.dataset_root, delta_timestamps=window)
     n = min(args.samples, len(dataset))
     indices = [round(k * (len(dataset) - 1) / max(n - 1, 1)) for k in range(n)]
-    plugin = DatasetReader._query_hf_dataset
-    reads = {"lerobot": plugin.lerobot_original, "plugin": plugin}
-    times: dict[str, list[float]] = {name: [] for name in reads}
-    try:
-        for r in range(args.rounds):
-            items = {}
-            for name in (list(reads) if r % 2 == 0 else list(reads)[::-1]):
-                DatasetReader._query_hf_dataset = reads[name]
+    times: dict[str, list[float]] = {"lerobot": [], "plugin": []}
+    for r in range(args.rounds):
+        items = {}
+        for name in (list(times) if r % 2 == 0 else list(times)[::-1]):
+            with lerobots_own_read() if name == "lerobot" else contextlib.nullcontext():
                 ms, items[name] = _read_all(dataset, indices)
-                times[name].append(ms)
-            if r == 0:
-                for ours, theirs in zip(items["plugin"], items["lerobot"], strict=True):
-                    for key, value in theirs.items():
-                        if isinstance(value, torch.Tensor) and not torch.equal(ours[key], value):
-                            raise RuntimeError(f"the two reads differ on {key!r}")
-    finally:
-        DatasetReader._query_hf_dataset = plugin
+            times[name].append(ms)
+        if r == 0:
+            for ours, theirs in zip(items["plugin"], items["lerobot"], strict=True):
+                for key, value in theirs.items():
+                    if isinstance(value, torch.Tensor) and not torch.equal(ours[key], value):
+                        raise RuntimeError(f"the two reads differ on {key!r}")
     result = {
         "dataset": str(args.dataset_root), "frames": len(dataset), "cameras": list(meta.camera_keys),
         "window": len(window["action"]), "samples": n, "rounds": args.rounds,

@@ -13,7 +13,7 @@ from lerobot.datasets import LeRobotDataset
 from lerobot.datasets.dataset_reader import DatasetReader
 
 import lerobot_baat  # noqa: F401  (installs the patch)
-from lerobot_baat.dataset_reading import query_columns
+from lerobot_baat.dataset_reading import lerobots_own_read, query_columns
 
 CAM = "observation.image"
 
@@ -48,12 +48,8 @@ def _open(repo_id, root, keys, episodes=None):
 
 def _lerobots_item(ds, idx):
     """`ds[idx]` read with LeRobot's own `_query_hf_dataset`."""
-    patched = DatasetReader._query_hf_dataset
-    DatasetReader._query_hf_dataset = patched.lerobot_original
-    try:
+    with lerobots_own_read():
         return ds[idx]
-    finally:
-        DatasetReader._query_hf_dataset = patched
 
 
 def _assert_same_items(ds, indices):
@@ -68,6 +64,9 @@ def _assert_same_items(ds, indices):
 
 
 def test_the_plugin_reads_windows_one_column_at_a_time():
+    assert DatasetReader._query_hf_dataset.reads_one_column
+    with lerobots_own_read():  # what the equality tests below compare against
+        assert not getattr(DatasetReader._query_hf_dataset, "reads_one_column", False)
     assert DatasetReader._query_hf_dataset.reads_one_column
 
 
