@@ -10,6 +10,7 @@ import math
 import os
 import pickle
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -34,14 +35,22 @@ EVAL = [
 NOISE = ("torchcodec", "libav", "FFmpeg", "load_library", "ctypes", "_dlopen", "direct cause", "Could not load")
 
 
-def run(cmd: list[str], cwd: Path) -> str:
-    proc = subprocess.run(cmd, cwd=cwd, env={**os.environ, **ENV},  # read now: conftest sets HF_LEROBOT_HOME
-                          capture_output=True, text=True, timeout=600)
-    out = proc.stdout + proc.stderr
+def run(cmd: list[str], cwd: Path, timeout_s: float = 600) -> str:
+    # Its own process group, so that a command past its time is killed with every process it started (torchrun's
+    # ranks would otherwise outlive it and hold the cores the rest of the suite runs on).
+    proc = subprocess.Popen(cmd, cwd=cwd, env={**os.environ, **ENV},  # read now: conftest sets HF_LEROBOT_HOME
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+        status = f"exit code {proc.returncode}"
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, _ = proc.communicate()
+        status = f"still running after {timeout_s:.0f} s, killed"
     if proc.returncode != 0:
         # LeRobot logs a long torchcodec fallback traceback on machines without FFmpeg: drop it.
         lines = [ln for ln in out.splitlines() if not any(n in ln for n in NOISE)]
-        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n" + "\n".join(lines[-80:]))
+        raise AssertionError(f"{' '.join(cmd)}: {status}:\n" + "\n".join(lines[-80:]))
     return out
 
 
@@ -133,7 +142,8 @@ def test_pretrained_tokenizer_mode(demos, work):
     cmd = train_cmd(demos, acc_out, f"--policy.tokenizer_path={tok_out / 'tokenizer'}", "--steps=4", "--save_freq=4",
                     f"--policy.token_cache_dir={cache}")
     cmd = [c for c in cmd if not c.startswith("--policy.tokenizer.")]
-    log = run([str(BIN / "torchrun"), "--nproc_per_node=2", "--master_port=29561", *cmd], work)
+    # --standalone: torchrun picks a free port, so two suites on one host never meet at a fixed one.
+    log = run([str(BIN / "torchrun"), "--standalone", "--nproc_per_node=2", *cmd], work)
     assert "Effective batch size: 16 x 2 = 32" in log
     losses = [float(x) for x in re.findall(r"step:\d+ .*? loss:(\S+)", log)]
     assert losses and all(math.isfinite(x) for x in losses)
