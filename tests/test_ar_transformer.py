@@ -276,3 +276,19 @@ def test_input_validation():
         model.generate(random_prefix(2), temperature=-1.0)
     with pytest.raises(ValueError, match="n_heads"):
         FactorizedARTransformer(LEVELS, L, d_model=30, n_layers=1, n_heads=4, dim_feedforward=8, dropout=0.0)
+
+
+def test_scheduled_sampling_inputs_are_whole_slots_of_the_teacher_forced_argmax_or_the_true_labels():
+    model = make_model()
+    prefix, labels = random_prefix(256), random_labels(256)
+    own = torch.stack([lg.argmax(-1) for lg in model(prefix, labels)], dim=-1)  # (B, L, M)
+    differs = (own != labels).any(-1)  # (B, L): slots where a replacement is visible
+    assert differs.float().mean() > 0.9
+    torch.testing.assert_close(model.scheduled_sampling_inputs(prefix, labels, 0.0), labels)
+    torch.testing.assert_close(model.scheduled_sampling_inputs(prefix, labels, 1.0), own)
+    torch.manual_seed(0)
+    mixed = model.scheduled_sampling_inputs(prefix, labels, 0.3)
+    assert not mixed.requires_grad and mixed.dtype == torch.long
+    assert ((mixed == own).all(-1) | (mixed == labels).all(-1)).all()  # a slot is replaced with all its factors
+    share = (mixed != labels).any(-1)[differs].float().mean()
+    assert 0.25 < share < 0.35, share  # 0.3 of the slots, over ~1500 of them

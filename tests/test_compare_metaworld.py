@@ -239,6 +239,37 @@ def test_chunk_control_and_sampled_rows_change_only_their_own_flags(compare, dem
     assert "--lr-mlp-bc-chunk" not in compare.build_parser().format_help()
 
 
+def test_policy_side_rows_train_on_the_same_seeds_tokenizer_of_their_row(compare, demos, tmp_path):
+    """baat_ss trains no tokenizer and replays none: its lerobot-train is baat's, with baat's tokenizer of the same
+    seed and its own flag, output and label cache; it runs after baat in baat's job, and needs baat in --methods."""
+    out = tmp_path / "dry"
+    assert compare.main(args_for(demos, out, "--dry-run", "--methods", "baat,baat_ss", "--seeds", "1000,1001")) == 0
+    cmds = [shlex.split(ln) for ln in (out / "commands.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+    runs = out.resolve() / "runs"
+    assert [c for c in cmds if f"{runs}/baat_ss/" in " ".join(c) and not c[0].endswith(("lerobot-train", "lerobot-eval"))
+            and "latency" not in " ".join(c)] == []
+    for seed in (1000, 1001):
+        lever, baat = (next(c for c in cmds if c[0].endswith("lerobot-train") and f"/runs/{m}/seed{seed}/" in " ".join(c))
+                       for m in ("baat_ss", "baat"))
+        assert f"--policy.tokenizer_path={runs}/baat/seed{seed}/tokenizer/tokenizer" in lever
+        assert set(lever) - set(baat) == {"--policy.scheduled_sampling=0.5", f"--output_dir={runs}/baat_ss/seed{seed}/train",
+                                          f"--job_name=baat_ss_s{seed}",
+                                          f"--policy.token_cache_dir={runs}/baat_ss/seed{seed}/token_cache"}
+    s = compare.resolve_settings(compare.build_parser().parse_args(args_for(demos, tmp_path / "r", "--methods",
+                                                                            "baat,baat_ss")))
+    jobs = compare.running.groups([(s, p) for p in compare.build_pipelines(s)])
+    assert [[p.method for _, p in g] for g in jobs] == [["baat", "baat_ss"]]
+    with pytest.raises(ValueError, match="--methods: baat_ss trains on baat's tokenizer, so expected baat in --methods "
+                                         "too, got 'baat_ss'"):
+        compare.main(args_for(demos, tmp_path / "alone", "--dry-run", "--methods", "baat_ss"))
+    from lerobot_baat.benchmark.compare.settings import Method
+
+    with pytest.raises(ValueError, match="Method x.tokenizer_of: expected it on a \"baat\" row without tokenizer "
+                                         "overrides"):
+        Method("x", "baat", tokenizer={"align_weight": 0.0}, tokenizer_of="baat")
+    assert not (tmp_path / "alone").exists() and not (tmp_path / "r").exists()
+
+
 def test_recipe_of_must_name_a_lerobot_row_with_its_own_recipe(compare):
     from lerobot_baat.benchmark.compare.settings import Method, _by_name
 
@@ -291,7 +322,7 @@ def test_schedule_rows_run_after_their_base_and_share_its_fate(compare, monkeypa
                      ("baat_exec1 seed 2", False)]
     assert runs[3][1].error == "needs the checkpoint of act seed 1, which failed" and updates == [0]
     assert runs[0][1].result == {"num_total_params": 7} and runs[0][1].error is None
-    with pytest.raises(ValueError, match="baat_exec1 seed 3: evaluates baat's checkpoint of seed 3, which is not run here"):
+    with pytest.raises(ValueError, match="baat_exec1 seed 3: needs baat's run of seed 3, which is not run here"):
         running.groups([(s, P("baat", 1, None)), (s, P("baat_exec1", 3, None, base="baat"))])
 
 

@@ -205,6 +205,41 @@ def test_tokenizer_path_overfits_one_batch_with_labels_in_range(tiny_dataset, sa
         assert labels[..., m].min() >= 0 and labels[..., m].max() < k
 
 
+def test_scheduled_sampling_trains_on_the_policys_own_earlier_slots_against_the_true_labels(tiny_dataset,
+                                                                                            saved_tokenizer):
+    """In training mode the AR transformer's second pass is conditioned on the first pass's argmax (every slot
+    at share 1) and scored against the true labels; in eval mode there is one plain teacher-forced pass."""
+    from lerobot_baat.policy.configuration_baat import BAATConfig
+
+    cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=BAATConfig().tokenizer, scheduled_sampling=1.0)
+    policy, pre, _, ds = build(tiny_dataset, cfg)
+    batch = pre(next(batches(ds, 8)))
+    ar = policy.model.ar
+    calls = []
+    plain_forward = ar.forward
+
+    def recording_forward(prefix, labels):
+        logits = plain_forward(prefix, labels)
+        calls.append((labels.clone(), [lg.detach() for lg in logits]))
+        return logits
+
+    ar.forward = recording_forward
+    policy.train()
+    loss, _ = policy.forward(batch)
+    (true, first), (inputs, second) = calls
+    torch.testing.assert_close(inputs, torch.stack([lg.argmax(-1) for lg in first], dim=-1))
+    assert (inputs != true).any()
+    torch.testing.assert_close(loss, ar.loss(second, true)[0])
+    loss.backward()
+    assert all(p.grad is not None for p in ar.head.parameters())
+    calls.clear()
+    policy.eval()
+    loss, _ = policy.forward(batch)
+    [(only, logits)] = calls
+    torch.testing.assert_close(only, true)
+    torch.testing.assert_close(loss, ar.loss(logits, true)[0])
+
+
 def test_tokenizer_path_conflicts_and_bad_paths(tiny_dataset, saved_tokenizer, tmp_path):
     """Conflicting nested fields and a missing tokenizer are errors where the tokenizer is first needed."""
     cfg = tiny_policy_config(tokenizer_path=saved_tokenizer, tokenizer=tiny_tokenizer_config(horizon=12))
@@ -499,6 +534,8 @@ def test_cameras_and_state_only_batches():
         ({"dim_feedforward": 0}, "dim_feedforward must be >= 1, got 0"),
         ({"dropout": 1.0}, r"dropout must be in \[0, 1\), got 1.0"),
         ({"n_obs_steps": 2}, "n_obs_steps must be 1"),
+        ({"scheduled_sampling": 1.5}, r"scheduled_sampling must be a share in \[0, 1\], got 1.5"),
+        ({"scheduled_sampling": -0.1}, r"scheduled_sampling must be a share in \[0, 1\], got -0.1"),
     ],
 )
 def test_config_validation_errors(overrides, message):

@@ -449,6 +449,25 @@ class FactorizedARTransformer(nn.Module):
         h = self.hidden_states(prefix, labels)[:, prefix.shape[1] :]  # (B, L, d)
         return self._logits(h)
 
+    @torch.no_grad()
+    def scheduled_sampling_inputs(self, prefix: Tensor, labels: Tensor, rate: float) -> Tensor:
+        """Parallel scheduled sampling (Duckworth et al., 2019): the input labels of a teacher-forced pass in
+        which each slot, with probability `rate`, is the model's own argmax from a first teacher-forced pass
+        without gradients instead of the true one, so that training sees the earlier-slot mistakes generation
+        makes (the targets stay the true labels).
+
+        Args:
+            prefix: (B, P, d_model) conditioning tokens.
+            labels: (B, L, M) true integer labels.
+            rate: in [0, 1], the share of slots replaced, drawn per (sample, slot) from torch's global RNG.
+        Returns:
+            (B, L, M) int64: slot l is the model's own labels where replaced, else labels[:, l]; slot l is
+            the input of slot l + 1 (`_teacher_forced_tokens`).
+        """
+        own = torch.stack([lg.argmax(-1) for lg in self(prefix, labels)], dim=-1)  # (B, L, M)
+        replaced = torch.rand(labels.shape[:2], device=labels.device) < rate  # (B, L)
+        return torch.where(replaced[..., None], own, labels.long())
+
     def loss(
         self, logits: list[Tensor], labels: Tensor, reduction: str = "mean", mask: Tensor | None = None
     ) -> tuple[Tensor, list[float]]:

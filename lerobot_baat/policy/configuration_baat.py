@@ -92,6 +92,11 @@ class BAATConfig(PreTrainedConfig):
     dim_feedforward: int = 2048
     # Dropout in the AR transformer and the observation encoder.
     dropout: float = 0.1
+    # Parallel scheduled sampling in stage 2: the share of slots whose label the next slot is conditioned on is
+    # the policy's own argmax (from a teacher-forced pass without gradients) instead of the true one, so that
+    # training sees the mistakes of earlier slots that generation makes; targets stay the true labels. Costs
+    # one more forward pass of the AR transformer per step. 0 = plain teacher forcing.
+    scheduled_sampling: float = 0.0
 
     # ---- decoding at inference ----
     # "greedy" (argmax per factor) or "sample" (temperature / top-k per factor).
@@ -195,6 +200,9 @@ class BAATConfig(PreTrainedConfig):
         if isinstance(self.image_random_shift, bool) or not 0 <= self.image_random_shift < shift_limit:
             raise ValueError(f"BAATConfig.image_random_shift must be an integer in [0, image_size / 2) px, got "
                              f"image_random_shift={self.image_random_shift!r} (image_size={self.image_size})")
+        if isinstance(self.scheduled_sampling, bool) or not 0.0 <= self.scheduled_sampling <= 1.0:
+            raise ValueError(f"BAATConfig.scheduled_sampling must be a share in [0, 1], got "
+                             f"{self.scheduled_sampling!r}")
         if self.n_obs_steps != 1:
             raise ValueError(f"BAATConfig.n_obs_steps must be 1 (single-frame observations), got {self.n_obs_steps}")
         self.check_action_normalization()

@@ -97,12 +97,19 @@ class BAATModel(nn.Module):
             n_layers=config.n_layers, n_heads=config.n_heads, dim_feedforward=config.dim_feedforward,
             dropout=config.dropout, max_prefix_len=max(64, self.obs_encoder.num_tokens(image_shapes) + 1),
         )
+        self.scheduled_sampling = config.scheduled_sampling
 
     def forward(self, labels: Tensor, label_mask: Tensor | None = None, reduction: str = "mean",
                 **observation) -> tuple[Tensor, list[float]]:
         """Teacher-forced NLL of eq. (8) of labels (B, L, M) (over the slots `label_mask` (B, L) keeps) ->
-        (loss: scalar, or (B,) with reduction="none"; per-factor accuracy: M floats)."""
-        logits = self.ar(self.obs_encoder(**observation), labels)  # M x (B, L, K_m)
+        (loss: scalar, or (B,) with reduction="none"; per-factor accuracy: M floats). In training mode with
+        `scheduled_sampling` > 0 the earlier slots it is conditioned on are partly the model's own
+        (`FactorizedARTransformer.scheduled_sampling_inputs`)."""
+        prefix = self.obs_encoder(**observation)
+        inputs = labels
+        if self.training and self.scheduled_sampling > 0:
+            inputs = self.ar.scheduled_sampling_inputs(prefix, labels, self.scheduled_sampling)
+        logits = self.ar(prefix, inputs)  # M x (B, L, K_m)
         return self.ar.loss(logits, labels, reduction=reduction, mask=label_mask)
 
     @torch.no_grad()

@@ -73,7 +73,8 @@ class Pipeline:
     error: str | None = None
     label: str = ""  # how logs and commands.txt name this pipeline; default "<method> seed <seed>"
     reused: list[str] = field(default_factory=list)  # stages taken from an earlier invocation (--resume)
-    # A schedule row: the method whose checkpoint (same seed) it evaluates; it runs after that pipeline.
+    # The pipeline (same seed) it runs after: a schedule row's base, whose checkpoint it evaluates, or a
+    # policy-side row's `tokenizer_of`, whose tokenizer it trains on.
     base: str | None = None
 
     def __post_init__(self):
@@ -104,6 +105,9 @@ def tokenizer_stage(s: Settings, method: str, seed: int, run_dir: Path, logs: Pa
 
 def tokenizer_dir(s: Settings, method: str, run_dir: Path) -> Path:
     """The tokenizer an AR method's policy uses: the reused one, or the one its tokenizer stage trains."""
+    owner = METHODS[method].tokenizer_of
+    if owner is not None:  # the same seed's tokenizer of the row it shares it with
+        return tokenizer_dir(s, owner, run_dir.parent.parent / owner / run_dir.name)
     return s.tokenizers.get(method, run_dir / "tokenizer" / "tokenizer")
 
 
@@ -201,8 +205,8 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
                 pipelines.append(Pipeline(method, seed, run_dir, base=m.base, stages=[
                     eval_stage(s, method, seed, run_dir, logs), latency_stage(s, method, seed, run_dir, logs)]))
                 continue
-            p = Pipeline(method, seed, run_dir)
-            if m.pipeline == "baat" and method not in s.tokenizers:
+            p = Pipeline(method, seed, run_dir, base=m.tokenizer_of)
+            if m.pipeline == "baat" and method not in s.tokenizers and m.tokenizer_of is None:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
             p.stages.append(train_stage(s, method, seed, run_dir, logs))
             if m.pipeline == "lerobot" and s.image_size is not None:
@@ -210,7 +214,7 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
             p.stages += [eval_stage(s, method, seed, run_dir, logs), latency_stage(s, method, seed, run_dir, logs)]
             # Last: it needs only the tokenizer, so an output from before this stage existed resumes by
             # adding it, without repeating the policy's stages.
-            if m.pipeline == "baat" and s.replay_episodes_per_task > 0:
+            if m.pipeline == "baat" and m.tokenizer_of is None and s.replay_episodes_per_task > 0:
                 p.stages.append(replay_stage(s, method, seed, run_dir, logs, s.replay_episodes_per_task))
             pipelines.append(p)
     return pipelines

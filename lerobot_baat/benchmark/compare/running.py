@@ -20,7 +20,7 @@ from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from lerobot_baat.benchmark.compare.commands import Pipeline, Stage, tokenizer_dir
-from lerobot_baat.benchmark.compare.settings import AR_METHODS, LOG_NOISE, REPO_ROOT, SUBPROCESS_ENV, Settings
+from lerobot_baat.benchmark.compare.settings import AR_METHODS, LOG_NOISE, METHODS, REPO_ROOT, SUBPROCESS_ENV, Settings
 
 logger = logging.getLogger("compare_metaworld")
 
@@ -252,8 +252,9 @@ def start_output(out: Path, resume: bool = False) -> tuple[dict[str, str], Comma
 
 
 def groups(runs: list[tuple[Settings, Pipeline]]) -> list[list[tuple[Settings, Pipeline]]]:
-    """The runs as jobs: each pipeline that trains, followed by the pipelines that evaluate its checkpoint (an
-    schedule row, ``Pipeline.base``: same settings and seed), which must not start before it has finished."""
+    """The runs as jobs: each pipeline that trains, followed by the pipelines that need it (``Pipeline.base``,
+    same settings and seed: a schedule row evaluates its checkpoint, a policy-side row trains on its
+    tokenizer), which must not start before it has finished."""
     out, index = [], {}
     for sp in runs:
         s, p = sp
@@ -265,7 +266,7 @@ def groups(runs: list[tuple[Settings, Pipeline]]) -> list[list[tuple[Settings, P
         if p.base is not None:
             key = (id(s), p.base, p.seed)
             if key not in index:
-                raise ValueError(f"{p.label}: evaluates {p.base}'s checkpoint of seed {p.seed}, which is not run here")
+                raise ValueError(f"{p.label}: needs {p.base}'s run of seed {p.seed}, which is not run here")
             out[index[key]].append(sp)
     return out
 
@@ -283,7 +284,8 @@ def run_group(group: list[tuple[Settings, Pipeline]], env: dict[str, str], comma
             bar.update(len(f.stages))
             continue
         run_pipeline(f, fs, env, commands, bar, inputs_changed=retrained)
-        f.result.update({k: base.result[k] for k in ("num_total_params", "num_learnable_params") if k in base.result})
+        if METHODS[f.method].pipeline == "schedule":  # the base's checkpoint: its parameters
+            f.result.update({k: base.result[k] for k in ("num_total_params", "num_learnable_params") if k in base.result})
 
 
 def run_pipelines(runs: list[tuple[Settings, Pipeline]], jobs: int, env: dict[str, str], commands: CommandLog,

@@ -46,6 +46,9 @@ class Method:
     # lerobot-eval's and the latency stage's for a "schedule" row.
     policy: dict[str, object] = field(default_factory=dict)
     base: str | None = None  # "schedule" rows: the method whose checkpoint it evaluates (in --methods too)
+    # A "baat" row that changes the policy only (`policy`'s flags on top of the preset): the "baat" row whose
+    # tokenizer of the same seed it trains on instead of training its own (in --methods too; it runs after it).
+    tokenizer_of: str | None = None
     plugin: str | None = None  # the package that registers its policy type, for when lerobot_baat does not
     # A "lerobot" row that is another row's recipe with other policy flags: the method whose learning rate and
     # warm-up it takes (None: its own, with a --lr-<method> flag).
@@ -72,9 +75,18 @@ class Method:
         if self.recipe_of is not None and self.pipeline != "lerobot":
             raise ValueError(f"Method {self.name}.recipe_of: expected it on a \"lerobot\" row only, got it on a "
                              f"{self.pipeline!r} row")
+        if self.tokenizer_of is not None and (self.pipeline != "baat" or self.tokenizer):
+            raise ValueError(f"Method {self.name}.tokenizer_of: expected it on a \"baat\" row without tokenizer "
+                             f"overrides, got it on a {self.pipeline!r} row with {self.tokenizer}")
         if self.tokenizer and (self.pipeline, self.tokenizer_type) != ("baat", "baat"):
             raise ValueError(f"Method {self.name}.tokenizer: expected no overrides for a row without a BAAT "
                              f"tokenizer preset, got {self.tokenizer}")
+
+    @property
+    def after(self) -> str | None:
+        """The method whose pipeline (same seed) this one needs first: a schedule row's base, a policy-side row's
+        `tokenizer_of`."""
+        return self.base or self.tokenizer_of
 
     @property
     def align_weight(self) -> float | None:
@@ -131,6 +143,9 @@ _REGISTRY = (
     Method("baat_sampled", "schedule", base="baat", policy={"decoding": "sample", "temperature": 1.0}, default=False),
     Method("baat_sampled_t0p5", "schedule", base="baat", policy={"decoding": "sample", "temperature": 0.5},
            default=False),
+    # Policy-side levers (opt-in): BAAT's policy trained on baat's tokenizer of the same seed with one policy field
+    # changed. scheduled_sampling: half the slots the policy is conditioned on in training are its own argmax.
+    Method("baat_ss", "baat", policy={"scheduled_sampling": 0.5}, tokenizer_of="baat", default=False, cost=2),
     # BAAT's AR policy on the other tokenizer kinds (opt-in; --methods also takes the kinds' own names, the
     # paper's row names, and the outputs use the method's name).
     Method("baat_bin", "baat", tokenizer_type="bin", default=False, alias="bin", cost=2),
@@ -156,6 +171,10 @@ def _by_name(methods: tuple[Method, ...]) -> dict[str, Method]:
             raise ValueError(f"Method.name: expected a name of its own, got {m.name!r} declared twice")
         if m.base is not None and (m.base not in out or out[m.base].pipeline == "schedule"):
             raise ValueError(f"Method {m.name}.base: expected a trained method declared before it, got {m.base!r}")
+        if m.tokenizer_of is not None and (m.tokenizer_of not in out or out[m.tokenizer_of].pipeline != "baat"
+                                           or out[m.tokenizer_of].tokenizer_of is not None):
+            raise ValueError(f"Method {m.name}.tokenizer_of: expected a \"baat\" row with its own tokenizer declared "
+                             f"before it, got {m.tokenizer_of!r}")
         if m.recipe_of is not None and (m.recipe_of not in out or out[m.recipe_of].recipe_of is not None
                                         or out[m.recipe_of].pipeline != "lerobot"):
             raise ValueError(f"Method {m.name}.recipe_of: expected a \"lerobot\" row with its own recipe declared "
@@ -409,9 +428,12 @@ def parse_methods(text: str) -> list[str]:
     if len(set(methods)) != len(methods):
         raise ValueError(f"--methods: a method is named twice (aliases {METHOD_ALIASES} included), got {text!r}")
     for m in methods:
-        base = METHODS[m].base
+        base, tokenizer_of = METHODS[m].base, METHODS[m].tokenizer_of
         if base is not None and base not in methods:
             raise ValueError(f"--methods: {m} evaluates {base}'s checkpoint (a schedule row), so expected {base} in "
+                             f"--methods too, got {text!r}")
+        if tokenizer_of is not None and tokenizer_of not in methods:
+            raise ValueError(f"--methods: {m} trains on {tokenizer_of}'s tokenizer, so expected {tokenizer_of} in "
                              f"--methods too, got {text!r}")
     return methods
 
