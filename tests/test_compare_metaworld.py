@@ -256,9 +256,9 @@ def test_policy_side_rows_train_on_the_same_seeds_tokenizer_of_their_row(compare
                                           f"--job_name=baat_ss_s{seed}",
                                           f"--policy.token_cache_dir={runs}/baat_ss/seed{seed}/token_cache"}
     s = compare.resolve_settings(compare.build_parser().parse_args(args_for(demos, tmp_path / "r", "--methods",
-                                                                            "baat,baat_ss")))
+                                                                            "baat_ss_sampled,baat,baat_ss")))
     jobs = compare.running.groups([(s, p) for p in compare.build_pipelines(s)])
-    assert [[p.method for _, p in g] for g in jobs] == [["baat", "baat_ss"]]
+    assert [[p.method for _, p in g] for g in jobs] == [["baat", "baat_ss", "baat_ss_sampled"]]
     with pytest.raises(ValueError, match="--methods: baat_ss trains on baat's tokenizer, so expected baat in --methods "
                                          "too, got 'baat_ss'"):
         compare.main(args_for(demos, tmp_path / "alone", "--dry-run", "--methods", "baat_ss"))
@@ -268,6 +268,36 @@ def test_policy_side_rows_train_on_the_same_seeds_tokenizer_of_their_row(compare
                                          "overrides"):
         Method("x", "baat", tokenizer={"align_weight": 0.0}, tokenizer_of="baat")
     assert not (tmp_path / "alone").exists() and not (tmp_path / "r").exists()
+
+
+def test_a_row_that_needs_a_policy_side_row_runs_after_it_and_shares_its_fate(compare, monkeypatch):
+    """baat_ss_sampled evaluates baat_ss's checkpoint, which trains on baat's tokenizer: one job, in that order;
+    each runs anew when what it needs trained anew (baat_ss_sampled of seed 1: baat was reused, baat_ss was not),
+    and baat_ss's failure fails the row that needs it, without running it."""
+    from types import SimpleNamespace
+
+    running, calls = compare.running, []
+
+    def fake_run(p, s, env, commands, bar, inputs_changed=False):
+        calls.append((p.label, inputs_changed))
+        p.reused = ["tokenizer", "train"] if (p.method, p.seed) == ("baat", 1) else []
+        if (p.method, p.seed) == ("baat_ss", 2):
+            p.error = "boom"
+        return p
+
+    s, P = SimpleNamespace(), compare.Pipeline
+    runs = [(s, P("baat_ss_sampled", 1, None, base="baat_ss")), (s, P("baat_ss", 1, None, base="baat")),
+            (s, P("baat", 1, None)), (s, P("baat", 2, None)), (s, P("baat_ss", 2, None, base="baat")),
+            (s, P("baat_ss_sampled", 2, None, base="baat_ss"))]
+    jobs = running.groups(runs)
+    assert [[p.label for _, p in g] for g in jobs] == [["baat seed 1", "baat_ss seed 1", "baat_ss_sampled seed 1"],
+                                                       ["baat seed 2", "baat_ss seed 2", "baat_ss_sampled seed 2"]]
+    monkeypatch.setattr(running, "run_pipeline", fake_run)
+    for g in jobs:
+        running.run_group(g, {}, None, SimpleNamespace(update=lambda n: None))
+    assert calls == [("baat seed 1", False), ("baat_ss seed 1", False), ("baat_ss_sampled seed 1", True),
+                     ("baat seed 2", False), ("baat_ss seed 2", True)]
+    assert runs[5][1].error == "needs the checkpoint of baat_ss seed 2, which failed"
 
 
 def test_recipe_of_must_name_a_lerobot_row_with_its_own_recipe(compare):

@@ -44,7 +44,8 @@ method and training seed the script runs LeRobot's own command-line tools as sub
 * policy-side rows (opt-in): BAAT's policy with one policy field changed, trained on ``baat``'s tokenizer of the
   same seed (``Method.tokenizer_of``: no tokenizer or replay stage of their own, run right after ``baat`` in its
   job, refused without it in ``--methods``): ``baat_ss`` (``--policy.scheduled_sampling=0.5``: half the slots the
-  policy is conditioned on in training are its own argmax).
+  policy is conditioned on in training are its own argmax), and the schedule row ``baat_ss_sampled`` on its
+  checkpoint (decoded as ``baat_sampled`` decodes ``baat``'s).
 * ``baat_bin`` (opt-in: not in the default ``--methods``): BAAT's AR policy recipe on the Bin
   tokenizer (``lerobot-baat-train-tokenizer --tokenizer.type=bin``: 256 uniform bins per dim over the
   dataset's 1st..99th percentiles, H=20 slots x D factors, fitted without a gradient step).

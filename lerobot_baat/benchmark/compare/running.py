@@ -252,39 +252,46 @@ def start_output(out: Path, resume: bool = False) -> tuple[dict[str, str], Comma
 
 
 def groups(runs: list[tuple[Settings, Pipeline]]) -> list[list[tuple[Settings, Pipeline]]]:
-    """The runs as jobs: each pipeline that trains, followed by the pipelines that need it (``Pipeline.base``,
-    same settings and seed: a schedule row evaluates its checkpoint, a policy-side row trains on its
-    tokenizer), which must not start before it has finished."""
+    """The runs as jobs: each pipeline that trains on its own, followed by the pipelines that need it
+    (``Pipeline.base``, same settings and seed: a schedule row evaluates its checkpoint, a policy-side row trains
+    on its tokenizer), and by those that need them in turn: none starts before what it needs has finished."""
     out, index = [], {}
     for sp in runs:
         s, p = sp
         if p.base is None:
             index[(id(s), p.method, p.seed)] = len(out)
             out.append([sp])
-    for sp in runs:
-        s, p = sp
-        if p.base is not None:
-            key = (id(s), p.base, p.seed)
-            if key not in index:
-                raise ValueError(f"{p.label}: needs {p.base}'s run of seed {p.seed}, which is not run here")
-            out[index[key]].append(sp)
+    waiting = [sp for sp in runs if sp[1].base is not None]
+    while waiting:
+        ready = [(s, p) for s, p in waiting if (id(s), p.base, p.seed) in index]
+        if not ready:
+            s, p = waiting[0]
+            raise ValueError(f"{p.label}: needs {p.base}'s run of seed {p.seed}, which is not run here")
+        for s, p in ready:
+            job = index[(id(s), p.base, p.seed)]
+            out[job].append((s, p))
+            index[(id(s), p.method, p.seed)] = job
+        waiting = [sp for sp in waiting if sp not in ready]
     return out
 
 
 def run_group(group: list[tuple[Settings, Pipeline]], env: dict[str, str], commands: CommandLog, bar: tqdm) -> None:
-    """A training pipeline, then the evaluation rows of its checkpoint (each marked failed if it failed; each
-    evaluated anew under --resume when the base trained anew)."""
-    (s, base), *followers = group
-    run_pipeline(base, s, env, commands, bar)
-    retrained = "train" not in base.reused
+    """A pipeline, then those that need it or each other (``groups``): each marked failed if what it needs failed,
+    and run anew under --resume when what it needs trained anew."""
+    (s, head), *followers = group
+    run_pipeline(head, s, env, commands, bar)
+    done = {head.method: head}
     for fs, f in followers:
+        base = done[f.base]
+        done[f.method] = f
+        schedule = METHODS[f.method].pipeline == "schedule"
         if base.error is not None:
-            f.error = f"needs the checkpoint of {base.label}, which failed"
+            f.error = f"needs the {'checkpoint' if schedule else 'tokenizer'} of {base.label}, which failed"
             logger.error("[%s] %s", f.label, f.error)
             bar.update(len(f.stages))
             continue
-        run_pipeline(f, fs, env, commands, bar, inputs_changed=retrained)
-        if METHODS[f.method].pipeline == "schedule":  # the base's checkpoint: its parameters
+        run_pipeline(f, fs, env, commands, bar, inputs_changed="train" not in base.reused)
+        if schedule:  # the base's checkpoint: its parameters
             f.result.update({k: base.result[k] for k in ("num_total_params", "num_learnable_params") if k in base.result})
 
 

@@ -146,6 +146,8 @@ _REGISTRY = (
     # Policy-side levers (opt-in): BAAT's policy trained on baat's tokenizer of the same seed with one policy field
     # changed. scheduled_sampling: half the slots the policy is conditioned on in training are its own argmax.
     Method("baat_ss", "baat", policy={"scheduled_sampling": 0.5}, tokenizer_of="baat", default=False, cost=2),
+    Method("baat_ss_sampled", "schedule", base="baat_ss", policy={"decoding": "sample", "temperature": 1.0},
+           default=False),  # both levers: baat_ss's checkpoint decoded as baat_sampled decodes
     # BAAT's AR policy on the other tokenizer kinds (opt-in; --methods also takes the kinds' own names, the
     # paper's row names, and the outputs use the method's name).
     Method("baat_bin", "baat", tokenizer_type="bin", default=False, alias="bin", cost=2),
