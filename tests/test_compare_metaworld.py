@@ -432,6 +432,24 @@ def test_report_gives_binomial_error_and_each_tokenizer_row(compare, tmp_path):
     assert "- machine: x (CPU-9), 2 CPUs, torch t, lerobot l, numpy n, mujoco m; load average" in text
 
 
+def test_every_row_is_also_paired_with_the_one_step_floor(compare):
+    """A user choosing a policy reads each row against mlp_bc: its own paired table, baat in it."""
+    from types import SimpleNamespace
+
+    def run(method, successes):  # 2 tasks x 10 episodes, seed 1
+        per_task = {t: {"success_rate": k / 10, "n_episodes": 10, "successes": [True] * k + [False] * (10 - k)}
+                    for t, k in zip("ab", successes)}
+        return compare.Pipeline(method, 1, None, result={"mean_success": sum(successes) / 20, "per_task": per_task,
+                                                         "train_wall_s": 1.0, "eval_wall_s": 1.0})
+    s = SimpleNamespace(methods=["baat", "mlp_bc"], lrs={"baat": 0.01, "mlp_bc": 0.01}, steps=3, batch_size=2)
+    methods = compare.report.summarize(s, [run("baat", (5, 7)), run("mlp_bc", (9, 9))])
+    assert methods["baat"]["paired_vs_mlp_bc"]["difference"] == pytest.approx(-0.3)
+    assert methods["mlp_bc"]["paired_vs_baat"]["difference"] == pytest.approx(0.3)
+    paired = compare.report.paired_table(methods)
+    assert any(line.startswith("Paired with mlp_bc ") for line in paired)
+    assert "| baat | -30.0 ± 10.2 (20 episodes) | 0 / 6 | -2.45 | 1 | - |" in paired
+
+
 def test_machine_info_names_the_cpu_model_and_the_numeric_packages(compare):
     """Two runs in one venv on different hosts differ: the record names the host's CPU model and
     the versions of torch, numpy and mujoco, read from this machine."""

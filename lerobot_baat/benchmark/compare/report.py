@@ -94,8 +94,8 @@ def summarize(s: Settings, pipelines: list[Pipeline]) -> dict:
 # Each method's paired difference is taken against each of these that ran (itself excepted): BAAT as its preset
 # evaluates it, and BAAT at the two schedules compared (the paper's 16 of 20 and every step, its best measured,
 # docs/benchmarks.md), whichever of them is not the preset's own (that schedule row is left out, the preset's
-# baat row is it).
-PAIRED_REFERENCES = ("baat", "baat_exec16", "baat_exec1")
+# baat row is it); and the one-step MLP floor, the policy every chunked row has to beat on MetaWorld-state.
+PAIRED_REFERENCES = ("baat", "baat_exec16", "baat_exec1", "mlp_bc")
 
 
 def episode_successes(entry: dict, seed: str) -> dict[str, list[bool]]:
