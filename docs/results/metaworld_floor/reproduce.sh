@@ -1,7 +1,6 @@
 #!/usr/bin/env bash
 # BAAT (replanning every step) against the one-step MLP floor (--policy.type=mlp_bc: 3 x 256 GELU, lr 1e-2) and
-# the chunking control (mlp_bc_chunk: the same network predicting 20 actions, the first executed every step), and
-# the BAAT checkpoints decoded by sampling at temperature 1 instead of greedily (baat_sampled, no retraining), on
+# the chunking control (mlp_bc_chunk: the same network predicting 20 actions, the first executed every step), on
 # MetaWorld MT50 state, side by side in one harness run: one recording, 3000 policy steps at batch 64, lerobot-eval
 # MT50 x 10 episodes (seeds 1000-1009) per training seed, three training seeds (SEEDS takes another comma list).
 set -euo pipefail
@@ -10,7 +9,7 @@ source scripts/reproduce_env.sh
 OUT=outputs/metaworld_floor
 record_mt50_demos "$OUT/data"
 python scripts/compare_metaworld.py --dataset-root "$OUT/data" --repo-id local/metaworld_cpu --tasks mt50 \
-  --preset cpu --methods baat,mlp_bc,mlp_bc_chunk,baat_sampled --seeds "${SEEDS:-1000,1001,1002}" --steps 3000 --batch-size 64 \
+  --preset cpu --methods baat,mlp_bc,mlp_bc_chunk --seeds "${SEEDS:-1000,1001,1002}" --steps 3000 --batch-size 64 \
   --eval-episodes 10 --eval-seed 1000 --jobs 2 --out "$OUT/compare" --resume
 # The policy's side of seed 1000's checkpoint on MT50: teacher-forced and open-loop label accuracy per task (every
 # 5th frame of 3 demonstrations per task) beside its closed-loop success.
