@@ -35,18 +35,21 @@ EVAL = [
 NOISE = ("torchcodec", "libav", "FFmpeg", "load_library", "ctypes", "_dlopen", "direct cause", "Could not load")
 
 
-def run(cmd: list[str], cwd: Path, timeout_s: float = 600) -> str:
+RUN_TIMEOUT_S = 600
+
+
+def run(cmd: list[str], cwd: Path) -> str:
     # Its own process group, so that a command past its time is killed with every process it started (torchrun's
     # ranks would otherwise outlive it and hold the cores the rest of the suite runs on).
     proc = subprocess.Popen(cmd, cwd=cwd, env={**os.environ, **ENV},  # read now: conftest sets HF_LEROBOT_HOME
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
-        out, _ = proc.communicate(timeout=timeout_s)
+        out, _ = proc.communicate(timeout=RUN_TIMEOUT_S)
         status = f"exit code {proc.returncode}"
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         out, _ = proc.communicate()
-        status = f"still running after {timeout_s:.0f} s, killed"
+        status = f"still running after {RUN_TIMEOUT_S} s, killed"
     if proc.returncode != 0:
         # LeRobot logs a long torchcodec fallback traceback on machines without FFmpeg: drop it.
         lines = [ln for ln in out.splitlines() if not any(n in ln for n in NOISE)]

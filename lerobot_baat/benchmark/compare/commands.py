@@ -73,8 +73,8 @@ class Pipeline:
     error: str | None = None
     label: str = ""  # how logs and commands.txt name this pipeline; default "<method> seed <seed>"
     reused: list[str] = field(default_factory=list)  # stages taken from an earlier invocation (--resume)
-    # The pipeline (same seed) it runs after: a schedule row's base, whose checkpoint it evaluates, or a
-    # policy-side row's `tokenizer_of`, whose tokenizer it trains on.
+    # The pipeline (same seed) it runs after (`Method.after`): a schedule row's base, whose checkpoint it
+    # evaluates, or a policy-side row's `tokenizer_of`, whose tokenizer it trains on.
     base: str | None = None
 
     def __post_init__(self):
@@ -202,10 +202,10 @@ def build_pipelines(s: Settings) -> list[Pipeline]:
         for seed in s.seeds:
             run_dir = s.out / "runs" / method / f"seed{seed}"
             if m.pipeline == "schedule":  # the base's checkpoint at other evaluation flags: nothing to train
-                pipelines.append(Pipeline(method, seed, run_dir, base=m.base, stages=[
+                pipelines.append(Pipeline(method, seed, run_dir, base=m.after, stages=[
                     eval_stage(s, method, seed, run_dir, logs), latency_stage(s, method, seed, run_dir, logs)]))
                 continue
-            p = Pipeline(method, seed, run_dir, base=m.tokenizer_of)
+            p = Pipeline(method, seed, run_dir, base=m.after)
             if m.pipeline == "baat" and method not in s.tokenizers and m.tokenizer_of is None:
                 p.stages.append(tokenizer_stage(s, method, seed, run_dir, logs))
             p.stages.append(train_stage(s, method, seed, run_dir, logs))
